@@ -1,0 +1,37 @@
+// sailctl: the command-line client of saild, and local tools (features, corpus).
+#include <cstdio>
+#include <cstdlib>
+#include <exception>
+
+#include "client/command.h"
+
+namespace sail::client {
+
+int Fail(const std::string& message) {
+  std::fprintf(stderr, "sailctl: %s\n", message.c_str());
+  return kExitError;
+}
+
+}  // namespace sail::client
+
+int main(int argc, char** argv) {
+  using namespace sail::client;
+  CLI::App app{"sailctl: talk to saild, the sail developmental agent daemon"};
+  app.require_subcommand(1);
+  Context ctx;
+  if (const char* env = std::getenv("SAIL_SOCKET")) ctx.socket = env;
+  app.add_option("--socket", ctx.socket, "saild socket path (default $SAIL_SOCKET)");
+
+  // The command table: one line per command file.
+  RegisterFeaturesCommand(app, ctx);
+  RegisterCorpusCommand(app, ctx);
+
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e) == 0 ? kExitOk : kExitUsage;
+  } catch (const std::exception& e) {
+    return Fail(e.what());
+  }
+  return ctx.exit_code;
+}

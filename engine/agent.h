@@ -1,0 +1,106 @@
+// sail::engine::Agent: the developmental agent of Zhang & Weng (2007), run one
+// tick (one 200-sample audio hop, 18.14 ms) at a time. It owns the audio front
+// end's streaming state, the level-1 LBE (R-tree, P-tree + PUQ, value system,
+// intermodal attention) and the level-2 LBE (P-tree + PUQ) that gates level 1.
+//
+// Thread-safety: not thread-safe; one thread (the daemon's tick loop, or a test)
+// owns an Agent. All methods are deterministic: the same sequence of calls on
+// the same initial state gives bit-identical state (StateHash()).
+// Failure: Tick() returns a non-OK Status for malformed input (the state is then
+// unchanged) or when storage cannot grow (kNoSpace/kIOError: the tick is not
+// applied; the caller may retry it).
+#ifndef SAIL_ENGINE_AGENT_H_
+#define SAIL_ENGINE_AGENT_H_
+
+#include <cstdint>
+#include <memory>
+#include <span>
+#include <string>
+#include <vector>
+
+#include "engine/regressor.h"
+#include "util/status.h"
+
+namespace sail::engine {
+
+inline constexpr int kSampleRate = 11025;
+inline constexpr int kHopSamples = 200;  // one tick
+
+// Which parts of the architecture are switched off (contract `--ablate`).
+struct Ablations {
+  bool ptree = false;      // no P-tree / PUQ (R-tree only)
+  bool attention = false;  // both channels always pass
+  bool level2 = false;     // single-level agent
+  bool ihdr = false;       // brute-force nearest prototype instead of IHDR
+};
+
+struct AgentConfig {
+  int effectors = 4;  // K external effectors, K in [1, 16]
+  Ablations ablate;
+  // Memory directory for the trees' files; empty = anonymous memory (tests).
+  std::string memory_dir;
+  // All algorithm parameters have documented defaults in docs/agent.md; see
+  // engine/agent_params.h.
+};
+
+// What the teacher and the body do during one tick.
+struct TickInput {
+  // Exactly kHopSamples samples at 11025 Hz, finite, in [-1, 1].
+  std::span<const float> audio;
+  // 0 = none; 1..K = the teacher holds the arm in action k during this tick.
+  int imposed_action = 0;
+  // The reward sensor: -1, 0 or +1.
+  int reward = 0;
+  // What the arm actually executed last tick (K values in [0,1]); empty = take
+  // the agent's own last output as executed.
+  std::span<const float> effector_sensors;
+};
+
+// What happened in one tick (the telemetry `watch` streams and `plot` draws).
+struct TickTelemetry {
+  uint64_t tick = 0;             // index of this tick (0-based)
+  int executed_action = 0;       // 0 = non-action, 1..K
+  int r_action = 0;              // the R-tree's proposal (0 = none)
+  double r_confidence = 0;
+  int p_action = 0;              // the P-tree's proposal (0 = none)
+  double p_confidence = 0;
+  double l2_value = 0;           // level 2's value for the proposed action
+  bool gated = false;            // level 2 blocked the action
+  int attention = 0;             // 0 = audition, 1 = action sensation
+  double eligibility_audio = 0;  // the two channels' eligibility (σ)
+  double eligibility_action = 0;
+  float energy = 0;              // audio energy of this hop (RMS, linear)
+  int imposed_action = 0;
+  int reward = 0;
+  bool frozen = false;
+};
+
+class Agent {
+ public:
+  // Creates an agent, reopening the trees in config.memory_dir if present.
+  static StatusOr<std::unique_ptr<Agent>> Open(const AgentConfig& config);
+  virtual ~Agent() = default;
+
+  // Runs one tick. REQUIRES: input.audio.size() == kHopSamples.
+  virtual Status Tick(const TickInput& input, TickTelemetry* out) = 0;
+
+  // Freeze (test mode): behaviour goes on, nothing learns.
+  virtual void SetFrozen(bool frozen) = 0;
+  virtual bool frozen() const = 0;
+  virtual uint64_t tick() const = 0;
+  virtual int effectors() const = 0;
+  // A hash over all learned and behavioural state (trees, payloads, queues,
+  // front-end state, tick); equal for equal states.
+  virtual uint64_t StateHash() const = 0;
+  // The trees, named "l1.r", "l1.p", "l2.p".
+  struct Tree {
+    std::string name;
+    TreeStats stats;
+  };
+  virtual std::vector<Tree> Trees() const = 0;
+  virtual Status Flush() = 0;
+};
+
+}  // namespace sail::engine
+
+#endif  // SAIL_ENGINE_AGENT_H_

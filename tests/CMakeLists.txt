@@ -1,0 +1,6 @@
+# One folder per layer; each folder registers its tests with sail_test().
+foreach(dir util audio engine storage protocol sim daemon client integration)
+  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${dir}/CMakeLists.txt)
+    add_subdirectory(${dir})
+  endif()
+endforeach()
