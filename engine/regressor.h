@@ -1,8 +1,8 @@
 // sail::engine::Regressor: the interface every memory of the agent is built on
 // (the R-tree and P-tree of each level). Two implementations:
-//   - IhdrRegressor (engine/ihdr/): the incremental hierarchical discriminant
+//   - IhdrRegressor (engine/ihdr/ihdr.h): the incremental hierarchical discriminant
 //     regressor of Weng & Hwang, the paper's engine;
-//   - BruteForceRegressor (engine/brute_force.h): nearest prototype by an exact
+//   - BruteForceRegressor (engine/ihdr/brute_force.h): nearest prototype by an exact
 //     scan, the paper's "nearest neighbour" baseline (`--ablate ihdr`).
 //
 // Model. A regressor holds primitive prototypes (microclusters). Each has an

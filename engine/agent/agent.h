@@ -9,8 +9,8 @@
 // Failure: Tick() returns a non-OK Status for malformed input (the state is then
 // unchanged) or when storage cannot grow (kNoSpace/kIOError: the tick is not
 // applied; the caller may retry it).
-#ifndef SAIL_ENGINE_AGENT_H_
-#define SAIL_ENGINE_AGENT_H_
+#ifndef SAIL_ENGINE_AGENT_AGENT_H_
+#define SAIL_ENGINE_AGENT_AGENT_H_
 
 #include <cstdint>
 #include <memory>
@@ -40,7 +40,7 @@ struct AgentConfig {
   // Memory directory for the trees' files; empty = anonymous memory (tests).
   std::string memory_dir;
   // All algorithm parameters have documented defaults in docs/agent.md; see
-  // engine/agent_params.h.
+  // engine/agent/params.h.
 };
 
 // What the teacher and the body do during one tick.
@@ -103,4 +103,4 @@ class Agent {
 
 }  // namespace sail::engine
 
-#endif  // SAIL_ENGINE_AGENT_H_
+#endif  // SAIL_ENGINE_AGENT_AGENT_H_
