@@ -1,0 +1,52 @@
+#include "audio/normalizer.h"
+
+#include <algorithm>
+#include <cmath>
+
+namespace sail::audio {
+
+double MfccNormalizer::FloorC0() noexcept {
+  return std::sqrt(2.0 / MfccExtractor::kFilters) * MfccExtractor::kFilters *
+         std::log(MfccExtractor::kLogFloor);
+}
+
+MfccNormalizer::MfccNormalizer(const NormalizerParams& params)
+    : params_(params), level_(FloorC0()) {}
+
+void MfccNormalizer::Reset() noexcept {
+  level_ = FloorC0();
+  frames_ = 0;
+}
+
+void MfccNormalizer::Apply(MfccFrame& f) noexcept {
+  const double c0 = f[0];
+  const double range = params_.range;
+  // Anything more than `range` below the level counts as silence at exactly
+  // level - range: the update then depends on the level only, never on how
+  // silent the silence is (digital zero vs. a noise floor).
+  const double x = std::max(c0, level_ - range);
+  const double rate = x > level_ ? params_.attack : params_.release;
+  level_ += rate * (x - level_);
+  level_ = std::max(level_, FloorC0());
+  ++frames_;
+
+  const double rel = c0 - level_;
+  const double gate = std::clamp((rel + range) / params_.fade, 0.0, 1.0);
+  f[0] = static_cast<float>(params_.scale * std::max(rel, -range));
+  for (int i = 1; i < MfccExtractor::kCoeffs; ++i) {
+    f[i] = static_cast<float>(params_.scale * gate * f[i]);
+  }
+}
+
+void MfccNormalizer::HashState(Hasher& h) const {
+  h.UpdateString("mfccnorm.v1");
+  h.UpdateF64(params_.attack);
+  h.UpdateF64(params_.release);
+  h.UpdateF64(params_.range);
+  h.UpdateF64(params_.fade);
+  h.UpdateF64(params_.scale);
+  h.UpdateF64(level_);
+  h.UpdateU64(frames_);
+}
+
+}  // namespace sail::audio
