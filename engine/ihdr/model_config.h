@@ -1,0 +1,39 @@
+// The configuration of a model directory, stored in the metadata of its
+// prototypes.arena: kind, shape and parameters (field by field, little-endian;
+// docs/ihdr.md "Formats").
+#ifndef SAIL_ENGINE_IHDR_MODEL_CONFIG_H_
+#define SAIL_ENGINE_IHDR_MODEL_CONFIG_H_
+
+#include <cstddef>
+#include <string>
+#include <vector>
+
+#include "engine/ihdr/params.h"
+#include "engine/regressor.h"
+#include "util/hash.h"
+#include "util/status.h"
+
+namespace sail::engine::ihdr {
+
+inline constexpr uint32_t kModelFormatVersion = 1;
+inline constexpr char kPrototypeMagic[8] = {'S', 'A', 'I', 'L', 'P', 'R', 'O', 'T'};
+inline constexpr char kInternalMagic[8] = {'S', 'A', 'I', 'L', 'I', 'N', 'O', 'D'};
+inline constexpr char kLeafMagic[8] = {'S', 'A', 'I', 'L', 'L', 'E', 'A', 'F'};
+inline constexpr const char* kPrototypeFile = "prototypes.arena";
+inline constexpr const char* kInternalFile = "internal.arena";
+inline constexpr const char* kLeafFile = "leaves.arena";
+
+struct ModelConfig {
+  std::string kind;  // "ihdr" or "nn"
+  RegressorShape shape;
+  IhdrParams params;
+};
+
+std::vector<std::byte> EncodeConfig(const ModelConfig& c);
+StatusOr<ModelConfig> DecodeConfig(std::span<const std::byte> meta);
+Status ValidateConfig(const ModelConfig& c);
+void HashConfig(const ModelConfig& c, Hasher& h);
+
+}  // namespace sail::engine::ihdr
+
+#endif  // SAIL_ENGINE_IHDR_MODEL_CONFIG_H_

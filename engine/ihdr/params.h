@@ -1,0 +1,45 @@
+// Parameters of the IHDR and brute-force regressors, with their defaults.
+// Every default is chosen by an experiment named in docs/ihdr.md ("Parameters").
+#ifndef SAIL_ENGINE_IHDR_PARAMS_H_
+#define SAIL_ENGINE_IHDR_PARAMS_H_
+
+#include <cstdint>
+
+#include "engine/amnesic.h"
+
+namespace sail::engine::ihdr {
+
+struct IhdrParams {
+  // Leaf rule (both kinds): a sample whose nearest prototype is farther than
+  // delta_x (Euclidean, in input units) creates a new prototype; otherwise it
+  // amnesic-updates x̄ and ȳ of the nearest. 0 = every distinct input is a
+  // prototype (pure one-instance memory).
+  float delta_x = 1.0f;
+  // Internal nodes: a sample whose output is farther than delta_y from every
+  // y-cluster adds a new x/y-cluster pair (while the node has fewer than q).
+  float delta_y = 0.5f;
+  // Maximum x/y-cluster pairs (children) per internal node; the MDF subspace
+  // has at most q − 1 dimensions. 2 ≤ q ≤ kMaxQ.
+  uint32_t q = 6;
+  // b_l: most microclusters a leaf holds; a full leaf that must create one spawns.
+  uint32_t leaf_capacity = 24;
+  // b_s: a leaf spawns when its samples per parameter NSPP = 2(n − n_mc)/n_mc²
+  // exceeds this (and it holds at least q microclusters).
+  double spawn_nspp = 2.0;
+  // k of the k-best (beam) descent at retrieval and learning.
+  uint32_t beam = 3;
+  // ρ²: the isotropic (Euclidean) variance term of the SDNLL metric W.
+  double rho2 = 1.0;
+  // n_s: the cap of the Euclidean and Mahalanobis weights b_e, b_m.
+  double n_s = 100.0;
+  // Amnesic averaging of prototypes (leaf microclusters) and of the x/y-clusters
+  // of internal nodes.
+  AmnesicParams leaf_amnesic{20, 200, 2, 2000};
+  AmnesicParams node_amnesic{20, 200, 2, 2000};
+};
+
+inline constexpr uint32_t kMaxQ = 16;
+
+}  // namespace sail::engine::ihdr
+
+#endif  // SAIL_ENGINE_IHDR_PARAMS_H_
