@@ -1,4 +1,4 @@
 pkg_check_modules(XXHASH REQUIRED IMPORTED_TARGET libxxhash)
 sail_library(sail_util
-  SOURCES status.cc hash.cc
+  SOURCES status.cc hash.cc env.cc
   DEPS PkgConfig::XXHASH Threads::Threads)

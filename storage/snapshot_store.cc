@@ -1,0 +1,774 @@
+#include "storage/snapshot_store.h"
+
+#include <algorithm>
+#include <cinttypes>
+#include <cstdio>
+#include <cstring>
+#include <set>
+#include <utility>
+
+#include "storage/coding.h"
+#include "util/hash.h"
+
+namespace sail::storage {
+
+namespace {
+
+constexpr char kSegmentMagic[8] = {'S', 'A', 'I', 'L', 'S', 'E', 'G', '\0'};
+constexpr char kManifestMagic[8] = {'S', 'A', 'I', 'L', 'M', 'N', 'F', '\0'};
+constexpr uint32_t kBlockMagic = 0x4B4C4253;  // "SBLK" little-endian
+constexpr uint64_t kSegmentHeaderBytes = kSlotBytes;
+constexpr size_t kBlockHeaderBytes = 16;
+constexpr size_t kPageEntryBytes = 16;
+constexpr size_t kMaxProblems = 100;
+
+std::string SegmentName(uint32_t id) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%010" PRIu32 ".seg", id);
+  return buf;
+}
+
+// "0000000012.seg" -> 12; "0000000012.seg.tmp" -> 12 with *tmp.
+bool ParseSegmentName(const std::string& n, uint32_t* id, bool* tmp) {
+  if (n.size() < 14 || n.compare(10, 4, ".seg") != 0) return false;
+  if (n.size() == 14) {
+    *tmp = false;
+  } else if (n.size() == 18 && n.compare(14, 4, ".tmp") == 0) {
+    *tmp = true;
+  } else {
+    return false;
+  }
+  uint64_t v = 0;
+  for (int i = 0; i < 10; ++i) {
+    if (n[i] < '0' || n[i] > '9') return false;
+    v = v * 10 + static_cast<uint64_t>(n[i] - '0');
+  }
+  if (v == 0 || v > UINT32_MAX) return false;
+  *id = static_cast<uint32_t>(v);
+  return true;
+}
+
+std::string EncodeSegmentHeader(uint32_t id, int64_t created_ms) {
+  std::string h(kSegmentMagic, 8);
+  PutFixed32(&h, kSegmentVersion);
+  PutFixed32(&h, 0);
+  PutFixed32(&h, id);
+  PutFixed32(&h, 0);
+  PutFixed64(&h, static_cast<uint64_t>(created_ms));
+  PutFixed64(&h, Checksum64(h.data(), h.size()));
+  h.resize(kSegmentHeaderBytes, '\0');
+  return h;
+}
+
+Status CheckSegmentHeader(const std::string& path, uint32_t id, std::string_view h) {
+  if (h.size() < 40 || std::memcmp(h.data(), kSegmentMagic, 8) != 0) {
+    return Status::Corruption(path + ": not a snapshot segment (bad magic)");
+  }
+  if (Checksum64(h.data(), 32) != DecodeFixed64(h.data() + 32)) {
+    return Status::Corruption(path + ": segment header checksum mismatch");
+  }
+  const uint32_t version = DecodeFixed32(h.data() + 8);
+  if (version != kSegmentVersion) {
+    return Status::Unsupported(path + ": segment format version " + std::to_string(version));
+  }
+  if (DecodeFixed32(h.data() + 16) != id) return Status::Corruption(path + ": segment id disagrees with file name");
+  return Status::Ok();
+}
+
+std::string EncodeBlock(const std::vector<SnapshotStore::PageEntry>& pages, size_t first, size_t count) {
+  std::string b;
+  b.reserve(kBlockHeaderBytes + count * kPageEntryBytes);
+  PutFixed32(&b, kBlockMagic);
+  PutFixed32(&b, kIndexBlockVersion);
+  PutFixed32(&b, static_cast<uint32_t>(count));
+  PutFixed32(&b, 0);
+  for (size_t i = first; i < first + count; ++i) {
+    PutFixed64(&b, pages[i].checksum);
+    PutFixed32(&b, pages[i].segment);
+    PutFixed32(&b, pages[i].slot);
+  }
+  return b;
+}
+
+std::string EncodeManifest(const SnapshotStore::Index& index) {
+  std::string m(kManifestMagic, 8);
+  PutFixed32(&m, kManifestVersion);
+  PutFixed32(&m, static_cast<uint32_t>(index.files.size()));
+  for (const auto& f : index.files) {
+    PutFixed16(&m, static_cast<uint16_t>(f.name.size()));
+    m.append(f.name);
+    PutFixed32(&m, f.page_size);
+    PutFixed64(&m, f.size);
+    PutFixed32(&m, f.pages_per_block);
+    PutFixed32(&m, static_cast<uint32_t>(f.blocks.size()));
+    for (const auto& b : f.blocks) {
+      PutFixed32(&m, b.segment);
+      PutFixed32(&m, b.entries);
+      PutFixed64(&m, b.offset);
+      PutFixed32(&m, b.length);
+      PutFixed32(&m, 0);
+      PutFixed64(&m, b.checksum);
+    }
+  }
+  PutFixed64(&m, Checksum64(m.data(), m.size()));
+  return m;
+}
+
+bool IsZero(const char* p, size_t n) {
+  static const char kZero[4096] = {};
+  for (size_t off = 0; off < n; off += sizeof kZero) {
+    if (std::memcmp(p + off, kZero, std::min(sizeof kZero, n - off)) != 0) return false;
+  }
+  return true;
+}
+
+// Sequential, buffered writer of one segment file.
+class SegmentWriter {
+ public:
+  SegmentWriter(std::unique_ptr<WritableFile> f, size_t buffer) : f_(std::move(f)), cap_(buffer) { buf_.reserve(cap_); }
+  Status Append(std::string_view d) {
+    offset_ += d.size();
+    buf_.append(d);
+    if (buf_.size() >= cap_) return Flush();
+    return Status::Ok();
+  }
+  Status Flush() {
+    if (buf_.empty()) return Status::Ok();
+    Status s = f_->Append(buf_);
+    buf_.clear();
+    return s;
+  }
+  Status Finish() {
+    SAIL_RETURN_IF_ERROR(Flush());
+    SAIL_RETURN_IF_ERROR(f_->Sync());
+    return f_->Close();
+  }
+  uint64_t offset() const { return offset_; }
+
+ private:
+  std::unique_ptr<WritableFile> f_;
+  size_t cap_;
+  std::string buf_;
+  uint64_t offset_ = 0;
+};
+
+}  // namespace
+
+const SnapshotStore::FileIndex* SnapshotStore::Index::Find(const std::string& name) const {
+  auto it = std::lower_bound(files.begin(), files.end(), name,
+                             [](const FileIndex& f, const std::string& n) { return f.name < n; });
+  return it != files.end() && it->name == name ? &*it : nullptr;
+}
+
+StatusOr<std::unique_ptr<SnapshotStore>> SnapshotStore::Open(Env* env, const std::string& dir,
+                                                             SnapshotStoreOptions options) {
+  if (options.pages_per_block == 0 || options.pages_per_block > 65536) {
+    return Status::InvalidArgument("snapshot store: pages_per_block must be in [1, 65536]");
+  }
+  SAIL_RETURN_IF_ERROR(env->CreateDirIfMissing(dir));
+  SAIL_RETURN_IF_ERROR(env->CreateDirIfMissing(dir + "/segments"));
+  std::unique_ptr<SnapshotStore> s(new SnapshotStore(env, dir, options));
+  SAIL_ASSIGN_OR_RETURN(s->catalog_, Catalog::Open(dir + "/catalog.db"));
+  SAIL_ASSIGN_OR_RETURN(std::vector<SegmentRow> rows, s->catalog_->ListSegments());
+  std::set<uint32_t> known;
+  uint32_t max_id = 0;
+  for (const SegmentRow& r : rows) {
+    known.insert(r.id);
+    max_id = std::max(max_id, r.id);
+  }
+  SAIL_ASSIGN_OR_RETURN(std::vector<std::string> names, env->GetChildren(dir + "/segments"));
+  bool removed = false;
+  for (const std::string& n : names) {
+    uint32_t id = 0;
+    bool tmp = false;
+    if (!ParseSegmentName(n, &id, &tmp)) continue;
+    max_id = std::max(max_id, id);
+    if (tmp || known.count(id) == 0) {
+      // Written but never committed to the catalog (a crash before step 5).
+      SAIL_RETURN_IF_ERROR(env->RemoveFile(dir + "/segments/" + n));
+      removed = true;
+    }
+  }
+  if (removed) SAIL_RETURN_IF_ERROR(env->SyncDir(dir + "/segments"));
+  s->next_segment_ = max_id + 1;
+  return s;
+}
+
+SnapshotStore::~SnapshotStore() = default;
+
+std::string SnapshotStore::SegmentPath(uint32_t id) const { return dir_ + "/segments/" + SegmentName(id); }
+
+StatusOr<const RandomAccessFile*> SnapshotStore::Segment(uint32_t id) {
+  auto it = segments_.find(id);
+  if (it != segments_.end()) return it->second.get();
+  const std::string path = SegmentPath(id);
+  auto f = env_->NewRandomAccessFile(path);
+  if (!f.ok()) {
+    if (f.status().code() == StatusCode::kNotFound) {
+      return Status::Corruption("segment " + path + " is missing");
+    }
+    return f.status();
+  }
+  char h[40];
+  SAIL_RETURN_IF_ERROR((*f)->ReadExact(0, sizeof h, h).WithContext(path));
+  SAIL_RETURN_IF_ERROR(CheckSegmentHeader(path, id, std::string_view(h, sizeof h)));
+  const RandomAccessFile* raw = f->get();
+  segments_.emplace(id, std::move(*f));
+  return raw;
+}
+
+uint64_t SnapshotStore::ZeroChecksum(uint32_t page_size) {
+  auto it = zero_checksums_.find(page_size);
+  if (it != zero_checksums_.end()) return it->second;
+  std::string z(page_size, '\0');
+  uint64_t c = Checksum64(z.data(), z.size());
+  zero_checksums_.emplace(page_size, c);
+  return c;
+}
+
+StatusOr<std::shared_ptr<const SnapshotStore::Index>> SnapshotStore::LoadIndex(uint64_t id) {
+  auto it = index_cache_.find(id);
+  if (it != index_cache_.end()) return it->second;
+  SAIL_ASSIGN_OR_RETURN(SnapshotRow row, catalog_->GetSnapshot(id));
+  return LoadIndex(row);
+}
+
+StatusOr<std::shared_ptr<const SnapshotStore::Index>> SnapshotStore::LoadIndex(const SnapshotRow& row) {
+  auto cached = index_cache_.find(row.id);
+  if (cached != index_cache_.end()) return cached->second;
+  const std::string where = "snapshot " + std::to_string(row.id);
+  SAIL_ASSIGN_OR_RETURN(const RandomAccessFile* seg, Segment(row.segment));
+  if (row.manifest_length < 24 || row.manifest_length > (1u << 30)) {
+    return Status::Corruption(where + ": implausible manifest length");
+  }
+  std::string m(row.manifest_length, '\0');
+  SAIL_RETURN_IF_ERROR(seg->ReadExact(row.manifest_offset, m.size(), m.data()).WithContext(where + " manifest"));
+  if (Checksum64(m.data(), m.size()) != row.manifest_checksum ||
+      Checksum64(m.data(), m.size() - 8) != DecodeFixed64(m.data() + m.size() - 8)) {
+    return Status::Corruption(where + ": manifest checksum mismatch (segment " + SegmentName(row.segment) + ")");
+  }
+  if (std::memcmp(m.data(), kManifestMagic, 8) != 0) return Status::Corruption(where + ": bad manifest magic");
+  Decoder d(std::string_view(m).substr(8, m.size() - 16));
+  uint32_t version = 0, nfiles = 0;
+  (void)d.GetFixed32(&version);
+  (void)d.GetFixed32(&nfiles);
+  if (version != kManifestVersion) {
+    return Status::Unsupported(where + ": manifest format version " + std::to_string(version));
+  }
+  auto index = std::make_shared<Index>();
+  std::string block;
+  for (uint32_t i = 0; i < nfiles; ++i) {
+    FileIndex f;
+    uint16_t nlen = 0;
+    std::string_view name;
+    uint32_t nblocks = 0;
+    if (!d.GetFixed16(&nlen) || !d.GetBytes(nlen, &name) || !d.GetFixed32(&f.page_size) || !d.GetFixed64(&f.size) ||
+        !d.GetFixed32(&f.pages_per_block) || !d.GetFixed32(&nblocks)) {
+      return Status::Corruption(where + ": truncated manifest");
+    }
+    f.name = std::string(name);
+    if (f.page_size == 0 || f.page_size % kSlotBytes != 0 || f.page_size > kMaxPageBytes || f.pages_per_block == 0) {
+      return Status::Corruption(where + ": bad page geometry for " + f.name);
+    }
+    const uint64_t npages = (f.size + f.page_size - 1) / f.page_size;
+    if ((npages + f.pages_per_block - 1) / f.pages_per_block != nblocks) {
+      return Status::Corruption(where + ": block count disagrees with size for " + f.name);
+    }
+    f.pages.reserve(npages);
+    for (uint32_t b = 0; b < nblocks; ++b) {
+      BlockRef r;
+      uint32_t reserved = 0;
+      if (!d.GetFixed32(&r.segment) || !d.GetFixed32(&r.entries) || !d.GetFixed64(&r.offset) ||
+          !d.GetFixed32(&r.length) || !d.GetFixed32(&reserved) || !d.GetFixed64(&r.checksum)) {
+        return Status::Corruption(where + ": truncated manifest");
+      }
+      const uint64_t want_entries = std::min<uint64_t>(f.pages_per_block, npages - uint64_t{b} * f.pages_per_block);
+      if (r.entries != want_entries || r.length != kBlockHeaderBytes + r.entries * kPageEntryBytes) {
+        return Status::Corruption(where + ": bad index block reference in " + f.name);
+      }
+      SAIL_ASSIGN_OR_RETURN(const RandomAccessFile* bseg, Segment(r.segment));
+      block.resize(r.length);
+      SAIL_RETURN_IF_ERROR(bseg->ReadExact(r.offset, r.length, block.data()).WithContext(where + " index block"));
+      if (Checksum64(block.data(), block.size()) != r.checksum) {
+        return Status::Corruption(where + ": index block " + std::to_string(b) + " of " + f.name +
+                                  " checksum mismatch (segment " + SegmentName(r.segment) + ")");
+      }
+      if (DecodeFixed32(block.data()) != kBlockMagic || DecodeFixed32(block.data() + 4) != kIndexBlockVersion ||
+          DecodeFixed32(block.data() + 8) != r.entries) {
+        return Status::Corruption(where + ": bad index block header in " + f.name);
+      }
+      for (uint32_t e = 0; e < r.entries; ++e) {
+        const char* p = block.data() + kBlockHeaderBytes + e * kPageEntryBytes;
+        f.pages.push_back(PageEntry{DecodeFixed64(p), DecodeFixed32(p + 8), DecodeFixed32(p + 12)});
+      }
+      f.blocks.push_back(r);
+    }
+    index->files.push_back(std::move(f));
+  }
+  if (d.remaining() != 0) return Status::Corruption(where + ": trailing bytes in manifest");
+  std::shared_ptr<const Index> out = index;
+  while (index_cache_.size() >= 4) index_cache_.erase(index_cache_.begin());
+  index_cache_[row.id] = out;
+  return out;
+}
+
+Status SnapshotStore::ReadStoredPage(const PageEntry& e, uint32_t page_size, char* out) {
+  if (e.segment == 0) {
+    std::memset(out, 0, page_size);
+    return Status::Ok();
+  }
+  SAIL_ASSIGN_OR_RETURN(const RandomAccessFile* seg, Segment(e.segment));
+  const uint64_t off = kSegmentHeaderBytes + uint64_t{e.slot} * kSlotBytes;
+  SAIL_RETURN_IF_ERROR(seg->ReadExact(off, page_size, out));
+  if (Checksum64(out, page_size) != e.checksum) {
+    return Status::Corruption("page checksum mismatch in segment " + SegmentName(e.segment) + " at offset " +
+                              std::to_string(off));
+  }
+  return Status::Ok();
+}
+
+StatusOr<SnapshotRow> SnapshotStore::Create(std::span<PagedFile* const> files_in, const SnapshotMeta& meta,
+                                            bool set_head, CreateStats* stats_out) {
+  CreateStats stats;
+  std::vector<PagedFile*> files(files_in.begin(), files_in.end());
+  std::sort(files.begin(), files.end(), [](PagedFile* a, PagedFile* b) { return a->name() < b->name(); });
+  for (size_t i = 0; i < files.size(); ++i) {
+    if (!IsValidPagedFileName(files[i]->name())) {
+      return Status::InvalidArgument("snapshot: invalid file name '" + files[i]->name() + "'");
+    }
+    const uint32_t ps = files[i]->page_size();
+    if (ps == 0 || ps % kSlotBytes != 0 || ps > kMaxPageBytes) {
+      return Status::InvalidArgument("snapshot: bad page size for " + files[i]->name());
+    }
+    if (i > 0 && files[i]->name() == files[i - 1]->name()) {
+      return Status::InvalidArgument("snapshot: duplicate file name " + files[i]->name());
+    }
+  }
+  SAIL_ASSIGN_OR_RETURN(std::optional<Head> head, catalog_->GetHead());
+  std::shared_ptr<const Index> parent;
+  if (head) {
+    SAIL_ASSIGN_OR_RETURN(parent, LoadIndex(head->snapshot_id));
+  }
+
+  const uint32_t seg_id = next_segment_;
+  const std::string final_path = SegmentPath(seg_id);
+  const std::string tmp_path = final_path + ".tmp";
+  const int64_t now = env_->NowUnixMillis();
+  Index index;
+  uint64_t logical_bytes = 0, page_count = 0;
+  std::vector<std::vector<bool>> block_changed(files.size());
+
+  auto write_all = [&](SegmentWriter& w) -> Status {
+    SAIL_RETURN_IF_ERROR(w.Append(EncodeSegmentHeader(seg_id, now)));
+    uint32_t slot = 0;
+    std::string page;
+    // Pass 1: changed pages (4 KiB-aligned, right after the header).
+    for (size_t fi = 0; fi < files.size(); ++fi) {
+      PagedFile* pf = files[fi];
+      const uint32_t ps = pf->page_size();
+      const uint64_t size = pf->size();
+      const uint64_t npages = (size + ps - 1) / ps;
+      const FileIndex* old = parent ? parent->Find(pf->name()) : nullptr;
+      if (old != nullptr && old->page_size != ps) old = nullptr;  // geometry changed: capture whole
+      FileIndex f{pf->name(), ps, size, options_.pages_per_block, {}, {}};
+      if (old != nullptr) f.pages = old->pages;
+      const bool reuse_blocks = old != nullptr && old->pages_per_block == options_.pages_per_block;
+      std::vector<bool> valid(npages, false);
+      const uint64_t old_pages = old != nullptr ? old->pages.size() : 0;
+      f.pages.resize(npages);
+      for (uint64_t p = 0; p < std::min(npages, old_pages); ++p) valid[p] = true;
+      const uint64_t nblocks = (npages + f.pages_per_block - 1) / f.pages_per_block;
+      std::vector<bool>& changed = block_changed[fi];
+      changed.assign(nblocks, !reuse_blocks);
+
+      std::vector<uint64_t> todo;
+      if (old == nullptr) {
+        todo.reserve(npages);
+        for (uint64_t p = 0; p < npages; ++p) todo.push_back(p);
+      } else {
+        todo = pf->DirtyPages();
+        // Pages at or past the smaller end (the old partial page, new pages).
+        for (uint64_t p = std::min(size, old->size) / ps; p < npages; ++p) todo.push_back(p);
+        std::sort(todo.begin(), todo.end());
+        todo.erase(std::unique(todo.begin(), todo.end()), todo.end());
+      }
+      page.resize(ps);
+      const uint64_t zero_cs = ZeroChecksum(ps);
+      for (uint64_t p : todo) {
+        if (p >= npages) break;
+        ++stats.pages_examined;
+        SAIL_RETURN_IF_ERROR(pf->ReadPage(p, page.data()).WithContext("snapshot: reading " + pf->name()));
+        const uint64_t cs = Checksum64(page.data(), ps);
+        if (valid[p] && f.pages[p].checksum == cs) continue;  // rewritten with the same bytes
+        PageEntry e;
+        if (cs == zero_cs && IsZero(page.data(), ps)) {
+          e = PageEntry{zero_cs, 0, 0};
+          ++stats.zero_pages;
+        } else {
+          e = PageEntry{cs, seg_id, slot};
+          SAIL_RETURN_IF_ERROR(w.Append(page));
+          slot += ps / kSlotBytes;
+          ++stats.pages_written;
+        }
+        f.pages[p] = e;
+        valid[p] = true;
+        changed[p / f.pages_per_block] = true;
+      }
+      // Pages never examined must be valid (inherited); a new page always is examined.
+      for (uint64_t p = 0; p < npages; ++p) {
+        if (!valid[p]) return Status::Internal("snapshot: page " + std::to_string(p) + " of " + pf->name() + " unset");
+      }
+      if (reuse_blocks) {
+        for (uint64_t b = 0; b < nblocks; ++b) {
+          const uint64_t entries = std::min<uint64_t>(f.pages_per_block, npages - b * f.pages_per_block);
+          if (!changed[b] && b < old->blocks.size() && old->blocks[b].entries == entries) {
+            f.blocks.push_back(old->blocks[b]);
+          } else {
+            changed[b] = true;
+            f.blocks.push_back(BlockRef{});
+          }
+        }
+      } else {
+        f.blocks.assign(nblocks, BlockRef{});
+      }
+      logical_bytes += size;
+      page_count += npages;
+      stats.pages_total += npages;
+      index.files.push_back(std::move(f));
+    }
+    // Pass 2: changed index blocks.
+    for (size_t fi = 0; fi < index.files.size(); ++fi) {
+      FileIndex& f = index.files[fi];
+      const uint64_t npages = f.pages.size();
+      for (uint64_t b = 0; b < f.blocks.size(); ++b) {
+        if (!block_changed[fi][b]) continue;
+        const uint64_t first = b * f.pages_per_block;
+        const uint64_t entries = std::min<uint64_t>(f.pages_per_block, npages - first);
+        std::string enc = EncodeBlock(f.pages, first, entries);
+        f.blocks[b] = BlockRef{seg_id, static_cast<uint32_t>(entries), w.offset(), static_cast<uint32_t>(enc.size()),
+                               Checksum64(enc.data(), enc.size())};
+        SAIL_RETURN_IF_ERROR(w.Append(enc));
+        ++stats.blocks_written;
+      }
+    }
+    return Status::Ok();
+  };
+
+  SnapshotRow row;
+  row.label = meta.label;
+  row.kind = meta.kind;
+  if (head) row.parent = head->snapshot_id;
+  row.tick = meta.tick;
+  row.created_ms = now;
+  row.bytes = 0;
+  row.state_hash = meta.state_hash;
+  row.journal_seq = meta.journal_seq;
+  row.segment = seg_id;
+  row.keys = meta.keys;
+  row.app_meta = meta.app_meta;
+
+  // Steps 1-4 of the commit order: write, fdatasync, rename, fsync the directory.
+  Status s = [&]() -> Status {
+    SAIL_ASSIGN_OR_RETURN(std::unique_ptr<WritableFile> wf, env_->NewWritableFile(tmp_path));
+    SegmentWriter w(std::move(wf), options_.write_buffer_bytes);
+    SAIL_RETURN_IF_ERROR(write_all(w));
+    std::string manifest = EncodeManifest(index);
+    row.manifest_offset = w.offset();
+    row.manifest_length = manifest.size();
+    row.manifest_checksum = Checksum64(manifest.data(), manifest.size());
+    SAIL_RETURN_IF_ERROR(w.Append(manifest));
+    row.written_bytes = w.offset();
+    SAIL_RETURN_IF_ERROR(w.Finish());
+    SAIL_RETURN_IF_ERROR(env_->RenameFile(tmp_path, final_path));
+    return env_->SyncDir(dir_ + "/segments");
+  }();
+  if (s.ok()) {
+    row.bytes = logical_bytes;
+    row.page_count = static_cast<uint32_t>(std::min<uint64_t>(page_count, UINT32_MAX));
+    // Step 5: the catalog commit is the linearisation point.
+    auto id = catalog_->CommitSnapshot(row, row.written_bytes, set_head);
+    if (id.ok()) {
+      row.id = *id;
+    } else {
+      s = id.status();
+    }
+  }
+  if (!s.ok()) {
+    // Nothing was committed: remove the uncommitted segment (Open() sweeps it
+    // if this fails too). The segment id is not reused either way.
+    segments_.erase(seg_id);
+    if (env_->FileExists(tmp_path)) (void)env_->RemoveFile(tmp_path);
+    if (env_->FileExists(final_path)) (void)env_->RemoveFile(final_path);
+    ++next_segment_;
+    return s.WithContext("snapshot create");
+  }
+  ++next_segment_;
+  for (PagedFile* f : files) f->ClearDirty();
+  stats.files = files.size();
+  stats.segment_bytes = row.written_bytes;
+  if (stats_out != nullptr) *stats_out = stats;
+  while (index_cache_.size() >= 4) index_cache_.erase(index_cache_.begin());
+  index_cache_[row.id] = std::make_shared<const Index>(std::move(index));
+  return row;
+}
+
+StatusOr<std::vector<SnapshotRow>> SnapshotStore::List() { return catalog_->ListSnapshots(false); }
+StatusOr<SnapshotRow> SnapshotStore::Get(uint64_t id) { return catalog_->GetSnapshot(id); }
+StatusOr<std::optional<Head>> SnapshotStore::GetHead() { return catalog_->GetHead(); }
+Status SnapshotStore::SetHead(const Head& head) { return catalog_->SetHead(head); }
+
+StatusOr<std::vector<SnapshotFileInfo>> SnapshotStore::Files(uint64_t id) {
+  SAIL_ASSIGN_OR_RETURN(std::shared_ptr<const Index> index, LoadIndex(id));
+  std::vector<SnapshotFileInfo> out;
+  for (const FileIndex& f : index->files) {
+    SnapshotFileInfo i{f.name, f.page_size, f.size, f.pages.size(), 0};
+    for (const PageEntry& e : f.pages) i.zero_pages += e.segment == 0 ? 1 : 0;
+    out.push_back(std::move(i));
+  }
+  return out;
+}
+
+StatusOr<std::string> SnapshotStore::ReadFileContent(uint64_t id, const std::string& name) {
+  SAIL_ASSIGN_OR_RETURN(std::shared_ptr<const Index> index, LoadIndex(id));
+  const FileIndex* f = index->Find(name);
+  if (f == nullptr) return Status::NotFound("snapshot " + std::to_string(id) + " has no file " + name);
+  std::string out(f->pages.size() * f->page_size, '\0');
+  for (size_t p = 0; p < f->pages.size(); ++p) {
+    SAIL_RETURN_IF_ERROR(ReadStoredPage(f->pages[p], f->page_size, out.data() + p * f->page_size)
+                             .WithContext("snapshot " + std::to_string(id) + " file " + name + " page " +
+                                          std::to_string(p)));
+  }
+  out.resize(f->size);
+  return out;
+}
+
+Status SnapshotStore::Restore(uint64_t id, const std::string& live_dir, uint64_t basis, RestoreStats* stats_out) {
+  RestoreStats stats;
+  SAIL_ASSIGN_OR_RETURN(std::shared_ptr<const Index> target, LoadIndex(id));
+  std::shared_ptr<const Index> base;
+  if (basis != 0) {
+    SAIL_ASSIGN_OR_RETURN(base, LoadIndex(basis));
+  }
+  SAIL_RETURN_IF_ERROR(env_->CreateDirIfMissing(live_dir));
+  bool dir_changed = false;
+  SAIL_ASSIGN_OR_RETURN(std::vector<std::string> names, env_->GetChildren(live_dir));
+  for (const std::string& n : names) {
+    if (target->Find(n) != nullptr) continue;
+    SAIL_RETURN_IF_ERROR(env_->RemoveFile(live_dir + "/" + n).WithContext("restore"));
+    ++stats.files_removed;
+    dir_changed = true;
+  }
+  const std::string where = "restore of snapshot " + std::to_string(id);
+  std::string page, live;
+  for (const FileIndex& f : target->files) {
+    const std::string path = live_dir + "/" + f.name;
+    const FileIndex* b = base ? base->Find(f.name) : nullptr;
+    const bool existed = env_->FileExists(path);
+    if (!existed) {
+      dir_changed = true;
+      b = nullptr;
+    }
+    if (b != nullptr && b->page_size != f.page_size) b = nullptr;
+    const bool compare_live = b == nullptr && existed;  // unknown content: read and compare
+    std::unique_ptr<RandomAccessFile> reader;
+    uint64_t live_size = 0;
+    if (compare_live) {
+      SAIL_ASSIGN_OR_RETURN(reader, env_->NewRandomAccessFile(path));
+      SAIL_ASSIGN_OR_RETURN(live_size, env_->GetFileSize(path));
+    }
+    SAIL_ASSIGN_OR_RETURN(std::unique_ptr<WritableFile> w, env_->NewAppendableFile(path));
+    SAIL_RETURN_IF_ERROR(w->Truncate(f.size).WithContext(where));
+    const uint32_t ps = f.page_size;
+    const uint64_t npages = f.pages.size();
+    const uint64_t bpages = b != nullptr ? b->pages.size() : 0;
+    page.resize(ps);
+    live.resize(ps);
+    for (uint64_t p = 0; p < npages; ++p) {
+      const PageEntry& e = f.pages[p];
+      const uint64_t off = p * ps;
+      const uint64_t len = std::min<uint64_t>(ps, f.size - off);
+      bool need;
+      if (b != nullptr) {
+        // Live == basis. A page the truncate changed (the last, partial one,
+        // or pages that used to be past the end) is rewritten unless zero.
+        const bool last_partial = len < ps || (b->size % ps != 0 && p == b->size / ps);
+        if (p < bpages && !last_partial) {
+          need = b->pages[p].checksum != e.checksum;
+        } else {
+          need = p >= bpages ? e.segment != 0 : true;
+        }
+      } else if (compare_live) {
+        ++stats.pages_compared;
+        std::fill(live.begin(), live.end(), '\0');
+        size_t got = 0;
+        if (off < live_size) SAIL_RETURN_IF_ERROR(reader->Read(off, ps, live.data(), &got));
+        if (got > len) std::fill(live.begin() + static_cast<std::ptrdiff_t>(len), live.end(), '\0');
+        need = Checksum64(live.data(), ps) != e.checksum;
+      } else {
+        need = e.segment != 0;  // a new file is all zeros after the truncate
+      }
+      if (!need) continue;
+      Status rs = ReadStoredPage(e, ps, page.data());
+      if (!rs.ok()) return rs.WithContext(where + ", file " + f.name + " page " + std::to_string(p));
+      SAIL_RETURN_IF_ERROR(w->Write(off, std::string_view(page.data(), len)).WithContext(where));
+      ++stats.pages_written;
+    }
+    SAIL_RETURN_IF_ERROR(w->Close());
+  }
+  // The live files are a cache of (head snapshot + journal): they need not be
+  // durable, but their names should be, so a restart finds the same set.
+  if (dir_changed) SAIL_RETURN_IF_ERROR(env_->SyncDir(live_dir));
+  if (stats_out != nullptr) *stats_out = stats;
+  return Status::Ok();
+}
+
+StatusOr<SnapshotRow> SnapshotStore::Rollback(uint64_t id, std::span<PagedFile* const> files,
+                                              const std::string& live_dir, const SnapshotMeta& current,
+                                              RestoreStats* stats) {
+  {
+    auto target = LoadIndex(id);  // refuse early if the target is unreadable
+    if (!target.ok()) return target.status().WithContext("rollback");
+  }
+  SnapshotMeta pre = current;
+  pre.kind = "pre-rollback";
+  if (pre.label.empty()) pre.label = "before rollback to " + std::to_string(id);
+  SAIL_ASSIGN_OR_RETURN(SnapshotRow undo, Create(files, pre, /*set_head=*/true));
+  SAIL_RETURN_IF_ERROR(Restore(id, live_dir, undo.id, stats).WithContext("rollback"));
+  SAIL_RETURN_IF_ERROR(catalog_->SetHead(Head{id, current.journal_seq}).WithContext("rollback"));
+  return undo;
+}
+
+Status SnapshotStore::Verify(uint64_t id, VerifyReport* report) {
+  *report = VerifyReport{};
+  std::vector<SnapshotRow> rows;
+  if (id != 0) {
+    SAIL_ASSIGN_OR_RETURN(SnapshotRow r, catalog_->GetSnapshot(id));
+    rows.push_back(std::move(r));
+  } else {
+    SAIL_ASSIGN_OR_RETURN(rows, catalog_->ListSnapshots(false));
+  }
+  // Verification must read the disk, not trust indexes decoded earlier.
+  index_cache_.clear();
+  segments_.clear();
+  std::map<std::pair<uint32_t, uint32_t>, bool> checked;  // (segment, slot) -> intact
+  auto problem = [report](std::string m) {
+    if (report->problems.size() < kMaxProblems) report->problems.push_back(std::move(m));
+  };
+  std::string page;
+  Status first;
+  for (const SnapshotRow& row : rows) {
+    ++report->snapshots_checked;
+    bool ok = true;
+    auto index = LoadIndex(row);
+    if (!index.ok()) {
+      problem(index.status().ToString());
+      if (first.ok()) first = index.status();
+      report->intact.emplace_back(row.id, false);
+      continue;
+    }
+    for (const FileIndex& f : (*index)->files) {
+      page.resize(f.page_size);
+      for (size_t p = 0; p < f.pages.size(); ++p) {
+        const PageEntry& e = f.pages[p];
+        if (e.segment == 0) {
+          if (e.checksum != ZeroChecksum(f.page_size)) {
+            ok = false;
+            problem("snapshot " + std::to_string(row.id) + " file " + f.name + " page " + std::to_string(p) +
+                    ": zero-page entry with a wrong checksum");
+          }
+          continue;
+        }
+        auto key = std::make_pair(e.segment, e.slot);
+        auto it = checked.find(key);
+        if (it == checked.end()) {
+          Status s = ReadStoredPage(e, f.page_size, page.data());
+          ++report->pages_checked;
+          report->bytes_checked += f.page_size;
+          it = checked.emplace(key, s.ok()).first;
+          if (!s.ok()) {
+            problem("snapshot " + std::to_string(row.id) + " file " + f.name + " page " + std::to_string(p) + ": " +
+                    s.ToString());
+            if (first.ok()) first = s;
+          }
+        }
+        if (!it->second) ok = false;
+      }
+    }
+    report->intact.emplace_back(row.id, ok);
+  }
+  index_cache_.clear();
+  if (!report->problems.empty()) {
+    std::string intact;
+    for (const auto& [sid, good] : report->intact) {
+      if (good) intact += (intact.empty() ? "" : ",") + std::to_string(sid);
+    }
+    return Status::Corruption(report->problems.front() + " (" + std::to_string(report->problems.size()) +
+                              " problem(s); intact snapshots: " + (intact.empty() ? "none" : intact) + ")");
+  }
+  return first;
+}
+
+Status SnapshotStore::Retain(size_t keep, GcStats* stats) {
+  if (keep == 0) return Status::InvalidArgument("retain: --keep must be at least 1");
+  SAIL_ASSIGN_OR_RETURN(std::vector<SnapshotRow> rows, catalog_->ListSnapshots(false));
+  SAIL_ASSIGN_OR_RETURN(std::optional<Head> head, catalog_->GetHead());
+  std::vector<uint64_t> doomed;
+  for (size_t i = 0; i + keep < rows.size(); ++i) {
+    if (head && rows[i].id == head->snapshot_id) continue;
+    doomed.push_back(rows[i].id);
+  }
+  if (!doomed.empty()) SAIL_RETURN_IF_ERROR(catalog_->DeleteSnapshots(doomed).WithContext("retain"));
+  for (uint64_t d : doomed) index_cache_.erase(d);
+  GcStats local;
+  GcStats* st = stats != nullptr ? stats : &local;
+  Status s = CollectGarbage(st);
+  st->snapshots_deleted = doomed.size();
+  return s;
+}
+
+Status SnapshotStore::CollectGarbage(GcStats* stats_out) {
+  GcStats stats;
+  SAIL_ASSIGN_OR_RETURN(std::vector<SnapshotRow> rows, catalog_->ListSnapshots(false));
+  std::set<uint32_t> referenced;
+  std::set<std::pair<uint32_t, uint32_t>> live_pages;
+  for (const SnapshotRow& row : rows) {
+    auto index = LoadIndex(row);
+    if (!index.ok()) return index.status().WithContext("garbage collection refused (nothing deleted)");
+    referenced.insert(row.segment);
+    for (const FileIndex& f : (*index)->files) {
+      for (const BlockRef& b : f.blocks) referenced.insert(b.segment);
+      for (const PageEntry& e : f.pages) {
+        if (e.segment == 0) continue;
+        referenced.insert(e.segment);
+        if (live_pages.insert({e.segment, e.slot}).second) stats.live_page_bytes += f.page_size;
+      }
+    }
+  }
+  SAIL_ASSIGN_OR_RETURN(std::vector<SegmentRow> segs, catalog_->ListSegments());
+  std::vector<uint32_t> doomed;
+  for (const SegmentRow& sr : segs) {
+    if (referenced.count(sr.id) != 0) {
+      ++stats.segments_live;
+      stats.bytes_live += sr.bytes;
+    } else {
+      doomed.push_back(sr.id);
+      stats.bytes_freed += sr.bytes;
+    }
+  }
+  if (!doomed.empty()) {
+    // Catalog first: a crash after it leaves only unreferenced files, which
+    // Open() deletes; the reverse order could leave rows pointing at nothing.
+    SAIL_RETURN_IF_ERROR(catalog_->DeleteSegments(doomed).WithContext("garbage collection"));
+    for (uint32_t id : doomed) {
+      segments_.erase(id);
+      Status s = env_->RemoveFile(SegmentPath(id));
+      if (!s.ok() && s.code() != StatusCode::kNotFound) return s.WithContext("garbage collection");
+    }
+    SAIL_RETURN_IF_ERROR(env_->SyncDir(dir_ + "/segments"));
+  }
+  stats.segments_deleted = doomed.size();
+  if (stats_out != nullptr) *stats_out = stats;
+  return Status::Ok();
+}
+
+}  // namespace sail::storage

@@ -1,0 +1,228 @@
+// sail::storage::SnapshotStore: page-granular copy-on-write snapshots of a set
+// of memory files (PagedFile), with an SQLite catalog, rollback, verification,
+// retention and garbage collection. Design and formats: docs/storage.md.
+//
+// Layout under the store directory DIR:
+//   DIR/catalog.db (+ -wal, -shm)   the Catalog (snapshot rows, head, segments)
+//   DIR/segments/NNNNNNNNNN.seg     immutable segment files, one per snapshot:
+//       [4 KiB header][changed pages, 4 KiB-aligned][changed index blocks][manifest]
+// A snapshot = a manifest (per file: name, page size, size, list of index
+// blocks) + index blocks (per page: checksum, segment, slot) that point at page
+// copies in this or older segments. A snapshot writes only the pages that
+// changed since its parent (the head), the index blocks containing them and a
+// small manifest: O(changed pages), not O(memory size). All-zero pages are not
+// stored. Unchanged index blocks are shared with the parent.
+//
+// Commit order of Create (the crash promise rests on it):
+//   1. write the segment to segments/N.seg.tmp   2. fdatasync it
+//   3. rename to segments/N.seg                  4. fsync segments/
+//   5. catalog transaction (segment row, snapshot row, head), synchronous=FULL
+// A crash before 5 leaves an orphan file that Open() deletes; after 5 the
+// snapshot is durable and complete.
+//
+// Durable state of the whole system = head snapshot + journal after
+// head.journal_seq. The live files are a cache of it: after a crash they are
+// restored from the head (Restore with basis 0 compares every page), never
+// trusted as they are.
+//
+// Thread-safety: one thread at a time. Failure: every method returns a Status;
+// a failed Create/Rollback/Retain leaves every committed snapshot and the head
+// intact, and a retry after the fault clears succeeds.
+#ifndef SAIL_STORAGE_SNAPSHOT_STORE_H_
+#define SAIL_STORAGE_SNAPSHOT_STORE_H_
+
+#include <cstdint>
+#include <map>
+#include <memory>
+#include <optional>
+#include <span>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "storage/catalog.h"
+#include "storage/paged_file.h"
+#include "util/env.h"
+#include "util/status.h"
+
+namespace sail::storage {
+
+inline constexpr uint32_t kSegmentVersion = 1;
+inline constexpr uint32_t kManifestVersion = 1;
+inline constexpr uint32_t kIndexBlockVersion = 1;
+
+struct SnapshotStoreOptions {
+  // Pages per index block (a block is 16 + 16 * this bytes). Smaller blocks
+  // write less index per scattered dirty page; larger ones make manifests shorter.
+  uint32_t pages_per_block = 256;
+  // Segment writer buffer.
+  size_t write_buffer_bytes = 1u << 20;
+};
+
+// What the caller states about the state being captured.
+struct SnapshotMeta {
+  std::string label;
+  std::string kind = "manual";
+  int64_t tick = 0;
+  uint64_t state_hash = 0;
+  uint64_t journal_seq = 0;  // last journal record contained in the state
+  std::string keys;          // IdempotencyStore::Encode()
+  std::string app_meta;      // opaque (e.g. per-tree nodes/prototypes per depth for `snapshot show`)
+};
+
+struct CreateStats {
+  uint64_t files = 0;
+  uint64_t pages_total = 0;    // pages across all files
+  uint64_t pages_examined = 0; // dirty-listed (or new) pages read and checksummed
+  uint64_t pages_written = 0;  // page copies written to the segment
+  uint64_t zero_pages = 0;     // examined pages that were all zero (not stored)
+  uint64_t blocks_written = 0;
+  uint64_t segment_bytes = 0;  // total bytes written (== the segment's size)
+};
+
+struct RestoreStats {
+  uint64_t pages_compared = 0;
+  uint64_t pages_written = 0;
+  uint64_t files_removed = 0;
+};
+
+struct VerifyReport {
+  uint64_t snapshots_checked = 0;
+  uint64_t pages_checked = 0;   // distinct stored pages read and checksummed
+  uint64_t bytes_checked = 0;
+  std::vector<std::pair<uint64_t, bool>> intact;  // (snapshot id, intact?) ascending
+  std::vector<std::string> problems;              // human-readable, first 100
+};
+
+struct GcStats {
+  uint64_t snapshots_deleted = 0;
+  uint64_t segments_deleted = 0;
+  uint64_t bytes_freed = 0;
+  uint64_t segments_live = 0;
+  uint64_t bytes_live = 0;        // sum of retained segment sizes
+  uint64_t live_page_bytes = 0;   // distinct stored pages retained snapshots reference
+};
+
+// One file of a snapshot, as `snapshot show` lists it.
+struct SnapshotFileInfo {
+  std::string name;
+  uint32_t page_size = 0;
+  uint64_t size = 0;
+  uint64_t pages = 0;
+  uint64_t zero_pages = 0;
+};
+
+class SnapshotStore {
+ public:
+  // Opens or creates the store in dir (creating dir, dir/segments, the
+  // catalog), deletes segment files the catalog does not know (crash
+  // leftovers). Takes no lock: the daemon holds DIR/LOCK (Env::LockFile).
+  static StatusOr<std::unique_ptr<SnapshotStore>> Open(Env* env, const std::string& dir,
+                                                       SnapshotStoreOptions options = {});
+  ~SnapshotStore();
+  SnapshotStore(const SnapshotStore&) = delete;
+  SnapshotStore& operator=(const SnapshotStore&) = delete;
+
+  // Captures the current content of files (the whole set: a file of the head
+  // snapshot not in `files` is not part of the new one) as a new snapshot
+  // whose parent is the head; if set_head, it becomes the head with
+  // head.journal_seq = meta.journal_seq. On success calls ClearDirty() on
+  // every file. REQUIRES: distinct valid names; each file's dirty set honours
+  // the PagedFile contract relative to the head.
+  StatusOr<SnapshotRow> Create(std::span<PagedFile* const> files, const SnapshotMeta& meta, bool set_head = true,
+                               CreateStats* stats = nullptr);
+
+  StatusOr<std::vector<SnapshotRow>> List();  // ascending id, without blobs
+  StatusOr<SnapshotRow> Get(uint64_t id);     // with blobs; kNotFound
+  StatusOr<std::optional<Head>> GetHead();
+  Status SetHead(const Head& head);
+  StatusOr<std::vector<SnapshotFileInfo>> Files(uint64_t id);
+  // The full content of one file of a snapshot (tests, tooling; checksummed).
+  StatusOr<std::string> ReadFileContent(uint64_t id, const std::string& name);
+
+  // Makes the regular files in live_dir exactly the files of snapshot id
+  // (creating, resizing and rewriting pages; removing files not in it).
+  // basis: a snapshot the live files are known to equal (only pages that
+  // differ between the two are written), or 0 = unknown: every live page is
+  // read and compared with the snapshot's checksum (crash recovery). Every
+  // page copied from a segment is checksummed first; kCorruption names the
+  // snapshot, file and page. Does not change the head. The owner of the files
+  // must reopen them afterwards.
+  Status Restore(uint64_t id, const std::string& live_dir, uint64_t basis, RestoreStats* stats = nullptr);
+
+  // Rollback: (1) snapshots the current files (kind "pre-rollback"; it becomes
+  // the head), (2) restores snapshot id into live_dir from that basis, (3)
+  // makes id the head with journal_seq = current.journal_seq. Returns the
+  // pre-rollback snapshot: rolling back to it undoes the rollback. A crash at
+  // any point leaves the head at the old state or at id, both consistent
+  // after recovery. REQUIRES: files live in live_dir; the caller reopens them.
+  StatusOr<SnapshotRow> Rollback(uint64_t id, std::span<PagedFile* const> files, const std::string& live_dir,
+                                 const SnapshotMeta& current, RestoreStats* stats = nullptr);
+
+  // Reads every manifest, index block and stored page of snapshot id (0 =
+  // all snapshots; a page shared by several is read once) and checks its
+  // checksum. OK iff everything is intact; otherwise kCorruption (or the I/O
+  // error) and *report says which snapshots are intact.
+  Status Verify(uint64_t id, VerifyReport* report);
+
+  // Keeps the newest `keep` snapshots and the head, deletes the other rows,
+  // then collects garbage. REQUIRES: keep >= 1.
+  Status Retain(size_t keep, GcStats* stats = nullptr);
+  // Deletes segments no retained snapshot references (catalog first, then the
+  // files, then fsync of segments/). Refuses to delete anything if a retained
+  // snapshot's index cannot be read.
+  Status CollectGarbage(GcStats* stats = nullptr);
+
+  const std::string& dir() const { return dir_; }
+  Catalog* catalog() { return catalog_.get(); }
+
+  // --- internal types (public for the .cc's helpers and tests) ---
+  struct PageEntry {
+    uint64_t checksum = 0;
+    uint32_t segment = 0;  // 0 = all-zero page (nothing stored)
+    uint32_t slot = 0;     // offset = 4096 + slot * 4096 in the segment
+    bool operator==(const PageEntry&) const = default;
+  };
+  struct BlockRef {
+    uint32_t segment = 0;
+    uint32_t entries = 0;
+    uint64_t offset = 0;
+    uint32_t length = 0;
+    uint64_t checksum = 0;
+  };
+  struct FileIndex {
+    std::string name;
+    uint32_t page_size = 0;
+    uint64_t size = 0;
+    uint32_t pages_per_block = 0;
+    std::vector<BlockRef> blocks;
+    std::vector<PageEntry> pages;
+  };
+  struct Index {
+    std::vector<FileIndex> files;  // sorted by name
+    const FileIndex* Find(const std::string& name) const;
+  };
+
+ private:
+  SnapshotStore(Env* env, std::string dir, SnapshotStoreOptions options)
+      : env_(env), dir_(std::move(dir)), options_(options) {}
+  std::string SegmentPath(uint32_t id) const;
+  StatusOr<const RandomAccessFile*> Segment(uint32_t id);
+  StatusOr<std::shared_ptr<const Index>> LoadIndex(const SnapshotRow& row);
+  StatusOr<std::shared_ptr<const Index>> LoadIndex(uint64_t id);
+  Status ReadStoredPage(const PageEntry& e, uint32_t page_size, char* out);
+  uint64_t ZeroChecksum(uint32_t page_size);
+
+  Env* env_;
+  std::string dir_;
+  SnapshotStoreOptions options_;
+  std::unique_ptr<Catalog> catalog_;
+  uint32_t next_segment_ = 1;
+  std::map<uint32_t, std::unique_ptr<RandomAccessFile>> segments_;       // open readers
+  std::map<uint64_t, std::shared_ptr<const Index>> index_cache_;         // small, by snapshot id
+  std::map<uint32_t, uint64_t> zero_checksums_;                          // by page size
+};
+
+}  // namespace sail::storage
+
+#endif  // SAIL_STORAGE_SNAPSHOT_STORE_H_
