@@ -56,6 +56,8 @@ class Arm {
   int last_action() const noexcept { return last_action_; }
 
   const std::array<double, 3>& joints() const noexcept { return q_; }
+  // Sets the pose (for drawing a replica of a running arm).
+  void set_joints(const std::array<double, 3>& q) noexcept { q_ = q; }
   Point tip() const noexcept { return Forward(q_); }
   // Base, elbow, wrist, tip.
   std::array<Point, 4> JointPositions() const noexcept;

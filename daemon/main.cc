@@ -1,0 +1,207 @@
+// saild: the sail daemon (contract: docs/daemon.md, docs/protocol.md).
+//
+//   saild --memory DIR [--socket PATH] [--clock realtime|stepped] [--effectors K]
+//         [--ablate ptree|attention|level2|ihdr]... [--tcp 127.0.0.1:PORT --token-file F]
+//         [--idle-timeout SECONDS] [--watch-buffer BYTES] [--telemetry-seconds S]
+//
+// Threads: main = the I/O thread (io_context: sockets, sessions, signals,
+// watchdog); the tick thread (TickLoop: the Agent and the arm); one background
+// thread for drawing pictures. SIGTERM/SIGINT: the tick in progress finishes,
+// unapplied inputs are refused with shutting_down, the agent is flushed, exit 0.
+#include <fcntl.h>
+#include <sys/file.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <csignal>
+#include <cstdio>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include <utility>
+
+#include <CLI/CLI.hpp>
+#include <boost/asio.hpp>
+#include <spdlog/sinks/stdout_color_sinks.h>
+#include <spdlog/spdlog.h>
+
+#include "daemon/handlers.h"
+#include "daemon/notify.h"
+#include "daemon/server.h"
+#include "daemon/tick_loop.h"
+#include "engine/agent/agent.h"
+#include "protocol/commands.h"
+
+namespace {
+
+namespace asio = boost::asio;
+using namespace sail;
+
+int Die(const std::string& message) {
+  std::fprintf(stderr, "saild: %s\n", message.c_str());
+  return 1;
+}
+
+// Reads the token: the file must not be readable by group or others.
+StatusOr<std::string> ReadToken(const std::string& path) {
+  struct stat st {};
+  if (::stat(path.c_str(), &st) != 0) return Status::FromErrno(errno, "token file " + path);
+  if ((st.st_mode & 077) != 0) {
+    return Status::FailedPrecondition("token file " + path + " is accessible by other users (chmod 600 it)");
+  }
+  std::ifstream f(path);
+  std::stringstream ss;
+  ss << f.rdbuf();
+  std::string t = ss.str();
+  while (!t.empty() && (t.back() == '\n' || t.back() == '\r' || t.back() == ' ')) t.pop_back();
+  if (t.empty()) return Status::InvalidArgument("token file " + path + " is empty");
+  return t;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"saild: the sail developmental agent daemon"};
+  std::string memory, socket_path, clock = "realtime", tcp, token_file, log_level = "info";
+  int effectors = 4;
+  std::vector<std::string> ablate;
+  double idle_timeout = 300, telemetry_seconds = 600;
+  size_t watch_buffer = 256 * 1024;
+  app.add_option("--memory", memory, "directory of all persistent state (created if absent)")->required();
+  app.add_option("--socket", socket_path, "Unix socket path (default DIR/saild.sock)");
+  app.add_option("--clock", clock, "realtime | stepped")->check(CLI::IsMember({"realtime", "stepped"}));
+  app.add_option("--effectors", effectors, "K external effectors")->check(CLI::Range(1, protocol::kMaxEffectors));
+  app.add_option("--ablate", ablate, "ptree | attention | level2 | ihdr (repeatable)")
+      ->check(CLI::IsMember({"ptree", "attention", "level2", "ihdr"}));
+  app.add_option("--tcp", tcp, "also listen on loopback TCP, 127.0.0.1:PORT (needs --token-file)");
+  app.add_option("--token-file", token_file, "file holding the TCP token (mode 0600)");
+  app.add_option("--idle-timeout", idle_timeout, "seconds a silent client may stay connected")
+      ->check(CLI::Range(0.05, 86400.0));
+  app.add_option("--watch-buffer", watch_buffer, "unsent bytes after which a watch client is cut off")
+      ->check(CLI::Range(size_t{4096}, size_t{1} << 30));
+  app.add_option("--telemetry-seconds", telemetry_seconds, "seconds of per-tick telemetry kept for plot/arm")
+      ->check(CLI::Range(1.0, 86400.0));
+  app.add_option("--log-level", log_level, "trace|debug|info|warn|error");
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e) == 0 ? 0 : 2;
+  }
+  auto logger = spdlog::stderr_color_mt("saild");
+  spdlog::set_default_logger(logger);
+  spdlog::set_level(spdlog::level::from_str(log_level));
+
+  if (!protocol::CommandTableIsSorted() || !daemon::EveryCommandHasAHandler()) {
+    return Die("internal error: the command table is unsorted or a command has no handler");
+  }
+  std::signal(SIGPIPE, SIG_IGN);
+
+  // The memory directory is private to this user: it also holds the socket.
+  namespace fs = std::filesystem;
+  std::error_code fec;
+  fs::create_directories(memory, fec);
+  if (fec) return Die("cannot create --memory " + memory + ": " + fec.message());
+  if (::chmod(memory.c_str(), 0700) != 0) return Die("chmod 700 " + memory + ": " + std::strerror(errno));
+  const std::string lock_path = (fs::path(memory) / "saild.lock").string();
+  const int lock_fd = ::open(lock_path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0600);
+  if (lock_fd < 0) return Die("cannot open " + lock_path + ": " + std::strerror(errno));
+  if (::flock(lock_fd, LOCK_EX | LOCK_NB) != 0) return Die("another saild uses --memory " + memory);
+  if (socket_path.empty()) socket_path = (fs::path(memory) / "saild.sock").string();
+
+  daemon::ServerOptions sopt;
+  sopt.socket_path = socket_path;
+  sopt.idle_timeout = std::chrono::milliseconds(static_cast<int64_t>(idle_timeout * 1000));
+  sopt.watch_buffer_bytes = watch_buffer;
+  sopt.version = SAIL_VERSION;
+  if (!tcp.empty()) {
+    const auto colon = tcp.rfind(':');
+    if (colon == std::string::npos) return Die("--tcp wants HOST:PORT, got " + tcp);
+    sopt.tcp_host = tcp.substr(0, colon);
+    if (sopt.tcp_host.size() > 2 && sopt.tcp_host.front() == '[') sopt.tcp_host = sopt.tcp_host.substr(1, sopt.tcp_host.size() - 2);
+    int port = 0;
+    try {
+      port = std::stoi(tcp.substr(colon + 1));
+    } catch (const std::exception&) {
+      port = -1;
+    }
+    if (port <= 0 || port > 65535) return Die("--tcp: bad port in " + tcp);
+    sopt.tcp_port = static_cast<uint16_t>(port);
+    if (token_file.empty()) return Die("--tcp needs --token-file");
+    auto token = ReadToken(token_file);
+    if (!token.ok()) return Die(token.status().ToString());
+    sopt.token = *token;
+  }
+
+  engine::AgentConfig acfg;
+  acfg.effectors = effectors;
+  acfg.memory_dir = memory;
+  for (const auto& a : ablate) {
+    if (a == "ptree") acfg.ablate.ptree = true;
+    if (a == "attention") acfg.ablate.attention = true;
+    if (a == "level2") acfg.ablate.level2 = true;
+    if (a == "ihdr") acfg.ablate.ihdr = true;
+  }
+  auto agent = engine::Agent::Open(acfg);
+  if (!agent.ok()) return Die("cannot open the agent in " + memory + ": " + agent.status().ToString());
+
+  daemon::TickLoopConfig tcfg;
+  tcfg.clock = clock == "stepped" ? daemon::ClockMode::kStepped : daemon::ClockMode::kRealtime;
+  tcfg.telemetry_capacity = static_cast<size_t>(telemetry_seconds / daemon::kTickSeconds) + 1;
+  daemon::TickLoop loop(std::move(agent).value(), tcfg);
+
+  asio::io_context io(1);
+  daemon::Server server(io, loop, sopt);
+  if (Status s = server.Listen(); !s.ok()) return Die(s.ToString());
+
+  bool stopping = false;
+  Status flush_status;
+  asio::signal_set signals(io, SIGTERM, SIGINT);
+  asio::steady_timer watchdog(io);
+  auto shutdown = [&](const char* why) {
+    if (stopping) return;
+    stopping = true;
+    spdlog::info("{}: stopping (finishing the tick, flushing)", why);
+    daemon::NotifyStopping();
+    flush_status = loop.Stop();
+    watchdog.cancel();
+    // Replies posted by the loop's last completions go out before the sessions close.
+    asio::post(io, [&] {
+      server.CloseAll();
+      io.stop();
+    });
+  };
+  signals.async_wait([&](const boost::system::error_code& ec, int sig) {
+    if (!ec) shutdown(sig == SIGTERM ? "SIGTERM" : "SIGINT");
+  });
+
+  const auto wd = daemon::WatchdogInterval();
+  std::function<void()> arm_watchdog = [&] {
+    if (!wd) return;
+    watchdog.expires_after(*wd / 2);
+    watchdog.async_wait([&](const boost::system::error_code& ec) {
+      if (ec || stopping) return;
+      // Only a live tick thread earns the ping: a hung loop lets systemd restart us.
+      if (std::chrono::steady_clock::now() - loop.heartbeat() < *wd) daemon::NotifyWatchdog();
+      arm_watchdog();
+    });
+  };
+
+  loop.Start();
+  arm_watchdog();
+  spdlog::info("saild {} (protocol {}) listening on {}{}; clock {}, {} effectors, memory {}", SAIL_VERSION,
+               protocol::kProtocolVersion, socket_path,
+               sopt.tcp_port ? " and tcp " + sopt.tcp_host + ":" + std::to_string(*sopt.tcp_port) : "",
+               clock, loop.effectors(), memory);
+  daemon::NotifyReady("listening on " + socket_path);
+  io.run();
+  if (!stopping) flush_status = loop.Stop();
+  ::close(lock_fd);
+  if (!flush_status.ok()) return Die("final flush failed: " + flush_status.ToString());
+  spdlog::info("stopped cleanly");
+  return 0;
+}

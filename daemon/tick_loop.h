@@ -1,0 +1,196 @@
+// TickLoop: the thread that owns the Agent and the simulated arm and runs the
+// agent one tick (200 samples, 18.14 ms) at a time. Everything else (sessions,
+// I/O) talks to it through two queues and the telemetry ring:
+//  - Submit(Input): learning inputs (audio, silence, impose, reward, freeze),
+//    applied in arrival order. Their completions are called ON THE TICK THREAD
+//    and must only hand the result off (e.g. asio::post); they must not block.
+//  - Query(fn): read-only requests (status), answered between two ticks.
+//  - ring(): per-tick telemetry (TelemetryRing), read by anyone.
+// The tick thread never performs I/O and never waits for a client: it holds
+// its own mutex only to swap queues, and the ring's mutex only for one copy.
+//
+// Clocks (contract `--clock`):
+//  - kRealtime: tick i starts at t0 + i * 200/11025 s (steady clock, computed
+//    from i, so there is no accumulated drift). Buffered audio is consumed one
+//    hop per tick; when none is buffered the tick is fed silence. Teacher
+//    events take effect at the next tick. A tick that ends after the next
+//    tick's start counts as a deadline miss; a late loop catches up by running
+//    ticks back to back (more than 5 s behind, e.g. after a suspend, it
+//    resynchronises and counts the skipped ticks).
+//  - kStepped: time advances only by audio and silence. Inputs are applied
+//    strictly in order: an input's audio is ticked (every complete hop) before
+//    the next input is looked at, so an event applies at the exact tick in
+//    whose samples it arrived (the tick that will hold the buffered partial
+//    hop, if any). Same inputs in the same order => same states (determinism).
+//
+// Completion of audio inputs (say, silence): when every complete hop holding
+// its samples has been applied. In stepped mode a trailing partial hop stays
+// buffered (reported as pending_samples) until more audio completes it.
+//
+// Shutdown: Stop() lets the current tick finish, fails all unapplied inputs
+// with shutting_down, calls Agent::Flush() and ends the thread.
+#ifndef SAIL_DAEMON_TICK_LOOP_H_
+#define SAIL_DAEMON_TICK_LOOP_H_
+
+#include <atomic>
+#include <chrono>
+#include <condition_variable>
+#include <cstdint>
+#include <deque>
+#include <functional>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "daemon/idempotency.h"
+#include "daemon/telemetry_ring.h"
+#include "engine/agent/agent.h"
+#include "sim/arm.h"
+#include "util/status.h"
+
+namespace sail::daemon {
+
+enum class ClockMode { kRealtime, kStepped };
+const char* ClockName(ClockMode m) noexcept;
+
+inline constexpr double kTickSeconds =
+    static_cast<double>(engine::kHopSamples) / engine::kSampleRate;  // 0.018140589...
+
+struct TickLoopConfig {
+  ClockMode clock = ClockMode::kRealtime;
+  size_t telemetry_capacity = 33075;          // 10 minutes of ticks
+  uint64_t max_backlog_samples = 11025 * 600;  // queued real audio (10 min); silence is free
+  size_t idempotency_capacity = IdempotencyKeys::kDefaultCapacity;
+  size_t step_window = 4096;                   // ticks behind step_us percentiles
+};
+
+// The outcome of one input, given to its completion.
+struct InputResult {
+  Status status;                // OK, or why it was not applied
+  bool shutting_down = false;   // not applied because the daemon is stopping
+  nlohmann::json result = nlohmann::json::object();
+};
+using Completion = std::function<void(InputResult)>;
+
+struct Input {
+  enum class Kind { kAudio, kSilence, kImpose, kReward, kFreeze };
+  Kind kind = Kind::kAudio;
+  std::vector<float> samples;  // kAudio: mono 11025 Hz, finite
+  uint64_t silence_samples = 0;  // kSilence
+  int value = 0;   // kImpose: action 0..K; kReward: -1|+1; kFreeze: 1 freeze, 0 unfreeze
+  int ticks = 1;   // kImpose: duration
+  std::string key; // idempotency key ("" = none)
+  Completion done; // may be empty
+};
+
+class TickLoop {
+ public:
+  // Takes ownership of the agent. The arm gets agent->effectors() effectors.
+  TickLoop(std::unique_ptr<engine::Agent> agent, const TickLoopConfig& config);
+  ~TickLoop();  // Stop()s and joins.
+  TickLoop(const TickLoop&) = delete;
+  TickLoop& operator=(const TickLoop&) = delete;
+
+  void Start();
+  // Asks the thread to stop after the current tick, waits for it and returns
+  // the status of Agent::Flush(). Idempotent (later calls return the same).
+  Status Stop();
+
+  // Queues a learning input. Thread-safe; never blocks on the tick thread's work.
+  // REQUIRES: the input is valid (the session checked ranges and audio).
+  void Submit(Input input);
+  // Runs fn(status_json) on the tick thread between ticks. Thread-safe.
+  void Query(std::function<void(const nlohmann::json&)> fn);
+
+  // Real audio samples queued or buffered and not yet ticked (for admission).
+  uint64_t backlog_samples() const noexcept { return backlog_.load(std::memory_order_relaxed); }
+  const TickLoopConfig& config() const noexcept { return config_; }
+  int effectors() const noexcept { return effectors_; }
+  const sim::ArmConfig& arm_config() const noexcept { return arm_.config(); }
+  TelemetryRing& ring() noexcept { return ring_; }
+  // Called on the tick thread after every tick (e.g. to post a watch fan-out);
+  // set before Start(). Must not block.
+  void set_on_tick(std::function<void()> fn) { on_tick_ = std::move(fn); }
+  // steady_clock time of the tick thread's last loop iteration (watchdog).
+  std::chrono::steady_clock::time_point heartbeat() const noexcept;
+
+ private:
+  struct PendingAudio {
+    uint64_t end = 0;         // cumulative sample index one past its last sample
+    uint64_t first_tick = 0;
+    Completion done;
+  };
+  struct Segment {
+    std::vector<float> data;  // real audio, or empty for zeros
+    uint64_t zeros = 0;
+    size_t pos = 0;           // samples of this segment already consumed
+    uint64_t remaining() const { return data.empty() ? zeros - pos : data.size() - pos; }
+  };
+
+  void Run();
+  void Apply(Input& in);
+  void RunTick(int64_t lateness_us);
+  size_t TakeHop(float* out);  // fills up to kHopSamples from the buffer
+  void FireAudioCompletions(bool stepped_tail);
+  void AnswerQueries();
+  nlohmann::json BuildStatus();
+  void FailAll(std::vector<Input>& inputs);
+  bool stop_requested();
+
+  std::unique_ptr<engine::Agent> agent_;
+  const TickLoopConfig config_;
+  const int effectors_;
+  sim::Arm arm_;
+  TelemetryRing ring_;
+  std::function<void()> on_tick_;
+
+  std::mutex mu_;
+  std::condition_variable cv_;
+  std::vector<Input> inputs_;                                     // GUARDED_BY(mu_)
+  std::vector<std::function<void(const nlohmann::json&)>> queries_;  // GUARDED_BY(mu_)
+  bool stop_ = false;                                             // GUARDED_BY(mu_)
+  std::atomic<bool> has_queries_{false};
+  std::atomic<uint64_t> backlog_{0};
+  std::atomic<int64_t> heartbeat_ns_{0};
+
+  std::thread thread_;
+  std::mutex stop_mu_;
+  bool stopped_ = false;
+  Status flush_status_;
+
+  // Tick-thread state (no lock: only the tick thread touches it).
+  std::deque<Segment> segments_;
+  uint64_t buffered_ = 0;    // samples in segments_
+  uint64_t audio_in_ = 0;    // cumulative samples appended
+  uint64_t audio_out_ = 0;   // cumulative samples consumed
+  std::deque<PendingAudio> pending_audio_;
+  int imposed_action_ = 0;
+  int imposed_left_ = 0;
+  int reward_ = 0;
+  IdempotencyKeys keys_;
+  std::vector<float> hop_;
+  std::vector<uint32_t> step_us_;  // ring of the last step_window step times
+  std::vector<int64_t> late_us_;   // realtime lateness, same ring
+  size_t step_pos_ = 0;
+  uint64_t ticks_run_ = 0;         // ticks run by this process
+  uint64_t deadline_misses_ = 0;
+  uint64_t ticks_skipped_ = 0;
+  uint64_t tick_errors_ = 0;
+  uint64_t inputs_applied_ = 0;
+  uint64_t duplicates_ = 0;
+  std::chrono::steady_clock::time_point t0_;
+  uint64_t grid_index_ = 0;        // realtime: the next tick's index on the grid
+  // Status cache: recomputed only when something changed.
+  uint64_t status_version_ = 1;
+  uint64_t cached_version_ = 0;
+  uint64_t cached_ticks_ = 0;
+  nlohmann::json cached_status_;
+};
+
+}  // namespace sail::daemon
+
+#endif  // SAIL_DAEMON_TICK_LOOP_H_
