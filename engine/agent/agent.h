@@ -18,6 +18,7 @@
 #include <string>
 #include <vector>
 
+#include "engine/agent/params.h"
 #include "engine/regressor.h"
 #include "util/status.h"
 
@@ -39,8 +40,9 @@ struct AgentConfig {
   Ablations ablate;
   // Memory directory for the trees' files; empty = anonymous memory (tests).
   std::string memory_dir;
-  // All algorithm parameters have documented defaults in docs/agent.md; see
-  // engine/agent/params.h.
+  // All algorithm parameters, with the defaults documented in docs/agent.md
+  // (engine/agent/params.h).
+  AgentParams params = DefaultAgentParams();
 };
 
 // What the teacher and the body do during one tick.
@@ -73,6 +75,9 @@ struct TickTelemetry {
   int imposed_action = 0;
   int reward = 0;
   bool frozen = false;
+  // Added by the agent engineer (extensions; the names above are unchanged):
+  int proposed_action = 0;       // level 1's proposal before level 2's gate
+  int winner_tree = -1;          // whose primed context won: 0 = R, 1 = P, -1 none
 };
 
 class Agent {
@@ -92,6 +97,10 @@ class Agent {
   // A hash over all learned and behavioural state (trees, payloads, queues,
   // front-end state, tick); equal for equal states.
   virtual uint64_t StateHash() const = 0;
+  // A hash over the learned state only (trees, payloads, PUQs, parameters):
+  // constant while frozen, whereas StateHash() also covers what freeze keeps
+  // changing (front end, attention, context window, last action, tick).
+  virtual uint64_t LearnedStateHash() const = 0;
   // The trees, named "l1.r", "l1.p", "l2.p".
   struct Tree {
     std::string name;

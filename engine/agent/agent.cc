@@ -1,0 +1,160 @@
+// The audio-facing Agent: MFCC front end + loudness normaliser + TwoLevelCore.
+#include "engine/agent/agent.h"
+
+#include <cmath>
+#include <filesystem>
+
+#include "audio/mfcc.h"
+#include "audio/normalizer.h"
+#include "engine/agent/core.h"
+#include "engine/ihdr/open_regressor.h"
+
+namespace sail::engine {
+
+RegressorFactory MakeTreeFactory(const std::string& memory_dir) {
+  return [memory_dir](const TreeSpec& spec) -> StatusOr<std::unique_ptr<Regressor>> {
+    RegressorOptions o;
+    o.kind = spec.brute_force ? RegressorKind::kNearestNeighbor : RegressorKind::kIhdr;
+    o.shape = spec.shape;
+    o.params = spec.params;
+    if (!memory_dir.empty()) o.directory = (std::filesystem::path(memory_dir) / spec.name).string();
+    return OpenRegressor(o);
+  };
+}
+
+namespace {
+
+class AgentImpl final : public Agent {
+ public:
+  AgentImpl(const AgentConfig& config, std::unique_ptr<TwoLevelCore> core)
+      : config_(config), core_(std::move(core)) {
+    frames_.reserve(4);
+    // Before the front end has a full frame (the first tick) the core hears
+    // the normalised MFCC of digital silence.
+    std::vector<float> zeros(audio::MfccExtractor::kFrameSize, 0.0f);
+    audio::MfccFrame f = audio::ComputeMfcc(zeros).at(0);
+    audio::MfccNormalizer n;
+    n.Apply(f);
+    last_frame_ = f;
+  }
+
+  Status Tick(const TickInput& in, TickTelemetry* out) override {
+    if (in.audio.size() != static_cast<size_t>(kHopSamples)) {
+      return Status::InvalidArgument("a tick needs exactly " + std::to_string(kHopSamples) + " audio samples, got " +
+                                     std::to_string(in.audio.size()));
+    }
+    double e2 = 0;
+    for (float s : in.audio) {
+      if (!std::isfinite(s) || s < -1.0f || s > 1.0f) {
+        return Status::InvalidArgument("audio samples must be finite and in [-1, 1]");
+      }
+      e2 += static_cast<double>(s) * s;
+    }
+    const int k = core_->effectors();
+    if (!in.effector_sensors.empty() && in.effector_sensors.size() != static_cast<size_t>(k)) {
+      return Status::InvalidArgument("effector_sensors must be empty or have K = " + std::to_string(k) + " values");
+    }
+    for (float f : in.effector_sensors) {
+      if (!(f >= 0.0f && f <= 1.0f)) return Status::InvalidArgument("effector_sensors must be in [0, 1]");
+    }
+    if (in.imposed_action < 0 || in.imposed_action > k) {
+      return Status::InvalidArgument("imposed_action must be in [0, " + std::to_string(k) + "]");
+    }
+    if (in.reward < -1 || in.reward > 1) return Status::InvalidArgument("reward must be -1, 0 or +1");
+
+    // Everything is valid: the front end may advance now. A copy of its state
+    // is kept so a failing core tick (storage) leaves the agent unchanged.
+    const audio::MfccExtractor mfcc_before = mfcc_;
+    const audio::MfccNormalizer norm_before = norm_;
+    const audio::MfccFrame frame_before = last_frame_;
+    frames_.clear();
+    mfcc_.Push(in.audio, &frames_);
+    if (!frames_.empty()) {
+      last_frame_ = frames_.back();
+      norm_.Apply(last_frame_);
+    }
+    std::array<float, 13> scaled{};
+    for (size_t i = 0; i < scaled.size(); ++i) {
+      scaled[i] = static_cast<float>(last_frame_[i] * config_.params.context.mfcc_scale);
+    }
+    CoreInput ci;
+    ci.audio = scaled;
+    ci.effectors = in.effector_sensors;
+    ci.imposed_action = in.imposed_action;
+    ci.reward = in.reward;
+    const uint64_t t = core_->tick();
+    CoreTelemetry ct;
+    Status s = core_->Tick(ci, &ct);
+    if (!s.ok()) {
+      mfcc_ = mfcc_before;
+      norm_ = norm_before;
+      last_frame_ = frame_before;
+      return s;
+    }
+    if (out != nullptr) {
+      *out = TickTelemetry{};
+      out->tick = t;
+      out->executed_action = ct.executed_action;
+      out->r_action = ct.r_action;
+      out->r_confidence = ct.r_confidence;
+      out->p_action = ct.p_action;
+      out->p_confidence = ct.p_confidence;
+      out->l2_value = ct.l2_value;
+      out->gated = ct.gated;
+      out->attention = ct.attention;
+      out->eligibility_audio = ct.eligibility_audio;
+      out->eligibility_action = ct.eligibility_action;
+      out->energy = static_cast<float>(std::sqrt(e2 / kHopSamples));
+      out->imposed_action = in.imposed_action;
+      out->reward = in.reward;
+      out->frozen = core_->frozen();
+      out->proposed_action = ct.proposed_action;
+      out->winner_tree = ct.winner_tree;
+    }
+    return Status::Ok();
+  }
+
+  void SetFrozen(bool frozen) override { core_->SetFrozen(frozen); }
+  bool frozen() const override { return core_->frozen(); }
+  uint64_t tick() const override { return core_->tick(); }
+  int effectors() const override { return core_->effectors(); }
+
+  uint64_t StateHash() const override {
+    Hasher h;
+    h.UpdateString("sail.agent.v1");
+    core_->HashState(h);
+    mfcc_.HashState(h);
+    norm_.HashState(h);
+    h.UpdateF32(last_frame_);
+    return h.Digest();
+  }
+  uint64_t LearnedStateHash() const override { return core_->LearnedHash(); }
+
+  std::vector<Tree> Trees() const override {
+    std::vector<Tree> t;
+    for (auto& [name, tree] : core_->Trees()) t.push_back(Tree{name, tree->Stats()});
+    return t;
+  }
+  Status Flush() override { return core_->Flush(); }
+
+ private:
+  AgentConfig config_;
+  std::unique_ptr<TwoLevelCore> core_;
+  audio::MfccExtractor mfcc_;
+  audio::MfccNormalizer norm_;
+  audio::MfccFrame last_frame_{};
+  std::vector<audio::MfccFrame> frames_;
+};
+
+}  // namespace
+
+StatusOr<std::unique_ptr<Agent>> Agent::Open(const AgentConfig& config) {
+  CoreConfig cc;
+  cc.effectors = config.effectors;
+  cc.ablate = config.ablate;
+  cc.params = config.params;
+  SAIL_ASSIGN_OR_RETURN(auto core, TwoLevelCore::Create(cc, MakeTreeFactory(config.memory_dir)));
+  return std::unique_ptr<Agent>(new AgentImpl(config, std::move(core)));
+}
+
+}  // namespace sail::engine

@@ -1,0 +1,264 @@
+#include "engine/agent/core.h"
+
+#include <algorithm>
+#include <cmath>
+
+namespace sail::engine {
+
+namespace {
+
+bool AllFinite(std::span<const float> v) {
+  return std::all_of(v.begin(), v.end(), [](float f) { return std::isfinite(f); });
+}
+
+void OneHot(int action, std::vector<float>* v) {
+  std::fill(v->begin(), v->end(), 0.0f);
+  if (action > 0) (*v)[static_cast<size_t>(action - 1)] = 1.0f;
+}
+
+double Norm(std::span<const float> v) {
+  double s = 0;
+  for (float f : v) s += static_cast<double>(f) * f;
+  return std::sqrt(s);
+}
+
+}  // namespace
+
+int SensationDim(int effectors, const AgentParams& p) {
+  return p.primed.sensation_blocks * (audio::ContextLayout::kMfcc + 2 + effectors);
+}
+
+StatusOr<std::unique_ptr<TwoLevelCore>> TwoLevelCore::Create(const CoreConfig& config,
+                                                              const RegressorFactory& factory) {
+  if (config.effectors < 1 || config.effectors > 16) {
+    return Status::InvalidArgument("effectors must be in [1, 16], got " + std::to_string(config.effectors));
+  }
+  SAIL_RETURN_IF_ERROR(ValidateParams(config.params));
+  const AgentParams& p = config.params;
+  const int k = config.effectors;
+  const audio::ContextLayout cl{k};
+  const int s1 = SensationDim(k, p);
+  const PrimedLayout layout{k, s1, p.primed.capacity};
+  auto make = [&](const std::string& name, int x_dim, const ihdr::IhdrParams& ip)
+      -> StatusOr<std::unique_ptr<Regressor>> {
+    TreeSpec spec;
+    spec.name = name;
+    spec.shape = RegressorShape{static_cast<uint32_t>(x_dim), static_cast<uint32_t>(k + s1),
+                                static_cast<uint32_t>(layout.payload_bytes())};
+    spec.params = ip;
+    spec.brute_force = config.ablate.ihdr;
+    auto r = factory(spec);
+    if (!r.ok()) return r.status().WithContext("tree " + name);
+    const RegressorShape& got = r.value()->shape();
+    if (got.x_dim != spec.shape.x_dim || got.y_dim != spec.shape.y_dim ||
+        got.payload_bytes != spec.shape.payload_bytes) {
+      return Status::FailedPrecondition("tree " + name + ": stored shape differs from this agent's (" +
+                                        std::to_string(got.x_dim) + "/" + std::to_string(got.y_dim) + "/" +
+                                        std::to_string(got.payload_bytes) + ")");
+    }
+    return std::move(r).value();
+  };
+  SAIL_ASSIGN_OR_RETURN(auto r1, make("l1.r", cl.dim(), p.trees.l1));
+  std::unique_ptr<Regressor> p1;
+  if (!config.ablate.ptree) {
+    SAIL_ASSIGN_OR_RETURN(p1, make("l1.p", cl.dim(), p.trees.l1));
+  }
+  auto l1 = std::make_unique<Lbe>("l1", layout, p, p.puq1, std::move(r1), std::move(p1));
+  std::unique_ptr<Lbe> l2;
+  if (!config.ablate.level2) {
+    SAIL_ASSIGN_OR_RETURN(auto p2, make("l2.p", s1, p.trees.l2));
+    l2 = std::make_unique<Lbe>("l2", layout, p, p.puq2, nullptr, std::move(p2));
+  }
+  return std::unique_ptr<TwoLevelCore>(new TwoLevelCore(config, std::move(l1), std::move(l2)));
+}
+
+TwoLevelCore::TwoLevelCore(const CoreConfig& config, std::unique_ptr<Lbe> l1, std::unique_ptr<Lbe> l2)
+    : k_(config.effectors),
+      ablate_(config.ablate),
+      params_(config.params),
+      l1_(std::move(l1)),
+      l2_(std::move(l2)),
+      attention_(config.params.attention),
+      window_(audio::ContextLayout{config.effectors}) {
+  x1_.resize(static_cast<size_t>(window_.layout().dim()));
+  compact1_.resize(static_cast<size_t>(SensationDim(k_, params_)));
+  onehot_.resize(static_cast<size_t>(k_));
+  proposal_.resize(static_cast<size_t>(k_));
+  frame_effectors_.resize(static_cast<size_t>(k_));
+}
+
+void TwoLevelCore::Compact(std::span<const float> ctx, std::vector<float>* out) const {
+  const int fd = window_.layout().frame_dim();
+  const int blocks = params_.primed.sensation_blocks;
+  const int per = audio::ContextLayout::kFrames / blocks;
+  out->assign(static_cast<size_t>(blocks * fd), 0.0f);
+  for (int b = 0; b < blocks; ++b) {
+    for (int j = 0; j < fd; ++j) {
+      double s = 0;
+      for (int f = b * per; f < (b + 1) * per; ++f) s += ctx[static_cast<size_t>(f * fd + j)];
+      (*out)[static_cast<size_t>(b * fd + j)] = static_cast<float>(s / per);
+    }
+  }
+}
+
+Status TwoLevelCore::Tick(const CoreInput& in, CoreTelemetry* out) {
+  // Validate everything before touching any state.
+  if (in.audio.size() != static_cast<size_t>(audio::ContextLayout::kMfcc)) {
+    return Status::InvalidArgument("audio frame must have 13 features, got " + std::to_string(in.audio.size()));
+  }
+  if (!AllFinite(in.audio)) return Status::InvalidArgument("audio frame is not finite");
+  if (!in.effectors.empty()) {
+    if (in.effectors.size() != static_cast<size_t>(k_)) {
+      return Status::InvalidArgument("effector sensors must have K = " + std::to_string(k_) + " values");
+    }
+    for (float f : in.effectors) {
+      if (!(f >= 0.0f && f <= 1.0f)) return Status::InvalidArgument("effector sensors must be in [0, 1]");
+    }
+  }
+  if (in.imposed_action < 0 || in.imposed_action > k_) {
+    return Status::InvalidArgument("imposed action must be in [0, " + std::to_string(k_) + "]");
+  }
+  if (in.reward < -1 || in.reward > 1) return Status::InvalidArgument("reward must be -1, 0 or +1");
+
+  const ContextParams& cp = params_.context;
+  // 1. What the arm executed last tick.
+  if (in.effectors.empty()) {
+    OneHot(last_executed_, &frame_effectors_);
+  } else {
+    std::copy(in.effectors.begin(), in.effectors.end(), frame_effectors_.begin());
+  }
+  for (float& f : frame_effectors_) f = static_cast<float>(f * cp.action_gain);
+  audio::MfccFrame mf{};
+  for (size_t i = 0; i < mf.size(); ++i) mf[i] = static_cast<float>(in.audio[i] * cp.audio_gain);
+  const auto winner = attention_.Update(Norm(mf), Norm(frame_effectors_));
+
+  // 2. The last context, the losing channel replaced by zeros.
+  window_.Push(mf, static_cast<float>(in.reward * cp.reward_gain), frame_effectors_,
+               static_cast<float>(last_attention_ * cp.attention_gain));
+  const std::span<const float> ctx = window_.vector();
+  std::copy(ctx.begin(), ctx.end(), x1_.begin());
+  const int attended = ablate_.attention ? 0 : static_cast<int>(winner);
+  if (!ablate_.attention) {
+    audio::ZeroChannel(window_.layout(), x1_,
+                       winner == IntermodalAttention::kAction ? audio::Channel::kAudition
+                                                              : audio::Channel::kAction);
+  }
+
+  // 3. Level 1.
+  l1_->Recall(x1_, &rec1_);
+  Compact(x1_, &compact1_);
+
+  // 4. Level 2 on level 1's primed sensation.
+  bool passed = rec1_.action != 0;
+  double v2 = 0;
+  std::vector<float> l2_in;
+  if (l2_ != nullptr) {
+    l2_in = rec1_.primed_sensation.empty() ? compact1_ : rec1_.primed_sensation;
+    l2_->Recall(l2_in, &rec2_);
+    OneHot(rec1_.action, &proposal_);
+    v2 = l2_->PValueNearest(rec2_, proposal_);
+    if (rec1_.action != 0) passed = v2 > params_.value.gate;
+  }
+
+  // 5. The executed action.
+  const int executed = in.imposed_action > 0 ? in.imposed_action : (passed ? rec1_.action : 0);
+  const bool action_start = executed != 0 && executed != last_executed_;
+
+  // 6. Learning.
+  if (!frozen_) {
+    OneHot(executed, &onehot_);
+    LbeLearnInput li;
+    li.x = x1_;
+    li.sensation = compact1_;
+    li.executed = onehot_;
+    li.imposed = in.imposed_action > 0;
+    li.action_start = action_start;
+    if (l2_ != nullptr) {
+      li.internal = true;
+      li.internal_value = l2_->PValueNearest(rec2_, onehot_);
+    } else {
+      li.reward = static_cast<float>(in.reward);
+    }
+    SAIL_RETURN_IF_ERROR(l1_->Learn(li));
+    if (l2_ != nullptr) {
+      LbeLearnInput l2i;
+      l2i.x = l2_in;
+      l2i.sensation = l2_in;
+      l2i.executed = onehot_;
+      l2i.imposed = li.imposed;
+      l2i.action_start = action_start;
+      l2i.reward = static_cast<float>(in.reward);
+      SAIL_RETURN_IF_ERROR(l2_->Learn(l2i));
+    }
+  }
+
+  if (out != nullptr) {
+    *out = CoreTelemetry{};
+    out->executed_action = executed;
+    out->proposed_action = rec1_.action;
+    out->r_action = rec1_.r.action;
+    out->r_confidence = rec1_.r.confidence;
+    out->p_action = rec1_.p.action;
+    out->p_confidence = rec1_.p.confidence;
+    out->winner_tree = rec1_.winner;
+    out->l2_value = v2;
+    out->gated = rec1_.action != 0 && !passed;
+    out->attention = attended;
+    out->eligibility_audio = attention_.eligibility_audio();
+    out->eligibility_action = attention_.eligibility_action();
+    out->l1_prototype = rec1_.p.found ? rec1_.p.prototype : rec1_.r.prototype;
+  }
+  last_executed_ = executed;
+  last_attention_ = attended;
+  ++tick_;
+  return Status::Ok();
+}
+
+void TwoLevelCore::SetFrozen(bool frozen) {
+  if (frozen_ && !frozen) {
+    l1_->ResetChains();
+    if (l2_) l2_->ResetChains();
+  }
+  frozen_ = frozen;
+}
+
+uint64_t TwoLevelCore::LearnedHash() const {
+  Hasher h;
+  h.UpdateString("sail.agent.learned.v1");
+  h.UpdateI64(k_);
+  h.UpdateU64((ablate_.ptree ? 1u : 0u) | (ablate_.attention ? 2u : 0u) | (ablate_.level2 ? 4u : 0u) |
+              (ablate_.ihdr ? 8u : 0u));
+  HashParams(params_, h);
+  l1_->HashState(h);
+  h.UpdateU64(l2_ ? 1 : 0);
+  if (l2_) l2_->HashState(h);
+  return h.Digest();
+}
+
+void TwoLevelCore::HashState(Hasher& h) const {
+  h.UpdateU64(LearnedHash());
+  attention_.HashState(h);
+  window_.HashState(h);
+  h.UpdateI64(last_executed_);
+  h.UpdateI64(last_attention_);
+  h.UpdateU64(frozen_ ? 1 : 0);
+  h.UpdateU64(tick_);
+}
+
+std::vector<std::pair<std::string, Regressor*>> TwoLevelCore::Trees() {
+  std::vector<std::pair<std::string, Regressor*>> t;
+  if (l1_->rtree()) t.emplace_back("l1.r", l1_->rtree());
+  if (l1_->ptree()) t.emplace_back("l1.p", l1_->ptree());
+  if (l2_ && l2_->ptree()) t.emplace_back("l2.p", l2_->ptree());
+  return t;
+}
+
+Status TwoLevelCore::Flush() {
+  for (auto& [name, tree] : Trees()) {
+    Status s = tree->Flush();
+    if (!s.ok()) return s.WithContext(name);
+  }
+  return Status::Ok();
+}
+
+}  // namespace sail::engine

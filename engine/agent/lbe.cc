@@ -1,0 +1,216 @@
+#include "engine/agent/lbe.h"
+
+#include <algorithm>
+#include <cmath>
+
+namespace sail::engine {
+
+namespace {
+
+int ArgmaxAction(std::span<const float> a, double action_min) {
+  int best = -1;
+  float bv = 0;
+  for (size_t i = 0; i < a.size(); ++i) {
+    if (best < 0 || a[i] > bv) {
+      best = static_cast<int>(i);
+      bv = a[i];
+    }
+  }
+  return (best >= 0 && bv >= action_min) ? best + 1 : 0;
+}
+
+void Blend(std::span<float> dst, std::span<const float> src, double w) {
+  for (size_t i = 0; i < dst.size(); ++i) {
+    dst[i] = static_cast<float>((1.0 - w) * dst[i] + w * src[i]);
+  }
+}
+
+}  // namespace
+
+Lbe::Lbe(std::string name, const PrimedLayout& layout, const AgentParams& params,
+         const PuqParams& puq, std::unique_ptr<Regressor> rtree, std::unique_ptr<Regressor> ptree)
+    : name_(std::move(name)),
+      layout_(layout),
+      params_(params),
+      puq_params_(puq),
+      rtree_(std::move(rtree)),
+      ptree_(std::move(ptree)),
+      puq_(puq.length),
+      y_(static_cast<size_t>(layout.effectors + layout.sensation_dim)) {}
+
+bool Lbe::Resolve(Regressor* tree, const Ref& ref, PrimedEntry* out) {
+  if (tree == nullptr || ref.prototype == kNoPrototype || ref.slot < 0) return false;
+  if (ref.prototype >= tree->prototype_count()) return false;
+  PrimedList list(tree->Payload(ref.prototype), layout_);
+  if (ref.slot >= list.size()) return false;
+  PrimedEntry e = list.at(ref.slot);
+  if (e.stamp() != ref.stamp) return false;  // the slot was reused
+  *out = e;
+  return true;
+}
+
+void Lbe::RecallTree(Regressor* tree, std::span<const float> x, TreeRecall* out,
+                     std::vector<float>* sensation) {
+  *out = TreeRecall{};
+  sensation->clear();
+  if (tree == nullptr) return;
+  const Retrieval ret = tree->Retrieve(x);
+  if (!ret.found()) return;
+  PrimedList list(ret.payload, layout_);
+  if (list.size() == 0) return;
+  out->found = true;
+  out->prototype = ret.prototype;
+  out->distance = ret.distance;
+  const double denom = static_cast<double>(ret.distance) + params_.value.epsilon;
+  for (int s = 0; s < list.size(); ++s) {
+    const PrimedEntry e = list.at(s);
+    const double c = e.value() / denom;
+    if (out->slot < 0 || c > out->confidence) {
+      out->slot = s;
+      out->confidence = c;
+      out->value = e.value();
+    }
+  }
+  const PrimedEntry best = list.at(out->slot);
+  out->action = ArgmaxAction(best.action(), params_.value.action_min);
+  sensation->assign(best.sensation().begin(), best.sensation().end());
+}
+
+void Lbe::Recall(std::span<const float> x, LbeRecall* out) {
+  RecallTree(rtree_.get(), x, &out->r, &sens_r_);
+  RecallTree(ptree_.get(), x, &out->p, &sens_p_);
+  out->winner = -1;
+  out->confidence = 0;
+  out->action = 0;
+  out->primed_sensation.clear();
+  // Ties go to the R-tree (reality over priming).
+  if (out->r.found && (!out->p.found || out->r.confidence >= out->p.confidence)) {
+    out->winner = 0;
+    out->confidence = out->r.confidence;
+    out->action = out->r.action;
+    out->primed_sensation = sens_r_;
+  } else if (out->p.found) {
+    out->winner = 1;
+    out->confidence = out->p.confidence;
+    out->action = out->p.action;
+    out->primed_sensation = sens_p_;
+  }
+  if (!(out->confidence > params_.value.theta)) out->action = 0;
+}
+
+float Lbe::PValueNearest(const LbeRecall& rec, std::span<const float> action) {
+  if (!rec.p.found || ptree_ == nullptr) return 0.0f;
+  PrimedList list(ptree_->Payload(rec.p.prototype), layout_);
+  const auto [slot, dist] = list.Nearest(action);
+  (void)dist;
+  return slot < 0 ? 0.0f : list.at(slot).value();
+}
+
+StatusOr<Lbe::Ref> Lbe::LearnTree(Regressor* tree, bool is_p, const LbeLearnInput& in) {
+  const size_t k = static_cast<size_t>(layout_.effectors);
+  std::copy(in.executed.begin(), in.executed.end(), y_.begin());
+  std::copy(in.sensation.begin(), in.sensation.end(), y_.begin() + static_cast<std::ptrdiff_t>(k));
+  SAIL_ASSIGN_OR_RETURN(const LearnResult res, tree->Learn(in.x, y_));
+  PrimedList list(tree->Payload(res.prototype), layout_);
+  auto [slot, dist] = list.Nearest(in.executed);
+  if (slot < 0 || dist > params_.primed.action_match) {
+    // Birth (§III-C): value 1 if the action was imposed, else 0.
+    slot = list.Add(in.executed, in.imposed ? 1.0f : 0.0f, in.sensation);
+  } else {
+    PrimedEntry e = list.at(slot);
+    const uint32_t visits = e.visits() == UINT32_MAX ? UINT32_MAX : e.visits() + 1;
+    e.set_visits(visits);
+    if (in.imposed) {
+      // Step 5: the teacher's action and value 1.
+      std::copy(in.executed.begin(), in.executed.end(), e.action().begin());
+      e.set_value(1.0f);
+    } else if (!is_p) {
+      // The R-tree's immediate mapping is the amnesic mean of what followed;
+      // the P-tree's action part is driven by its PUQ alone.
+      const double w = std::max(1.0 / visits, params_.value.r_action_floor);
+      Blend(e.action(), in.executed, w);
+    }
+  }
+  PrimedEntry e = list.at(slot);
+  if (in.internal && !in.imposed) {
+    const double w = params_.value.internal_weight;
+    e.set_value(static_cast<float>((1.0 - w) * e.value() + w * in.internal_value));
+  }
+  return Ref{res.prototype, slot, e.stamp()};
+}
+
+void Lbe::Sweep() {
+  for (int i = puq_.size() - 2; i >= 0; --i) {
+    const PuqItem& a = puq_.at(i);
+    const PuqItem& b = puq_.at(i + 1);
+    // A repeated entry is its own future: eq. (13) then decays it by γ per
+    // tick of the run (long silence predicts nothing).
+    PrimedEntry ea(nullptr, layout_), eb(nullptr, layout_);
+    if (!Resolve(ptree_.get(), Ref{a.prototype, a.slot, a.stamp}, &ea)) continue;
+    if (!Resolve(ptree_.get(), Ref{b.prototype, b.slot, b.stamp}, &eb)) continue;
+    const uint32_t n = std::min(ea.n() + 1, puq_params_.n_cap);
+    ea.set_n(n);
+    const double w = PuqWeight(n, puq_params_);
+    const double g = puq_params_.gamma;
+    PuqBlend(ea.action(), eb.action(), g, w);
+    PuqBlend(ea.sensation(), eb.sensation(), g, w);
+    ea.set_value(static_cast<float>((1.0 - w) * ea.value() + w * (a.reward + g * eb.value())));
+  }
+}
+
+Status Lbe::Learn(const LbeLearnInput& in) {
+  // The deferred write: the entry learned last tick is primed with this input.
+  PrimedEntry e(nullptr, layout_);
+  for (auto [tree, pending] : {std::pair{rtree_.get(), &pending_r_}, std::pair{ptree_.get(), &pending_p_}}) {
+    if (Resolve(tree, *pending, &e)) {
+      const double w = std::max(1.0 / std::max<uint32_t>(e.visits(), 1), params_.primed.sensation_floor);
+      Blend(e.sensation(), in.sensation, w);
+    }
+    *pending = Ref{};
+  }
+  const double rho = params_.value.credit_weight;
+  if (rtree_ != nullptr) {
+    SAIL_ASSIGN_OR_RETURN(pending_r_, LearnTree(rtree_.get(), false, in));
+    if (in.action_start) r_action_start_ = pending_r_;
+    if (in.reward != 0 && Resolve(rtree_.get(), r_action_start_, &e)) {
+      e.set_value(static_cast<float>((1.0 - rho) * e.value() + rho * in.reward));
+    }
+  }
+  if (ptree_ != nullptr) {
+    SAIL_ASSIGN_OR_RETURN(pending_p_, LearnTree(ptree_.get(), true, in));
+    puq_.Push(PuqItem{pending_p_.prototype, pending_p_.slot, pending_p_.stamp, 0.0f, in.action_start});
+    if (in.reward != 0) {
+      const int idx = puq_.CreditActionStart(in.reward);
+      if (idx >= 0) {
+        const PuqItem& it = puq_.at(idx);
+        if (Resolve(ptree_.get(), Ref{it.prototype, it.slot, it.stamp}, &e)) {
+          e.set_value(static_cast<float>((1.0 - rho) * e.value() + rho * in.reward));
+        }
+      }
+    }
+    Sweep();
+  }
+  return Status::Ok();
+}
+
+void Lbe::ResetChains() {
+  puq_.Clear();
+  pending_r_ = pending_p_ = r_action_start_ = Ref{};
+}
+
+void Lbe::HashState(Hasher& h) const {
+  h.UpdateString("lbe.v1");
+  h.UpdateString(name_);
+  puq_.HashState(h);
+  for (const Ref* r : {&pending_r_, &pending_p_, &r_action_start_}) {
+    h.UpdateU64(r->prototype);
+    h.UpdateI64(r->slot);
+    h.UpdateU64(r->stamp);
+  }
+  h.UpdateU64(rtree_ ? 1 : 0);
+  if (rtree_) rtree_->HashState(h);
+  h.UpdateU64(ptree_ ? 1 : 0);
+  if (ptree_) ptree_->HashState(h);
+}
+
+}  // namespace sail::engine

@@ -1,0 +1,120 @@
+// Lbe: the level-building element of the paper's Fig. 10 (one sensorimotor
+// level): an R-tree and a P-tree over the level's input, each prototype
+// carrying its list of primed contexts (engine/agent/primed.h), the P-tree's
+// PUQ (engine/agent/puq.h) and the value system's confidence index (15).
+//
+// One tick of a level is Recall() (retrieve both trees, score every primed
+// context, propose an action) followed, unless frozen, by Learn() (steps 5 and
+// 7 of §III-E: store the executed action, run the PUQ). Timing: the entry
+// learned at tick t receives its primed *sensation* at tick t + 1 (the compact
+// form of the next input), a deferred write, since the next context is what
+// "primed" means.
+//
+// Thread-safety: none; owned by the agent core. Deterministic.
+#ifndef SAIL_ENGINE_AGENT_LBE_H_
+#define SAIL_ENGINE_AGENT_LBE_H_
+
+#include <cstdint>
+#include <memory>
+#include <span>
+#include <string>
+#include <vector>
+
+#include "engine/agent/params.h"
+#include "engine/agent/primed.h"
+#include "engine/agent/puq.h"
+#include "engine/regressor.h"
+#include "util/hash.h"
+#include "util/status.h"
+
+namespace sail::engine {
+
+// One tree's best primed context for the input.
+struct TreeRecall {
+  bool found = false;          // the tree has a prototype with a non-empty list
+  uint32_t prototype = kNoPrototype;
+  double distance = 0;         // d of eq. (15)
+  int slot = -1;               // entry with the highest confidence
+  double confidence = 0;       // c = v / (d + ε)
+  float value = 0;
+  int action = 0;              // argmax of a_p (1..K) if it reaches action_min, else 0
+};
+
+struct LbeRecall {
+  TreeRecall r, p;
+  int winner = -1;             // 0 = R-tree, 1 = P-tree, −1 = no entry anywhere
+  double confidence = 0;       // the winner's c
+  int action = 0;              // proposed action: winner's action if c > θ, else 0
+  std::vector<float> primed_sensation;  // the winner's x_p (S floats); empty if none
+};
+
+struct LbeLearnInput {
+  std::span<const float> x;          // the input recalled this tick
+  std::span<const float> sensation;  // its compact form (S floats)
+  std::span<const float> executed;   // K floats: the action executed this tick (0 = none)
+  bool imposed = false;              // the teacher imposed it (value born/reset to 1)
+  bool action_start = false;         // an action began this tick
+  float reward = 0;                  // external reward to credit to this level (0 = none)
+  bool internal = false;             // apply the internal reward below
+  float internal_value = 0;          // v(p2) from level 2 (two-level agent)
+};
+
+class Lbe {
+ public:
+  // rtree may be null (level 2, or the ptree ablation keeps only R; ptree null
+  // means no P-tree/PUQ). REQUIRES: each tree's shape is
+  // {x_dim, K + S, layout.payload_bytes()}.
+  Lbe(std::string name, const PrimedLayout& layout, const AgentParams& params,
+      const PuqParams& puq, std::unique_ptr<Regressor> rtree, std::unique_ptr<Regressor> ptree);
+
+  // Retrieves both trees and scores their primed contexts. Does not learn.
+  void Recall(std::span<const float> x, LbeRecall* out);
+
+  // The value of the entry of the P-tree prototype found by the last Recall()
+  // whose primed action is nearest to `action`; 0 when there is none.
+  // REQUIRES: no Learn() since that Recall().
+  float PValueNearest(const LbeRecall& rec, std::span<const float> action);
+
+  // Learns the tick (see LbeLearnInput). Fails only if a tree cannot grow; the
+  // tick is then partly applied to the other tree (documented in docs/agent.md).
+  Status Learn(const LbeLearnInput& in);
+
+  // Forgets the PUQ and the pending deferred writes (after a frozen spell the
+  // queue's time chain is broken).
+  void ResetChains();
+
+  const std::string& name() const noexcept { return name_; }
+  Regressor* rtree() noexcept { return rtree_.get(); }
+  Regressor* ptree() noexcept { return ptree_.get(); }
+  const Puq& puq() const noexcept { return puq_; }
+  void HashState(Hasher& h) const;
+
+ private:
+  struct Ref {
+    uint32_t prototype = kNoPrototype;
+    int32_t slot = -1;
+    uint32_t stamp = 0;
+  };
+  // The entry a Ref points to, if it still holds the same occupant.
+  bool Resolve(Regressor* tree, const Ref& ref, PrimedEntry* out);
+  void RecallTree(Regressor* tree, std::span<const float> x, TreeRecall* out,
+                  std::vector<float>* sensation);
+  // Learns x in `tree`, returns the entry serving the executed action.
+  StatusOr<Ref> LearnTree(Regressor* tree, bool is_p, const LbeLearnInput& in);
+  void Sweep();
+
+  std::string name_;
+  PrimedLayout layout_;
+  AgentParams params_;
+  PuqParams puq_params_;
+  std::unique_ptr<Regressor> rtree_, ptree_;
+  Puq puq_;
+  Ref pending_r_, pending_p_;     // deferred primed-sensation writes
+  Ref r_action_start_;            // R-tree entry where the latest action began
+  std::vector<float> y_;          // scratch: K + S
+  std::vector<float> sens_r_, sens_p_;  // scratch: recall sensations
+};
+
+}  // namespace sail::engine
+
+#endif  // SAIL_ENGINE_AGENT_LBE_H_

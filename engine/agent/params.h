@@ -1,0 +1,101 @@
+// sail::engine::AgentParams: every parameter of the developmental agent (the
+// LBE of the paper's Fig. 10 and the two-level agent of §IV), with its default.
+// The defaults, and the experiment that chose each one, are documented in
+// docs/agent.md ("Parameters"). Units: "context units" are the Euclidean units
+// of the last context vector (frames of [13 MFCC | reward | K effectors |
+// attention], each block scaled by its gain below).
+#ifndef SAIL_ENGINE_AGENT_PARAMS_H_
+#define SAIL_ENGINE_AGENT_PARAMS_H_
+
+#include <cstdint>
+
+#include "engine/ihdr/params.h"
+#include "util/hash.h"
+#include "util/status.h"
+
+namespace sail::engine {
+
+// The prototype updating queue (PUQ) of a P-tree, eq. (13)/(14):
+//   p(t) ← (1 − w)·p(t) + w·γ·p(t+1),  w = min(1, (1 + μ)/n),  n = min(updates, n_cap)
+struct PuqParams {
+  int length = 30;       // L: entries kept (the paper's Fig. 11 uses 30)
+  double gamma = 0.9;    // γ: time discount
+  double mu = 0.0;       // μ: amnesic parameter (larger = faster learning)
+  // The update count n saturates here, so an entry keeps a learning rate of at
+  // least (1 + μ)/n_cap (the amnesic mean's "plasticity floor"); without it an
+  // entry updated thousands of times could never be re-taught or extinguished.
+  uint32_t n_cap = 60;
+};
+
+// Each prototype's list of primed contexts (its payload).
+struct PrimedParams {
+  int capacity = 3;             // entries per prototype (non-action + 2 actions)
+  int sensation_blocks = 3;     // primed sensation = block means of the next context over B blocks
+  double action_match = 0.75;   // an entry serves an executed action within this distance
+  double sensation_floor = 0.1; // lowest learning rate of the deferred primed-sensation write
+};
+
+// Value system: confidence index (15) c = v / (d + ε) and the action selector.
+struct ValueParams {
+  double epsilon = 1e-3;   // ε, context units
+  double theta = 0.05;     // θ: an action fires iff the best c > θ
+  double action_min = 0.3; // the winning entry's largest action component must reach this
+  double gate = 0.0;       // level 2 passes level 1's action iff v(p2) > gate
+  // Reward credit (Fig. 15): weight with which a reward overwrites the value of
+  // the entry where the most recent action started (then backpropagated).
+  double credit_weight = 0.8;
+  // Two-level: weight with which v(p2) (level 2's value) pulls the value of the
+  // entry level 1 learns this tick ("internal reward").
+  double internal_weight = 0.2;
+  // Weight of the R-tree's pull towards the executed action (its amnesic floor).
+  double r_action_floor = 0.1;
+};
+
+// Intermodal attention (§III-D): eligibility = amnesic σ of each channel's
+// per-frame magnitude; winner-take-all; the loser is zeroed in the context.
+struct AttentionParams {
+  double beta = 0.08;        // forgetting rate of the amnesic mean/variance (~12 frames)
+  double audio_scale = 1.0;  // eligibility of audition = σ_audio / audio_scale
+  double action_scale = 0.5; // eligibility of action   = σ_action / action_scale
+};
+
+// The gains of the context blocks (the paper's context is the raw concatenation;
+// the gains only matter relative to the trees' delta_x and θ).
+struct ContextParams {
+  double audio_gain = 1.0;
+  double reward_gain = 1.0;
+  double action_gain = 3.0;     // one frame of action sensation moves the context by 3
+  double attention_gain = 1.0;
+  // The agent (audio-facing wrapper) multiplies normalised MFCC by this before
+  // the core sees them (normalised c0 spans ~[-40, 5]).
+  double mfcc_scale = 0.1;
+};
+
+// The regressors of the three trees.
+struct TreeParams {
+  ihdr::IhdrParams l1;  // R-tree and P-tree of level 1 (input: the last context)
+  ihdr::IhdrParams l2;  // P-tree of level 2 (input: level 1's primed sensation)
+};
+
+struct AgentParams {
+  PuqParams puq1;
+  PuqParams puq2;
+  PrimedParams primed;
+  ValueParams value;
+  AttentionParams attention;
+  ContextParams context;
+  TreeParams trees;
+};
+
+// The documented defaults (docs/agent.md), including the tree thresholds.
+AgentParams DefaultAgentParams();
+
+// kInvalidArgument naming the first bad field.
+Status ValidateParams(const AgentParams& p);
+
+// Feeds every parameter into h (part of the learned state's identity).
+void HashParams(const AgentParams& p, Hasher& h);
+
+}  // namespace sail::engine
+
+#endif  // SAIL_ENGINE_AGENT_PARAMS_H_

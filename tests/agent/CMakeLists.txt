@@ -1,0 +1,2 @@
+# Tests of the developmental agent (engine/agent), on synthetic sensory streams.
+sail_test(agent_skill_test SOURCES skill_test.cc DEPS sail_agent)

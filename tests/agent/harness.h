@@ -1,0 +1,136 @@
+// Synthetic sensory streams for the agent's tests (no audio): patterns are
+// distinct 13-d feature trajectories over ~25 ticks plus Gaussian noise,
+// silence is low-noise zeros, actions are imposed for N ticks, gaps ~190
+// ticks (3.5 s). Everything is seeded: a stream is the same on every run.
+#ifndef SAIL_TESTS_AGENT_HARNESS_H_
+#define SAIL_TESTS_AGENT_HARNESS_H_
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <cstdint>
+#include <memory>
+#include <random>
+#include <vector>
+
+#include "engine/agent/core.h"
+
+namespace sail::engine::testing {
+
+inline constexpr int kPatternTicks = 25;
+inline constexpr int kActionTicks = 20;
+inline constexpr int kGapTicks = 190;
+
+// A pattern: 13 sinusoids with pattern-specific frequency, phase and offset.
+struct Pattern {
+  std::array<double, 13> freq{}, phase{}, offset{};
+  int ticks = kPatternTicks;
+  static Pattern Make(uint64_t id) {
+    std::mt19937_64 g(0x9e3779b97f4a7c15ull * (id + 1));
+    std::uniform_real_distribution<double> u(0.0, 1.0);
+    Pattern p;
+    for (int i = 0; i < 13; ++i) {
+      p.freq[i] = 0.05 + 0.25 * u(g);
+      p.phase[i] = 6.283185307179586 * u(g);
+      p.offset[i] = 1.2 * (u(g) - 0.5);
+    }
+    return p;
+  }
+  std::array<float, 13> Frame(int t, double noise, std::mt19937_64& g) const {
+    std::normal_distribution<double> n(0.0, 1.0);
+    std::array<float, 13> f{};
+    for (int i = 0; i < 13; ++i) {
+      f[i] = static_cast<float>(offset[i] + std::sin(freq[i] * t * 6.283185307179586 + phase[i]) + noise * n(g));
+    }
+    return f;
+  }
+};
+
+struct Options {
+  int effectors = 3;
+  Ablations ablate;
+  AgentParams params = DefaultAgentParams();
+  double pattern_noise = 0.15;
+  double silence_noise = 0.02;
+  uint64_t seed = 1;
+};
+
+class Harness {
+ public:
+  explicit Harness(const Options& o) : o_(o), rng_(o.seed) {
+    CoreConfig c;
+    c.effectors = o.effectors;
+    c.ablate = o.ablate;
+    c.params = o.params;
+    auto core = TwoLevelCore::Create(c, MakeTreeFactory(""));
+    status_ = core.status();
+    if (core.ok()) core_ = std::move(core).value();
+  }
+  bool ok() const { return core_ != nullptr; }
+  const Status& status() const { return status_; }
+  TwoLevelCore& core() { return *core_; }
+
+  // One tick with the given audio frame.
+  void Step(const std::array<float, 13>& audio, int imposed = 0, int reward = 0) {
+    CoreInput in;
+    in.audio = audio;
+    in.imposed_action = imposed;
+    in.reward = reward;
+    CoreTelemetry t;
+    Status s = core_->Tick(in, &t);
+    if (!s.ok()) status_ = s;
+    log_.push_back(t);
+  }
+  std::array<float, 13> SilenceFrame() {
+    std::normal_distribution<double> n(0.0, 1.0);
+    std::array<float, 13> f{};
+    for (float& v : f) v = static_cast<float>(o_.silence_noise * n(rng_));
+    return f;
+  }
+  void Silence(int ticks, int imposed = 0) {
+    for (int i = 0; i < ticks; ++i) Step(SilenceFrame(), imposed);
+  }
+  void Play(const Pattern& p) {
+    for (int t = 0; t < p.ticks; ++t) Step(p.Frame(t, o_.pattern_noise, rng_));
+  }
+  // Silence with the action imposed (the teacher holds the arm) so that the
+  // action lasts `ticks` in all: if the agent already started it on its own,
+  // the teacher only completes it (a petal has one length).
+  void Impose(int action, int ticks = kActionTicks) {
+    int running = 0;
+    for (size_t i = log_.size(); i > 0 && log_[i - 1].executed_action == action; --i) ++running;
+    Silence(std::max(0, ticks - running), action);
+  }
+  // The agent's reward sensor for one silent tick.
+  void Reward(int r) { Step(SilenceFrame(), 0, r); }
+
+  const std::vector<CoreTelemetry>& log() const { return log_; }
+  size_t now() const { return log_.size(); }
+  // Ticks in [from, to) whose executed action equals `action` (0 = any action).
+  int Count(size_t from, size_t to, int action) const {
+    int c = 0;
+    for (size_t i = from; i < to && i < log_.size(); ++i) {
+      const int a = log_[i].executed_action;
+      if (action == 0 ? a != 0 : a == action) ++c;
+    }
+    return c;
+  }
+  // First tick in [from, to) executing `action`, or −1.
+  long First(size_t from, size_t to, int action) const {
+    for (size_t i = from; i < to && i < log_.size(); ++i) {
+      if (log_[i].executed_action == action) return static_cast<long>(i);
+    }
+    return -1;
+  }
+
+ private:
+  Options o_;
+  std::mt19937_64 rng_;
+  std::unique_ptr<TwoLevelCore> core_;
+  Status status_;
+  std::vector<CoreTelemetry> log_;
+};
+
+}  // namespace sail::engine::testing
+
+#endif  // SAIL_TESTS_AGENT_HARNESS_H_

@@ -1,0 +1,144 @@
+// Items 3-5 of issue 4: basic skill, task transfer, and the ablations that
+// break transfer, on synthetic sensory streams.
+#include <cstdio>
+
+#include <gtest/gtest.h>
+
+#include "tests/agent/harness.h"
+
+namespace sail::engine::testing {
+namespace {
+
+// Trains `pairs` pairings of each (pattern, action), interleaved.
+void TrainBasic(Harness& h, const std::vector<std::pair<Pattern, int>>& skills, int pairs) {
+  h.Silence(40);
+  for (int r = 0; r < pairs; ++r) {
+    for (const auto& [p, a] : skills) {
+      h.Play(p);
+      h.Impose(a);
+      h.Silence(kGapTicks);
+    }
+  }
+}
+
+struct Trial {
+  int hits = 0, wrong = 0, silence_fires = 0, trials = 0;
+};
+
+// Plays fresh noisy variants; a hit is the expected action within the pattern
+// or the 30 ticks after it and no other action.
+Trial TestSkill(Harness& h, const std::vector<std::pair<Pattern, int>>& skills, int reps) {
+  Trial t;
+  for (int r = 0; r < reps; ++r) {
+    for (const auto& [p, a] : skills) {
+      const size_t s = h.now();
+      h.Play(p);
+      h.Silence(kGapTicks);
+      const size_t win_end = s + kPatternTicks + 30;
+      const bool hit = h.Count(s, win_end, a) > 0;
+      int other = 0;
+      for (int b = 1; b <= 3; ++b) if (b != a) other += h.Count(s, win_end, b);
+      t.hits += (hit && other == 0) ? 1 : 0;
+      t.wrong += other > 0 ? 1 : 0;
+      // After the response window (an action lasts ~20 ticks), silence must stay silent.
+      t.silence_fires += h.Count(win_end + 20, h.now(), 0);
+      ++t.trials;
+    }
+  }
+  return t;
+}
+
+void Dump(const Harness& h, size_t from, size_t to) {
+  for (size_t i = from; i < to && i < h.log().size(); ++i) {
+    const CoreTelemetry& t = h.log()[i];
+    std::printf("%5zu ex=%d prop=%d r=%d(%.3f) p=%d(%.3f) win=%d v2=%.3f g=%d att=%d ea=%.3f eb=%.3f\n", i,
+                t.executed_action, t.proposed_action, t.r_action, t.r_confidence, t.p_action, t.p_confidence,
+                t.winner_tree, t.l2_value, t.gated, t.attention, t.eligibility_audio, t.eligibility_action);
+  }
+}
+
+TEST(SkillTest, BasicSkillWithinThreePairings) {
+  Options o;
+  o.ablate.ihdr = true;
+  Harness h(o);
+  ASSERT_TRUE(h.ok()) << h.status().ToString();
+  const std::vector<std::pair<Pattern, int>> skills = {{Pattern::Make(1), 1}, {Pattern::Make(2), 2},
+                                                       {Pattern::Make(3), 3}};
+  TrainBasic(h, skills, 3);
+  ASSERT_TRUE(h.status().ok()) << h.status().ToString();
+  if (getenv("SAIL_AGENT_DUMP_TRAIN")) Dump(h, 1700, 1760);
+  h.core().SetFrozen(true);
+  const size_t s = h.now();
+  const Trial t = TestSkill(h, skills, 7);
+  if (getenv("SAIL_AGENT_DUMP")) Dump(h, s, s + 260);
+  std::printf("basic skill: %d/%d hits, %d wrong, %d silence fires\n", t.hits, t.trials, t.wrong, t.silence_fires);
+  EXPECT_GE(t.hits * 100, 95 * t.trials);
+  EXPECT_EQ(t.silence_fires, 0);
+}
+
+// Runs silence until the agent's current action has ended (at most `limit`
+// ticks); returns whether an action was seen and ended.
+bool UntilActionEnds(Harness& h, int limit) {
+  bool seen = false;
+  for (int i = 0; i < limit; ++i) {
+    const int a = h.log().empty() ? 0 : h.log().back().executed_action;
+    if (a != 0) seen = true;
+    if (seen && a == 0) return true;
+    h.Silence(1);
+  }
+  return false;
+}
+
+struct TransferResult {
+  int first = 0, chain = 0, trials = 0, training_a = 0;
+};
+
+// Step 1 (basic skills A->a, B->b, 3 pairings), step 2 (`practice` times: C,
+// then A, which elicits a, then B at a's end, which elicits b), then the test:
+// C alone, `tests` times, frozen.
+TransferResult RunTransfer(const Options& o, int practice, int tests, bool dump = false) {
+  Harness h(o);
+  EXPECT_TRUE(h.ok()) << h.status().ToString();
+  TransferResult res;
+  if (!h.ok()) return res;
+  const Pattern A = Pattern::Make(1), B = Pattern::Make(2), C = Pattern::Make(7);
+  TrainBasic(h, {{A, 1}, {B, 2}}, 3);
+  for (int r = 0; r < practice; ++r) {
+    const size_t s = h.now();
+    h.Play(C);
+    h.Play(A);
+    const bool ended = UntilActionEnds(h, 60);
+    res.training_a += (h.Count(s, h.now(), 1) > 0) ? 1 : 0;
+    if (ended) {
+      h.Play(B);
+      UntilActionEnds(h, 60);
+    }
+    h.Silence(kGapTicks);
+  }
+  h.core().SetFrozen(true);
+  for (int r = 0; r < tests; ++r) {
+    const size_t s = h.now();
+    h.Play(C);
+    h.Silence(kGapTicks);
+    const long fa = h.First(s, s + kPatternTicks + 30, 1);
+    const long fb = fa < 0 ? -1 : h.First(static_cast<size_t>(fa), static_cast<size_t>(fa) + 80, 2);
+    res.first += fa >= 0 ? 1 : 0;
+    res.chain += (fa >= 0 && fb > fa) ? 1 : 0;
+    ++res.trials;
+    if (dump && r == 0) Dump(h, s, s + 120);
+  }
+  EXPECT_TRUE(h.status().ok()) << h.status().ToString();
+  return res;
+}
+
+TEST(SkillTest, TaskTransferFullAgent) {
+  Options o;
+  o.ablate.ihdr = true;
+  const TransferResult r = RunTransfer(o, 6, 10, getenv("SAIL_AGENT_DUMP") != nullptr);
+  std::printf("transfer (full): training a %d/6; test C -> a %d/%d, C -> a then b %d/%d\n", r.training_a, r.first,
+              r.trials, r.chain, r.trials);
+  EXPECT_GE(r.chain * 10, 9 * r.trials);
+}
+
+}  // namespace
+}  // namespace sail::engine::testing
