@@ -11,10 +11,12 @@ double MfccNormalizer::FloorC0() noexcept {
 }
 
 MfccNormalizer::MfccNormalizer(const NormalizerParams& params)
-    : params_(params), level_(FloorC0()) {}
+    : params_(params), level_(MinLevel()) {}
+
+double MfccNormalizer::MinLevel() const noexcept { return FloorC0() + params_.range; }
 
 void MfccNormalizer::Reset() noexcept {
-  level_ = FloorC0();
+  level_ = MinLevel();
   frames_ = 0;
 }
 
@@ -24,10 +26,16 @@ void MfccNormalizer::Apply(MfccFrame& f) noexcept {
   // Anything more than `range` below the level counts as silence at exactly
   // level - range: the update then depends on the level only, never on how
   // silent the silence is (digital zero vs. a noise floor).
+  // Catch up with a frame far above the level at once (a new, louder source,
+  // or speech after the level settled on the silence floor): relative, so
+  // the state no longer depends on the absolute level it came from.
+  level_ = std::max(level_, c0 - range);
   const double x = std::max(c0, level_ - range);
-  const double rate = x > level_ ? params_.attack : params_.release;
+  const double rate = x > level_ ? params_.attack
+                      : c0 > level_ - range ? params_.follow  // quieter speech
+                                            : params_.release; // gated: silence
   level_ += rate * (x - level_);
-  level_ = std::max(level_, FloorC0());
+  level_ = std::max(level_, MinLevel());
   ++frames_;
 
   const double rel = c0 - level_;
@@ -41,6 +49,7 @@ void MfccNormalizer::Apply(MfccFrame& f) noexcept {
 void MfccNormalizer::HashState(Hasher& h) const {
   h.UpdateString("mfccnorm.v1");
   h.UpdateF64(params_.attack);
+  h.UpdateF64(params_.follow);
   h.UpdateF64(params_.release);
   h.UpdateF64(params_.range);
   h.UpdateF64(params_.fade);

@@ -6,17 +6,24 @@
 // 1e-10 floor clips. So the normaliser tracks the speech level of c0 and
 // expresses c0 relative to it:
 //
-//   x   = max(c0, level - range)            // anything far below the level is "silence"
-//   level += (x > level ? attack : release) * (x - level)
-//   level  = max(level, floor_c0)
+//   level  = max(level, c0 - range)          // catch up: never more than `range` below
+//   x      = max(c0, level - range)          // anything far below the level is "silence"
+//   level += rate * (x - level),  rate = attack  if x > level
+//                                       = follow  if level - range < c0 <= level
+//                                       = release if c0 <= level - range (silence)
+//   level  = max(level, floor_c0 + range)   // digital silence always counts as silence
 //   c0'    = max(c0 - level, -range)
 //   g      = clamp((c0 - level + range) / fade, 0, 1)
 //   c_i'   = g * c_i   (i >= 1)              // frames near the floor fade to the
 //                                            // same "silence" vector
 // Every step is shift-equivariant in c0 (a gain shifts c0 and level alike and
-// leaves c0', g unchanged), the update uses the frame's value relative to the
+// leaves c0', g unchanged). The catch-up step makes the state relative to the
+// signal from the first frame that rises `range` above the level (e.g. the
+// first speech after a long silence), so the same word at two levels gives
+// the same output from then on. The update uses the frame's value relative to the
 // level only, so silence lowers the level at a bounded, level-free rate
 // (release * range per frame) and never drags it to the absolute silence value.
+// Units: 1 c0 unit = 10 log10(e) / (sqrt(2/26) * 26) dB = 0.60 dB of gain.
 // It never sees utterance boundaries: streaming only, fixed-rate forgetting.
 //
 // Thread-safety: not shared between threads. Deterministic (double arithmetic).
@@ -29,13 +36,20 @@
 namespace sail::audio {
 
 struct NormalizerParams {
-  // Fraction of the gap closed per frame when c0 is above the level (fast:
-  // a new loud speaker is followed within a few frames).
-  double attack = 0.5;
-  // Fraction of the gap closed per frame when below (slow: 0.01 -> in
-  // silence the level falls range*release = 0.4 c0-units (~0.24 dB) per frame,
-  // ~13 dB/s, so a 25 dB quieter speaker is reached within a 3.5 s gap).
-  double release = 0.01;
+  // Fraction of the gap closed per frame when c0 is above the level. 1 = the
+  // level jumps to a new peak at once (a peak follower): the same word at two
+  // gains then gives the same output from its first frames on (docs/audio.md
+  // has the sweep: 0.5 left 5-10 units of residue per context).
+  double attack = 1.0;
+  // Fraction of the gap closed per frame when c0 is below the level but within
+  // `range` (speech, quieter than the level): time constant 20 frames = 0.36 s,
+  // about one word, so c0' keeps a word's loudness contour.
+  double follow = 0.05;
+  // Fraction of `range` the level falls per frame in gated silence (c0 more
+  // than `range` below the level): 0.04 -> 1.6 c0-units (~1 dB) per frame,
+  // ~53 dB/s, level-free, so silence never drags the level to the silence
+  // value, yet a 24 dB quieter speaker 1 s after a loud one is matched.
+  double release = 0.04;
   // How far below the level (in c0 units; 1 unit ~ 0.6 dB) a frame still counts.
   double range = 40.0;
   // Width (c0 units) of the fade of c1..c12 above the silence floor.
@@ -46,7 +60,7 @@ struct NormalizerParams {
 
 class MfccNormalizer {
  public:
-  // c0 of an all-floor frame: sqrt(2/26) * 26 * ln(1e-10) = -166.06...
+  // c0 of an all-floor frame: sqrt(2/26) * 26 * ln(1e-10) = -166.04...
   static double FloorC0() noexcept;
 
   explicit MfccNormalizer(const NormalizerParams& params = {});
@@ -54,7 +68,11 @@ class MfccNormalizer {
   // Normalises f in place and updates the level. REQUIRES: f is finite.
   void Apply(MfccFrame& f) noexcept;
 
-  // Back to the initial state (level = FloorC0()).
+  // The lowest level: FloorC0() + range, also the initial one, so an all-floor
+  // frame (digital silence) is always "silence" and maps to [-range, 0, ..., 0].
+  double MinLevel() const noexcept;
+
+  // Back to the initial state (level = MinLevel()).
   void Reset() noexcept;
 
   // The current speech-level estimate of c0.
