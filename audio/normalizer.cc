@@ -13,7 +13,7 @@ double MfccNormalizer::FloorC0() noexcept {
 MfccNormalizer::MfccNormalizer(const NormalizerParams& params)
     : params_(params), level_(MinLevel()) {}
 
-double MfccNormalizer::MinLevel() const noexcept { return FloorC0() + params_.range; }
+double MfccNormalizer::MinLevel() const noexcept { return FloorC0() + params_.silence_margin; }
 
 void MfccNormalizer::Reset() noexcept {
   level_ = MinLevel();
@@ -23,21 +23,32 @@ void MfccNormalizer::Reset() noexcept {
 void MfccNormalizer::Apply(MfccFrame& f) noexcept {
   const double c0 = f[0];
   const double range = params_.range;
-  // Anything more than `range` below the level counts as silence at exactly
-  // level - range: the update then depends on the level only, never on how
-  // silent the silence is (digital zero vs. a noise floor).
+  // Digital silence (within silence_margin of the all-floor value) is silence
+  // whatever the level; it says nothing about a speaker's loudness.
+  const bool digital_silence = c0 <= FloorC0() + params_.silence_margin;
   // Catch up with a frame far above the level at once (a new, louder source,
-  // or speech after the level settled on the silence floor): relative, so
-  // the state no longer depends on the absolute level it came from.
-  level_ = std::max(level_, c0 - range);
-  const double x = std::max(c0, level_ - range);
-  const double rate = x > level_ ? params_.attack
-                      : c0 > level_ - range ? params_.follow  // quieter speech
-                                            : params_.release; // gated: silence
-  level_ += rate * (x - level_);
+  // or speech after the level settled low): relative, so the state no longer
+  // depends on the absolute level it came from.
+  if (!digital_silence) level_ = std::max(level_, c0 - range);
+  // Anything more than `range` below the level is silence too, and lowers the
+  // level by a fixed step: the update never depends on how silent the silence
+  // is (digital zero vs. a noise floor), so a gain cannot leak in through it.
+  const bool silent = digital_silence || c0 <= level_ - range;
+  if (silent) {
+    level_ -= params_.release * range;
+  } else if (c0 > level_) {
+    level_ += params_.attack * (c0 - level_);
+  } else {
+    level_ += params_.follow * (c0 - level_);  // quieter speech
+  }
   level_ = std::max(level_, MinLevel());
   ++frames_;
 
+  if (silent) {
+    f[0] = static_cast<float>(-params_.scale * range);
+    for (int i = 1; i < MfccExtractor::kCoeffs; ++i) f[i] = 0.0f;
+    return;
+  }
   const double rel = c0 - level_;
   const double gate = std::clamp((rel + range) / params_.fade, 0.0, 1.0);
   f[0] = static_cast<float>(params_.scale * std::max(rel, -range));
@@ -53,6 +64,7 @@ void MfccNormalizer::HashState(Hasher& h) const {
   h.UpdateF64(params_.release);
   h.UpdateF64(params_.range);
   h.UpdateF64(params_.fade);
+  h.UpdateF64(params_.silence_margin);
   h.UpdateF64(params_.scale);
   h.UpdateF64(level_);
   h.UpdateU64(frames_);

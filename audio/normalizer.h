@@ -3,28 +3,28 @@
 // A gain g multiplies every filter-bank energy by g^2, i.e. adds 2 ln g to every
 // L_m. Since sum_m cos(pi i (m - 0.5) / 26) = 0 for i >= 1, a gain moves only c0
 // (by sqrt(2/26) * 26 * 2 ln g); c1..c12 are level-free except where the
-// 1e-10 floor clips. So the normaliser tracks the speech level of c0 and
-// expresses c0 relative to it:
+// 1e-10 floor clips. So the normaliser tracks the speech level of c0 (a peak
+// follower with a slow decay) and expresses c0 relative to it. Per frame:
 //
-//   level  = max(level, c0 - range)          // catch up: never more than `range` below
-//   x      = max(c0, level - range)          // anything far below the level is "silence"
-//   level += rate * (x - level),  rate = attack  if x > level
-//                                       = follow  if level - range < c0 <= level
-//                                       = release if c0 <= level - range (silence)
-//   level  = max(level, floor_c0 + range)   // digital silence always counts as silence
-//   c0'    = max(c0 - level, -range)
-//   g      = clamp((c0 - level + range) / fade, 0, 1)
-//   c_i'   = g * c_i   (i >= 1)              // frames near the floor fade to the
-//                                            // same "silence" vector
-// Every step is shift-equivariant in c0 (a gain shifts c0 and level alike and
-// leaves c0', g unchanged). The catch-up step makes the state relative to the
-// signal from the first frame that rises `range` above the level (e.g. the
-// first speech after a long silence), so the same word at two levels gives
-// the same output from then on. The update uses the frame's value relative to the
-// level only, so silence lowers the level at a bounded, level-free rate
-// (release * range per frame) and never drags it to the absolute silence value.
+//   digital = c0 <= FloorC0() + silence_margin
+//   if !digital: level = max(level, c0 - range)      // catch up
+//   silent  = digital || c0 <= level - range
+//   level  -= release * range              if silent  (fixed, level-free step)
+//   level  += attack * (c0 - level)        if c0 > level
+//   level  += follow * (c0 - level)        otherwise (quieter speech)
+//   level   = max(level, FloorC0() + silence_margin)
+//   silent:  f = [-range, 0, ..., 0]                 // one fixed "silence" frame
+//   else:    c0' = max(c0 - level, -range)
+//            c_i' = clamp((c0 - level + range) / fade, 0, 1) * c_i   (i >= 1)
+//   (everything times `scale`)
+//
+// Every step except the digital-silence test is shift-equivariant in c0: a
+// gain shifts c0 and level alike and leaves the output unchanged. Silence
+// lowers the level by a fixed step (release * range per frame), never toward
+// the absolute silence value, so silence cannot drag the level down by an
+// amount that depends on how loud the last speaker was. It never sees
+// utterance boundaries: streaming only, fixed-rate forgetting.
 // Units: 1 c0 unit = 10 log10(e) / (sqrt(2/26) * 26) dB = 0.60 dB of gain.
-// It never sees utterance boundaries: streaming only, fixed-rate forgetting.
 //
 // Thread-safety: not shared between threads. Deterministic (double arithmetic).
 #ifndef SAIL_AUDIO_NORMALIZER_H_
@@ -54,6 +54,9 @@ struct NormalizerParams {
   double range = 40.0;
   // Width (c0 units) of the fade of c1..c12 above the silence floor.
   double fade = 10.0;
+  // Frames with c0 within this of FloorC0() (digital silence: every band at
+  // the 1e-10 floor, or nearly) are silence at any level; also the lowest level.
+  double silence_margin = 10.0;
   // Scale applied to c0' and c_i' on output (1 = raw cepstral units).
   double scale = 1.0;
 };
@@ -68,8 +71,7 @@ class MfccNormalizer {
   // Normalises f in place and updates the level. REQUIRES: f is finite.
   void Apply(MfccFrame& f) noexcept;
 
-  // The lowest level: FloorC0() + range, also the initial one, so an all-floor
-  // frame (digital silence) is always "silence" and maps to [-range, 0, ..., 0].
+  // The lowest level, FloorC0() + silence_margin, also the initial one.
   double MinLevel() const noexcept;
 
   // Back to the initial state (level = MinLevel()).

@@ -3,9 +3,12 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdlib>
 #include <cstdio>
+#include <filesystem>
 #include <random>
 
+#include "audio/audio_file.h"
 #include "audio/corpus.h"
 #include "audio/front_end.h"
 
@@ -196,11 +199,52 @@ TEST_F(LoudnessTest, SameWordAtTwoLevelsIsCloserThanAnotherWord) {
                   p.a, p.b, with_history ? (gap < 2 ? "after other level, 1.0 s gap" : "after other level, 3.5 s gap")
                                          : "fresh front end             ",
                   same, diff_loud, diff_quiet, raw_same, raw_diff);
-      // "Much closer": at least 3x.
-      EXPECT_LT(3 * same, diff_loud) << p.a << "/" << p.b;
-      EXPECT_LT(3 * same, diff_quiet) << p.a << "/" << p.b;
+      // "Much closer": at least 10x (measured: 0 to 0.7 against 64 to 74).
+      EXPECT_LT(10 * same, diff_loud) << p.a << "/" << p.b;
+      EXPECT_LT(10 * same, diff_quiet) << p.a << "/" << p.b;
     }
   }
+}
+
+
+// Real recordings: FSDD's loudest and quietest speakers (jackson, median peak
+// -7 dBFS; yweweler, -23 dBFS). Same digit across the two speakers vs other
+// digits of one speaker, raw and normalised. Skipped without ../shared/fsdd.
+TEST_F(LoudnessTest, FsddLoudAndQuietSpeakers) {
+  const char* src = std::getenv("SAIL_SOURCE_DIR");
+  const std::filesystem::path dir =
+      std::filesystem::path(src ? src : ".") / ".." / "shared" / "fsdd" / "recordings";
+  std::error_code ec;
+  if (!std::filesystem::is_directory(dir, ec)) GTEST_SKIP() << dir << " not present";
+  auto load = [&](int digit, const char* speaker, int rep) {
+    auto b = ReadAudioFile((dir / (std::to_string(digit) + "_" + speaker + "_" + std::to_string(rep) + ".wav")).string());
+    EXPECT_TRUE(b.ok()) << b.status().ToString();
+    return b.ok() ? b->samples : std::vector<float>(4000, 0.0f);
+  };
+  double same[2] = {0, 0}, diff[2] = {0, 0};
+  int ns = 0, nd = 0;
+  for (int d = 0; d < 10; ++d) {
+    const auto loud = load(d, "jackson", 0), quiet = load(d, "yweweler", 0);
+    const auto loud2 = load((d + 1) % 10, "jackson", 0), quiet2 = load((d + 1) % 10, "yweweler", 0);
+    for (const int norm : {0, 1}) {
+      const auto cl = Contexts({}, loud, kTicks, norm), cq = Contexts({}, quiet, kTicks, norm);
+      same[norm] += MeanDistance(cl, cq);
+      diff[norm] += 0.5 * (MeanDistance(cl, Contexts({}, loud2, kTicks, norm)) +
+                           MeanDistance(cq, Contexts({}, quiet2, kTicks, norm)));
+    }
+    ++ns;
+    ++nd;
+  }
+  for (int k = 0; k < 2; ++k) {
+    same[k] /= ns;
+    diff[k] /= nd;
+  }
+  std::printf("fsdd jackson vs yweweler, same digit: raw %.2f normalised %.2f | "
+              "other digit, same speaker: raw %.2f normalised %.2f | ratio raw %.2f normalised %.2f\n",
+              same[0], same[1], diff[0], diff[1], same[0] / diff[0], same[1] / diff[1]);
+  // Normalisation removes most of the 16 dB level gap: the cross-speaker
+  // distance shrinks relative to the between-digit distance.
+  EXPECT_LT(same[1] / diff[1], same[0] / diff[0]);
 }
 
 }  // namespace
