@@ -16,6 +16,8 @@ namespace {
 
 constexpr char kSegmentMagic[8] = {'S', 'A', 'I', 'L', 'S', 'E', 'G', '\0'};
 constexpr char kManifestMagic[8] = {'S', 'A', 'I', 'L', 'M', 'N', 'F', '\0'};
+constexpr char kFooterMagic[8] = {'S', 'A', 'I', 'L', 'S', 'E', 'G', 'E'};
+constexpr size_t kFooterBytes = 16;  // u64 Checksum64-stream of every byte before it, magic
 constexpr uint32_t kBlockMagic = 0x4B4C4253;  // "SBLK" little-endian
 constexpr uint64_t kSegmentHeaderBytes = kSlotBytes;
 constexpr size_t kBlockHeaderBytes = 16;
@@ -72,6 +74,9 @@ Status CheckSegmentHeader(const std::string& path, uint32_t id, std::string_view
     return Status::Unsupported(path + ": segment format version " + std::to_string(version));
   }
   if (DecodeFixed32(h.data() + 16) != id) return Status::Corruption(path + ": segment id disagrees with file name");
+  if (h.size() == kSegmentHeaderBytes && h.find_first_not_of('\0', 40) != std::string_view::npos) {
+    return Status::Corruption(path + ": segment header padding is not zero");
+  }
   return Status::Ok();
 }
 
@@ -128,6 +133,7 @@ class SegmentWriter {
   SegmentWriter(std::unique_ptr<WritableFile> f, size_t buffer) : f_(std::move(f)), cap_(buffer) { buf_.reserve(cap_); }
   Status Append(std::string_view d) {
     offset_ += d.size();
+    hash_.Update(d.data(), d.size());
     buf_.append(d);
     if (buf_.size() >= cap_) return Flush();
     return Status::Ok();
@@ -138,7 +144,13 @@ class SegmentWriter {
     buf_.clear();
     return s;
   }
+  // Appends the footer (whole-file checksum), flushes, fdatasyncs, closes.
   Status Finish() {
+    std::string footer;
+    PutFixed64(&footer, hash_.Digest());
+    footer.append(kFooterMagic, 8);
+    offset_ += footer.size();
+    buf_.append(footer);
     SAIL_RETURN_IF_ERROR(Flush());
     SAIL_RETURN_IF_ERROR(f_->Sync());
     return f_->Close();
@@ -150,7 +162,38 @@ class SegmentWriter {
   size_t cap_;
   std::string buf_;
   uint64_t offset_ = 0;
+  Hasher hash_;
 };
+
+// Streams a whole segment file and checks its footer checksum: finds a
+// flipped byte anywhere in it, including pages no snapshot references any more.
+Status CheckWholeSegment(Env* env, const std::string& path, uint64_t* bytes) {
+  SAIL_ASSIGN_OR_RETURN(std::unique_ptr<SequentialFile> f, env->NewSequentialFile(path));
+  Hasher h;
+  std::string buf(1u << 20, '\0');
+  std::string last;  // the final kFooterBytes seen
+  uint64_t total = 0;
+  for (;;) {
+    size_t got = 0;
+    SAIL_RETURN_IF_ERROR(f->Read(buf.size(), buf.data(), &got));
+    if (got == 0) break;
+    total += got;
+    // Hash everything except the footer: hold back the last kFooterBytes.
+    last.append(buf.data(), got);
+    if (last.size() > kFooterBytes) {
+      const size_t n = last.size() - kFooterBytes;
+      h.Update(last.data(), n);
+      last.erase(0, n);
+    }
+  }
+  *bytes = total;
+  if (total < kSegmentHeaderBytes + kFooterBytes || last.size() != kFooterBytes ||
+      std::memcmp(last.data() + 8, kFooterMagic, 8) != 0) {
+    return Status::Corruption(path + ": segment footer missing (truncated segment)");
+  }
+  if (DecodeFixed64(last.data()) != h.Digest()) return Status::Corruption(path + ": segment checksum mismatch");
+  return Status::Ok();
+}
 
 }  // namespace
 
@@ -209,9 +252,9 @@ StatusOr<const RandomAccessFile*> SnapshotStore::Segment(uint32_t id) {
     }
     return f.status();
   }
-  char h[40];
-  SAIL_RETURN_IF_ERROR((*f)->ReadExact(0, sizeof h, h).WithContext(path));
-  SAIL_RETURN_IF_ERROR(CheckSegmentHeader(path, id, std::string_view(h, sizeof h)));
+  std::string h(kSegmentHeaderBytes, '\0');
+  SAIL_RETURN_IF_ERROR((*f)->ReadExact(0, h.size(), h.data()).WithContext(path));
+  SAIL_RETURN_IF_ERROR(CheckSegmentHeader(path, id, h));
   const RandomAccessFile* raw = f->get();
   segments_.emplace(id, std::move(*f));
   return raw;
@@ -387,8 +430,11 @@ StatusOr<SnapshotRow> SnapshotStore::Create(std::span<PagedFile* const> files_in
         for (uint64_t p = 0; p < npages; ++p) todo.push_back(p);
       } else {
         todo = pf->DirtyPages();
-        // Pages at or past the smaller end (the old partial page, new pages).
-        for (uint64_t p = std::min(size, old->size) / ps; p < npages; ++p) todo.push_back(p);
+        // After a size change: pages at or past the smaller end (the old
+        // partial page, new pages) differ from the parent's copies.
+        if (size != old->size) {
+          for (uint64_t p = std::min(size, old->size) / ps; p < npages; ++p) todo.push_back(p);
+        }
         std::sort(todo.begin(), todo.end());
         todo.erase(std::unique(todo.begin(), todo.end()), todo.end());
       }
@@ -477,8 +523,8 @@ StatusOr<SnapshotRow> SnapshotStore::Create(std::span<PagedFile* const> files_in
     row.manifest_length = manifest.size();
     row.manifest_checksum = Checksum64(manifest.data(), manifest.size());
     SAIL_RETURN_IF_ERROR(w.Append(manifest));
-    row.written_bytes = w.offset();
     SAIL_RETURN_IF_ERROR(w.Finish());
+    row.written_bytes = w.offset();
     SAIL_RETURN_IF_ERROR(env_->RenameFile(tmp_path, final_path));
     return env_->SyncDir(dir_ + "/segments");
   }();
@@ -695,6 +741,41 @@ Status SnapshotStore::Verify(uint64_t id, VerifyReport* report) {
       }
     }
     report->intact.emplace_back(row.id, ok);
+  }
+  // Whole-file checksums of every segment the checked snapshots use (all
+  // catalogued segments when verifying everything).
+  std::set<uint32_t> segs;
+  if (id == 0) {
+    SAIL_ASSIGN_OR_RETURN(std::vector<SegmentRow> all, catalog_->ListSegments());
+    for (const SegmentRow& r : all) segs.insert(r.id);
+  } else {
+    for (const auto& [key, good] : checked) segs.insert(key.first);
+    for (const SnapshotRow& row : rows) segs.insert(row.segment);
+  }
+  for (uint32_t seg : segs) {
+    uint64_t bytes = 0;
+    Status s = CheckWholeSegment(env_, SegmentPath(seg), &bytes);
+    report->bytes_checked += bytes;
+    if (!s.ok()) {
+      problem(s.ToString());
+      if (first.ok()) first = s;
+      // Every snapshot that uses the segment is suspect.
+      for (auto& [sid, good] : report->intact) {
+        auto r = catalog_->GetSnapshot(sid);
+        if (!r.ok()) continue;
+        auto idx = LoadIndex(*r);
+        if (!idx.ok()) {
+          good = false;
+          continue;
+        }
+        bool uses = r->segment == seg;
+        for (const FileIndex& f : (*idx)->files) {
+          for (const BlockRef& b : f.blocks) uses = uses || b.segment == seg;
+          for (const PageEntry& e : f.pages) uses = uses || e.segment == seg;
+        }
+        if (uses) good = false;
+      }
+    }
   }
   index_cache_.clear();
   if (!report->problems.empty()) {
