@@ -4,7 +4,7 @@
 
 namespace sail::engine {
 
-double IntermodalAttention::Track::Update(double m, double beta) noexcept {
+double IntermodalAttention::Track::Update(double m, double beta, double beta_mean) noexcept {
   if (!started) {
     // The first frame sets the baseline: a channel that has always been at
     // its level has shown no change yet.
@@ -13,16 +13,22 @@ double IntermodalAttention::Track::Update(double m, double beta) noexcept {
     var = 0;
     return 0;
   }
-  mean = (1 - beta) * mean + beta * m;
+  // Upper semi-deviation: only a rise above the running mean counts as
+  // salient change, so a channel going quiet (an action ending) does not hold
+  // attention against a new utterance (docs/agent.md "Attention").
   const double d = m - mean;
-  var = (1 - beta) * var + beta * d * d;
+  const double up = d > 0 ? d : 0.0;
+  var = (1 - beta) * var + beta * up * up;
+  // The mean follows faster than σ² forgets: a step up is salient for a few
+  // frames, then remembered (decaying) for ~1/β frames.
+  mean += beta_mean * d;
   return std::sqrt(var);
 }
 
 IntermodalAttention::Winner IntermodalAttention::Update(double audio_magnitude,
                                                         double action_magnitude) noexcept {
-  e_audio_ = audio_.Update(audio_magnitude, p_.beta) / p_.audio_scale;
-  e_action_ = action_.Update(action_magnitude, p_.beta) / p_.action_scale;
+  e_audio_ = audio_.Update(audio_magnitude, p_.beta, p_.beta_mean) / p_.audio_scale;
+  e_action_ = action_.Update(action_magnitude, p_.beta, p_.beta_mean) / p_.action_scale;
   winner_ = e_action_ > e_audio_ ? kAction : kAudition;
   return winner_;
 }

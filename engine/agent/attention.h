@@ -1,10 +1,13 @@
 // Intermodal attention (paper §III-D): the channel selector of Fig. 10.
 //
-// Each channel (audition, action sensation) has an eligibility: the standard
-// deviation σ of the magnitude m(t) of its newest frame, tracked with
-// fixed-rate forgetting so that it measures *recent* change
+// Each channel (audition, action sensation) has an eligibility: the amnesic
+// (upper semi-)deviation σ of the magnitude m(t) of its newest frame, tracked
+// with fixed-rate forgetting so that it measures *recent* change
 // (../shared/design/algorithm.md §3.2, recon):
-//   m̄ ← (1 − β)·m̄ + β·m;   σ² ← (1 − β)·σ² + β·(m − m̄)²;   e = σ / scale
+//   d = m − m̄;  σ² ← (1 − β)·σ² + β·max(d, 0)²;  m̄ ← m̄ + β_m·d;  e = σ / scale
+// with a fast mean (β_m) and a slower σ² (β), so σ measures recent steps.
+// Only rises count: with the two-sided σ an action's *end* (1 → 0) outweighs
+// the onset of the next utterance and the hint of Fig. 13 is never heard.
 // Winner-take-all: action sensation wins iff e_action > e_audio (ties go to
 // audition, the external channel); the owner zeroes the losing channel in the
 // last context and senses the choice in the next frame.
@@ -37,7 +40,7 @@ class IntermodalAttention {
   struct Track {
     double mean = 0, var = 0;
     bool started = false;
-    double Update(double m, double beta) noexcept;
+    double Update(double m, double beta, double beta_mean) noexcept;
   };
   AttentionParams p_;
   Track audio_, action_;

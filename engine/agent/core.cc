@@ -201,6 +201,10 @@ Status TwoLevelCore::Tick(const CoreInput& in, CoreTelemetry* out) {
     out->p_action = rec1_.p.action;
     out->p_confidence = rec1_.p.confidence;
     out->winner_tree = rec1_.winner;
+    out->r_value = rec1_.r.value;
+    out->p_value = rec1_.p.value;
+    out->r_strength = rec1_.r.strength;
+    out->p_strength = rec1_.p.strength;
     out->l2_value = v2;
     out->gated = rec1_.action != 0 && !passed;
     out->attention = attended;

@@ -71,6 +71,8 @@ struct CoreTelemetry {
   double r_confidence = 0;
   int p_action = 0;
   double p_confidence = 0;
+  float r_value = 0, p_value = 0;        // the two winners' primed values
+  float r_strength = 0, p_strength = 0;  // and their largest action components
   int winner_tree = -1;        // 0 = R, 1 = P, −1 none
   double l2_value = 0;
   bool gated = false;

@@ -73,6 +73,7 @@ void Lbe::RecallTree(Regressor* tree, std::span<const float> x, TreeRecall* out,
   }
   const PrimedEntry best = list.at(out->slot);
   out->action = ArgmaxAction(best.action(), params_.value.action_min);
+  for (float a : best.action()) out->strength = std::max(out->strength, a);
   sensation->assign(best.sensation().begin(), best.sensation().end());
 }
 

@@ -38,6 +38,7 @@ struct TreeRecall {
   double confidence = 0;       // c = v / (d + ε)
   float value = 0;
   int action = 0;              // argmax of a_p (1..K) if it reaches action_min, else 0
+  float strength = 0;          // that largest component of a_p
 };
 
 struct LbeRecall {

@@ -36,6 +36,7 @@ Status ValidateParams(const AgentParams& p) {
   if (!(v.internal_weight >= 0 && v.internal_weight <= 1)) return bad("value.internal_weight");
   if (!(v.r_action_floor >= 0 && v.r_action_floor <= 1)) return bad("value.r_action_floor");
   if (!(p.attention.beta > 0 && p.attention.beta <= 1)) return bad("attention.beta");
+  if (!(p.attention.beta_mean > 0 && p.attention.beta_mean <= 1)) return bad("attention.beta_mean");
   if (!(p.attention.audio_scale > 0)) return bad("attention.audio_scale");
   if (!(p.attention.action_scale > 0)) return bad("attention.action_scale");
   const ContextParams& c = p.context;
@@ -77,7 +78,7 @@ void HashParams(const AgentParams& p, Hasher& h) {
   h.UpdateF64(p.primed.action_match);
   h.UpdateF64(p.primed.sensation_floor);
   for (double d : {p.value.epsilon, p.value.theta, p.value.action_min, p.value.gate, p.value.credit_weight,
-                   p.value.internal_weight, p.value.r_action_floor, p.attention.beta, p.attention.audio_scale,
+                   p.value.internal_weight, p.value.r_action_floor, p.attention.beta, p.attention.beta_mean, p.attention.audio_scale,
                    p.attention.action_scale, p.context.audio_gain, p.context.reward_gain, p.context.action_gain,
                    p.context.attention_gain, p.context.mfcc_scale}) {
     h.UpdateF64(d);

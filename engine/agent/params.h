@@ -19,8 +19,8 @@ namespace sail::engine {
 //   p(t) ← (1 − w)·p(t) + w·γ·p(t+1),  w = min(1, (1 + μ)/n),  n = min(updates, n_cap)
 struct PuqParams {
   int length = 30;       // L: entries kept (the paper's Fig. 11 uses 30)
-  double gamma = 0.9;    // γ: time discount
-  double mu = 0.0;       // μ: amnesic parameter (larger = faster learning)
+  double gamma = 0.98;   // γ: time discount
+  double mu = 2.0;       // μ: amnesic parameter (larger = faster learning)
   // The update count n saturates here, so an entry keeps a learning rate of at
   // least (1 + μ)/n_cap (the amnesic mean's "plasticity floor"); without it an
   // entry updated thousands of times could never be re-taught or extinguished.
@@ -40,7 +40,7 @@ struct ValueParams {
   double epsilon = 1e-3;   // ε, context units
   double theta = 0.05;     // θ: an action fires iff the best c > θ
   double action_min = 0.3; // the winning entry's largest action component must reach this
-  double gate = 0.0;       // level 2 passes level 1's action iff v(p2) > gate
+  double gate = -0.05;     // level 2 passes level 1's action iff v(p2) > gate
   // Reward credit (Fig. 15): weight with which a reward overwrites the value of
   // the entry where the most recent action started (then backpropagated).
   double credit_weight = 0.8;
@@ -51,12 +51,14 @@ struct ValueParams {
   double r_action_floor = 0.1;
 };
 
-// Intermodal attention (§III-D): eligibility = amnesic σ of each channel's
-// per-frame magnitude; winner-take-all; the loser is zeroed in the context.
+// Intermodal attention (§III-D): eligibility = amnesic (upper semi-)deviation
+// σ of each channel's per-frame magnitude from its short-term mean, divided by
+// the channel's scale; winner-take-all; the loser is zeroed in the context.
 struct AttentionParams {
-  double beta = 0.08;        // forgetting rate of the amnesic mean/variance (~12 frames)
-  double audio_scale = 1.0;  // eligibility of audition = σ_audio / audio_scale
-  double action_scale = 0.5; // eligibility of action   = σ_action / action_scale
+  double beta = 0.08;        // forgetting rate of σ² (~12 frames)
+  double beta_mean = 0.3;    // forgetting rate of the mean m̄ the deviation is taken from (~3 frames)
+  double audio_scale = 1.0;  // e_audio = σ_audio / audio_scale
+  double action_scale = 1.0; // e_action = σ_action / action_scale
 };
 
 // The gains of the context blocks (the paper's context is the raw concatenation;

@@ -80,6 +80,9 @@ class Harness {
     Status s = core_->Tick(in, &t);
     if (!s.ok()) status_ = s;
     log_.push_back(t);
+    double m = 0;
+    for (float v : audio) m += static_cast<double>(v) * v;
+    audio_magnitude_.push_back(static_cast<float>(std::sqrt(m)));
   }
   std::array<float, 13> SilenceFrame() {
     std::normal_distribution<double> n(0.0, 1.0);
@@ -101,10 +104,32 @@ class Harness {
     for (size_t i = log_.size(); i > 0 && log_[i - 1].executed_action == action; --i) ++running;
     Silence(std::max(0, ticks - running), action);
   }
+  // Plays p; as soon as the agent starts `action` on its own (the hint worked)
+  // the teacher holds the arm so that the action lasts `ticks` in all (the
+  // rest of p, then silence, goes on meanwhile). Returns whether it started.
+  bool PlayAndComplete(const Pattern& p, int action, int wait = 30, int ticks = kActionTicks) {
+    int done = 0;
+    bool started = false;
+    for (int t = 0; t < p.ticks + wait; ++t) {
+      if (!started && t >= p.ticks) {
+        // Waiting for the response after the hint.
+        Step(SilenceFrame());
+      } else {
+        const int imposed = started && done < ticks ? action : 0;
+        Step(t < p.ticks ? p.Frame(t, o_.pattern_noise, rng_) : SilenceFrame(), imposed);
+      }
+      if (!started && log_.back().executed_action == action) started = true;
+      if (started) {
+        if (++done >= ticks && t >= p.ticks) break;
+      }
+    }
+    return started;
+  }
   // The agent's reward sensor for one silent tick.
   void Reward(int r) { Step(SilenceFrame(), 0, r); }
 
   const std::vector<CoreTelemetry>& log() const { return log_; }
+  const std::vector<float>& audio_magnitude() const { return audio_magnitude_; }
   size_t now() const { return log_.size(); }
   // Ticks in [from, to) whose executed action equals `action` (0 = any action).
   int Count(size_t from, size_t to, int action) const {
@@ -129,6 +154,7 @@ class Harness {
   std::unique_ptr<TwoLevelCore> core_;
   Status status_;
   std::vector<CoreTelemetry> log_;
+  std::vector<float> audio_magnitude_;
 };
 
 }  // namespace sail::engine::testing

@@ -51,9 +51,10 @@ Trial TestSkill(Harness& h, const std::vector<std::pair<Pattern, int>>& skills, 
 void Dump(const Harness& h, size_t from, size_t to) {
   for (size_t i = from; i < to && i < h.log().size(); ++i) {
     const CoreTelemetry& t = h.log()[i];
-    std::printf("%5zu ex=%d prop=%d r=%d(%.3f) p=%d(%.3f) win=%d v2=%.3f g=%d att=%d ea=%.3f eb=%.3f\n", i,
-                t.executed_action, t.proposed_action, t.r_action, t.r_confidence, t.p_action, t.p_confidence,
-                t.winner_tree, t.l2_value, t.gated, t.attention, t.eligibility_audio, t.eligibility_action);
+    std::printf("%5zu ex=%d prop=%d r=%d(%.3f v%.2f s%.2f) p=%d(%.3f v%.2f s%.2f) win=%d v2=%.3f g=%d att=%d ea=%.3f eb=%.3f m=%.2f\n", i,
+                t.executed_action, t.proposed_action, t.r_action, t.r_confidence, t.r_value, t.r_strength, t.p_action, t.p_confidence, t.p_value, t.p_strength,
+                t.winner_tree, t.l2_value, t.gated, t.attention, t.eligibility_audio, t.eligibility_action,
+                h.audio_magnitude()[i]);
   }
 }
 
@@ -78,8 +79,8 @@ TEST(SkillTest, BasicSkillWithinThreePairings) {
 
 // Runs silence until the agent's current action has ended (at most `limit`
 // ticks); returns whether an action was seen and ended.
-bool UntilActionEnds(Harness& h, int limit) {
-  bool seen = false;
+bool UntilActionEnds(Harness& h, int limit, size_t since) {
+  bool seen = h.Count(since, h.now(), 0) > 0;
   for (int i = 0; i < limit; ++i) {
     const int a = h.log().empty() ? 0 : h.log().back().executed_action;
     if (a != 0) seen = true;
@@ -106,13 +107,13 @@ TransferResult RunTransfer(const Options& o, int practice, int tests, bool dump 
   for (int r = 0; r < practice; ++r) {
     const size_t s = h.now();
     h.Play(C);
-    h.Play(A);
-    const bool ended = UntilActionEnds(h, 60);
+    // The teacher's hint A, unless C already elicited the action (then the
+    // transfer is working and the teacher just waits for its end).
+    if (h.Count(s, h.now(), 1) == 0) h.Play(A);
+    const bool ended = UntilActionEnds(h, 60, s);
     res.training_a += (h.Count(s, h.now(), 1) > 0) ? 1 : 0;
-    if (ended) {
-      h.Play(B);
-      UntilActionEnds(h, 60);
-    }
+    if (ended) h.PlayAndComplete(B, 2);
+    if (dump && r == practice - 1) Dump(h, s, s + 130);
     h.Silence(kGapTicks);
   }
   h.core().SetFrozen(true);
