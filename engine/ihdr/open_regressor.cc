@@ -1,6 +1,7 @@
 #include "engine/ihdr/open_regressor.h"
 
 #include "engine/ihdr/brute_force.h"
+#include "engine/ihdr/ihdr.h"
 #include "engine/ihdr/model_config.h"
 
 namespace sail::engine {
@@ -38,8 +39,14 @@ StatusOr<std::unique_ptr<Regressor>> Build(ihdr::FileSystem* fs, const std::stri
   if (config.kind == "nn") {
     return std::unique_ptr<Regressor>(new ihdr::BruteForceRegressor(config, std::move(store)));
   }
-  (void)fs; (void)dir; (void)create;
-  return Status::Unsupported("ihdr regressor not built yet");
+  if (create) {
+    SAIL_ASSIGN_OR_RETURN(std::unique_ptr<ihdr::IhdrRegressor> r,
+                          ihdr::IhdrRegressor::Create(fs, dir, config, std::move(store)));
+    return std::unique_ptr<Regressor>(std::move(r));
+  }
+  SAIL_ASSIGN_OR_RETURN(std::unique_ptr<ihdr::IhdrRegressor> r,
+                        ihdr::IhdrRegressor::Open(fs, dir, config, std::move(store)));
+  return std::unique_ptr<Regressor>(std::move(r));
 }
 
 }  // namespace
@@ -85,7 +92,10 @@ StatusOr<std::unique_ptr<Regressor>> OpenRegressor(const RegressorOptions& optio
   spec.oldest_readable = ihdr::kModelFormatVersion;
   spec.stride = PrototypeStore::StrideFor(config.shape);
   const std::vector<std::byte> meta = ihdr::EncodeConfig(config);
-  // Tree files first, prototypes last: the prototypes file marks a complete directory.
+  if (!dir.empty() && config.kind == "ihdr" &&
+      (fs->Exists(dir + "/" + ihdr::kInternalFile) || fs->Exists(dir + "/" + ihdr::kLeafFile))) {
+    return Status::Corruption(dir + ": tree files without " + ihdr::kPrototypeFile + " (not a complete sail model)");
+  }
   SAIL_ASSIGN_OR_RETURN(std::unique_ptr<Arena> protos, Arena::Create(fs, proto_path, spec, meta));
   return Build(fs, dir, config, std::move(protos), true);
 }

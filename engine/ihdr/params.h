@@ -20,9 +20,9 @@ struct IhdrParams {
   float delta_y = 0.5f;
   // Maximum x/y-cluster pairs (children) per internal node; the MDF subspace
   // has at most q − 1 dimensions. 2 ≤ q ≤ kMaxQ.
-  uint32_t q = 6;
+  uint32_t q = 10;
   // b_l: most microclusters a leaf holds; a full leaf that must create one spawns.
-  uint32_t leaf_capacity = 24;
+  uint32_t leaf_capacity = 32;
   // b_s: a leaf spawns when its samples per parameter NSPP = 2(n − n_mc)/n_mc²
   // exceeds this (and it holds at least q microclusters).
   double spawn_nspp = 2.0;
@@ -32,10 +32,12 @@ struct IhdrParams {
   double rho2 = 1.0;
   // n_s: the cap of the Euclidean and Mahalanobis weights b_e, b_m.
   double n_s = 100.0;
-  // Amnesic averaging of prototypes (leaf microclusters) and of the x/y-clusters
-  // of internal nodes.
+  // Amnesic averaging of prototypes (leaf microclusters): S3's schedule.
   AmnesicParams leaf_amnesic{20, 200, 2, 2000};
-  AmnesicParams node_amnesic{20, 200, 2, 2000};
+  // Amnesic averaging of the x/y-clusters of internal nodes. These are the
+  // discriminant statistics of a whole region; forgetting them costs accuracy
+  // (docs/ihdr.md, experiment E2), so c = 0 and a slow m: nearly a plain mean.
+  AmnesicParams node_amnesic{20, 200, 0, 1e6};
 };
 
 inline constexpr uint32_t kMaxQ = 16;

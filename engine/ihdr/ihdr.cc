@@ -1,0 +1,814 @@
+#include "engine/ihdr/ihdr.h"
+
+#include <Eigen/Cholesky>
+#include <Eigen/Core>
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+
+#include "engine/ihdr/kernels.h"
+
+namespace sail::engine::ihdr {
+namespace {
+
+constexpr uint32_t kLeafBit = 0x80000000u;
+constexpr uint32_t kNoNode = 0xffffffffu;
+constexpr int kMaxDim = static_cast<int>(kMaxQ) - 1;
+// The MDF basis is re-fitted on every update of a young node and then every
+// kRefreshEvery updates (projected means and covariances are updated exactly in
+// between; see docs/ihdr.md "Cost").
+constexpr uint64_t kRefreshYoung = 256;
+constexpr uint64_t kRefreshEvery = 16;
+constexpr int kSpawnRefine = 3;
+
+using SmallMat = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, kMaxDim, kMaxDim>;
+using SmallVec = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, kMaxDim, 1>;
+
+bool IsLeaf(uint32_t ref) { return (ref & kLeafBit) != 0; }
+uint32_t Index(uint32_t ref) { return ref & ~kLeafBit; }
+
+size_t Align8(size_t v) { return (v + 7) / 8 * 8; }
+
+// Tree metadata stored in the internal arena's metadata.
+struct TreeMeta {
+  uint32_t root;
+  uint32_t reserved;
+  uint64_t samples;
+};
+
+}  // namespace
+
+// Offsets inside one internal-node record (docs/ihdr.md "internal.arena").
+struct IhdrRegressor::Layout {
+  uint32_t X, Y, q, d, bl;
+  size_t child, count, xmean, ymean, cbar, basis, bc, cproj, gamma, stride;
+  size_t leaf_stride;
+
+  Layout(const RegressorShape& s, const IhdrParams& p)
+      : X(s.x_dim), Y(s.y_dim), q(p.q), d(p.q - 1), bl(p.leaf_capacity) {
+    size_t at = 32;  // n u64, nc u32, dim u32, depth u32, updates u32, reserved u64
+    child = at; at = Align8(at + 4ull * q);
+    count = at; at += 8ull * q;
+    xmean = at; at = Align8(at + 4ull * q * X);
+    ymean = at; at = Align8(at + 4ull * q * Y);
+    cbar = at; at = Align8(at + 4ull * X);
+    basis = at; at = Align8(at + 4ull * d * X);
+    bc = at; at = Align8(at + 4ull * d);
+    cproj = at; at = Align8(at + 4ull * q * d);
+    gamma = at; at = Align8(at + 4ull * q * d * d);
+    stride = Align8(at);
+    leaf_stride = Align8(16 + 4ull * bl);
+  }
+};
+
+namespace {
+
+// Accessors over one internal-node record.
+struct NodeView {
+  std::byte* b;
+  const void* l;
+};
+
+}  // namespace
+
+#define L (*layout_)
+#define NODE(i) (internal_->mutable_record(i))
+#define CNODE(i) (internal_->record(i))
+
+namespace {
+template <class T>
+T Get(const std::byte* p) { T v; std::memcpy(&v, p, sizeof v); return v; }
+template <class T>
+void Put(std::byte* p, T v) { std::memcpy(p, &v, sizeof v); }
+inline float* Fl(std::byte* p) { return reinterpret_cast<float*>(p); }
+inline const float* Fl(const std::byte* p) { return reinterpret_cast<const float*>(p); }
+inline uint32_t* U32(std::byte* p) { return reinterpret_cast<uint32_t*>(p); }
+inline const uint32_t* U32(const std::byte* p) { return reinterpret_cast<const uint32_t*>(p); }
+inline uint64_t* U64(std::byte* p) { return reinterpret_cast<uint64_t*>(p); }
+inline const uint64_t* U64(const std::byte* p) { return reinterpret_cast<const uint64_t*>(p); }
+// Internal header fields.
+inline uint64_t NodeN(const std::byte* r) { return Get<uint64_t>(r); }
+inline uint32_t NodeNc(const std::byte* r) { return Get<uint32_t>(r + 8); }
+inline uint32_t NodeDim(const std::byte* r) { return Get<uint32_t>(r + 12); }
+inline uint32_t NodeDepth(const std::byte* r) { return Get<uint32_t>(r + 16); }
+// Leaf fields: n u64, n_mc u32, depth u32, ids[bl] u32.
+inline uint64_t LeafN(const std::byte* r) { return Get<uint64_t>(r); }
+inline uint32_t LeafCount(const std::byte* r) { return Get<uint32_t>(r + 8); }
+inline uint32_t LeafDepth(const std::byte* r) { return Get<uint32_t>(r + 12); }
+inline const uint32_t* LeafIds(const std::byte* r) { return U32(r + 16); }
+inline uint32_t* LeafIds(std::byte* r) { return U32(r + 16); }
+}  // namespace
+
+IhdrRegressor::IhdrRegressor(const ModelConfig& config, std::unique_ptr<PrototypeStore> store,
+                             std::unique_ptr<Arena> internal, std::unique_ptr<Arena> leaves)
+    : config_(config), store_(std::move(store)), internal_(std::move(internal)),
+      leaves_(std::move(leaves)), layout_(std::make_unique<Layout>(config.shape, config.params)) {
+  InitScratch();
+}
+
+IhdrRegressor::~IhdrRegressor() { (void)Flush(); }
+
+void IhdrRegressor::InitScratch() {
+  const size_t k = config_.params.beam, q = config_.params.q;
+  entries_.reserve(64 * k * q);
+  xp_.reserve(64 * k * q * kMaxQ);
+  frontier_.reserve(k + 1);
+  next_.reserve(k + 1);
+  leaf_entries_.reserve(64 * k);
+  cand_.reserve(k * q + q);
+  scores_.resize(kMaxQ);
+  path_.reserve(64);
+}
+
+StatusOr<std::unique_ptr<IhdrRegressor>> IhdrRegressor::Create(FileSystem* fs, const std::string& dir,
+                                                               const ModelConfig& config,
+                                                               std::unique_ptr<PrototypeStore> store) {
+  Layout layout(config.shape, config.params);
+  ArenaSpec in{}, lf{};
+  std::memcpy(in.magic, kInternalMagic, 8);
+  std::memcpy(lf.magic, kLeafMagic, 8);
+  in.format_version = lf.format_version = kModelFormatVersion;
+  in.oldest_readable = lf.oldest_readable = kModelFormatVersion;
+  in.stride = static_cast<uint32_t>(layout.stride);
+  lf.stride = static_cast<uint32_t>(layout.leaf_stride);
+  TreeMeta meta{kLeafBit | 0u, 0, 0};
+  const std::span<const std::byte> mb(reinterpret_cast<const std::byte*>(&meta), sizeof meta);
+  auto path = [&](const char* f) { return dir.empty() ? std::string() : dir + "/" + f; };
+  SAIL_ASSIGN_OR_RETURN(std::unique_ptr<Arena> internal, Arena::Create(fs, path(kInternalFile), in, mb));
+  SAIL_ASSIGN_OR_RETURN(std::unique_ptr<Arena> leaves, Arena::Create(fs, path(kLeafFile), lf, {}));
+  std::unique_ptr<IhdrRegressor> r(
+      new IhdrRegressor(config, std::move(store), std::move(internal), std::move(leaves)));
+  SAIL_ASSIGN_OR_RETURN(uint32_t root_leaf, r->NewLeaf(0));
+  r->root_ = kLeafBit | root_leaf;
+  r->SaveMeta();
+  SAIL_RETURN_IF_ERROR(r->Flush());
+  return r;
+}
+
+StatusOr<std::unique_ptr<IhdrRegressor>> IhdrRegressor::Open(FileSystem* fs, const std::string& dir,
+                                                             const ModelConfig& config,
+                                                             std::unique_ptr<PrototypeStore> store) {
+  Layout layout(config.shape, config.params);
+  SAIL_ASSIGN_OR_RETURN(std::unique_ptr<Arena> internal,
+                        Arena::Open(fs, dir + "/" + kInternalFile, kInternalMagic, kModelFormatVersion));
+  SAIL_ASSIGN_OR_RETURN(std::unique_ptr<Arena> leaves,
+                        Arena::Open(fs, dir + "/" + kLeafFile, kLeafMagic, kModelFormatVersion));
+  if (internal->stride() != layout.stride || leaves->stride() != layout.leaf_stride) {
+    return Status::Corruption(dir + ": tree record strides do not match the stored shape");
+  }
+  if (internal->meta().size() != sizeof(TreeMeta)) return Status::Corruption(dir + ": tree metadata missing");
+  TreeMeta meta;
+  std::memcpy(&meta, internal->meta().data(), sizeof meta);
+  std::unique_ptr<IhdrRegressor> r(
+      new IhdrRegressor(config, std::move(store), std::move(internal), std::move(leaves)));
+  r->root_ = meta.root;
+  r->samples_ = meta.samples;
+  SAIL_RETURN_IF_ERROR(r->CheckInvariants().WithContext(dir));
+  return r;
+}
+
+void IhdrRegressor::SaveMeta() {
+  TreeMeta meta{root_, 0, samples_};
+  internal_->SetMeta({reinterpret_cast<const std::byte*>(&meta), sizeof meta});
+}
+
+StatusOr<uint32_t> IhdrRegressor::NewLeaf(uint32_t depth) {
+  SAIL_ASSIGN_OR_RETURN(uint64_t i, leaves_->Append());
+  if (i >= kLeafBit) return Status::OutOfRange("too many leaves");
+  Put<uint32_t>(leaves_->mutable_record(i) + 12, depth);
+  return static_cast<uint32_t>(i);
+}
+
+// ---- MDF and SDNLL --------------------------------------------------------
+
+void IhdrRegressor::Project(uint32_t node, const float* x, double* xp) const {
+  const std::byte* r = CNODE(node);
+  const uint32_t dim = NodeDim(r);
+  const float* basis = Fl(r + L.basis);
+  const float* bc = Fl(r + L.bc);
+  for (uint32_t k = 0; k < dim; ++k) {
+    xp[k] = static_cast<double>(Dot(basis + size_t{k} * L.X, x, L.X)) - bc[k];
+  }
+}
+
+void IhdrRegressor::Scores(uint32_t node, const double* xp, double* scores) const {
+  const std::byte* r = CNODE(node);
+  const uint32_t nc = NodeNc(r), dim = NodeDim(r);
+  if (dim == 0) {
+    for (uint32_t i = 0; i < nc; ++i) scores[i] = 0;
+    return;
+  }
+  const IhdrParams& p = config_.params;
+  const double n = static_cast<double>(NodeN(r));
+  const double q = p.q;
+  const double be = std::min((n - 1) * (q - 1), p.n_s);
+  const double bm = std::min(std::max(2 * (n - q) / q, 0.0), p.n_s);
+  const double bg = std::max(2 * (n - q) / (q * q), 0.0);
+  const double b = std::max(be + bm + bg, 1e-12);
+  const double we = be / b, wm = bm / b, wg = bg / b;
+  const uint64_t* counts = U64(r + L.count);
+  const float* cproj = Fl(r + L.cproj);
+  const float* gamma = Fl(r + L.gamma);
+  const int d = static_cast<int>(dim);
+  SmallMat sw = SmallMat::Zero(d, d);
+  if (wm > 0) {
+    double total = 0;
+    for (uint32_t i = 0; i < nc; ++i) {
+      const double c = static_cast<double>(counts[i]);
+      total += c;
+      const float* g = gamma + size_t{i} * L.d * L.d;
+      for (int a = 0; a < d; ++a)
+        for (int bb = 0; bb < d; ++bb) sw(a, bb) += c * g[a * L.d + bb];
+    }
+    if (total > 0) sw /= total;
+  }
+  SmallVec diff(d);
+  for (uint32_t i = 0; i < nc; ++i) {
+    SmallMat w = SmallMat::Identity(d, d) * (we * p.rho2 + 1e-9 * p.rho2);
+    if (wm > 0) w += wm * sw;
+    if (wg > 0) {
+      const float* g = gamma + size_t{i} * L.d * L.d;
+      for (int a = 0; a < d; ++a)
+        for (int bb = 0; bb < d; ++bb) w(a, bb) += wg * g[a * L.d + bb];
+    }
+    for (int a = 0; a < d; ++a) diff(a) = xp[a] - cproj[size_t{i} * L.d + a];
+    Eigen::LLT<SmallMat> llt(w);
+    if (llt.info() != Eigen::Success) {
+      scores[i] = 0.5 * diff.squaredNorm() / (p.rho2);
+      continue;
+    }
+    const SmallVec sol = llt.solve(diff);
+    double logdet = 0;
+    for (int a = 0; a < d; ++a) logdet += std::log(llt.matrixL()(a, a));
+    scores[i] = 0.5 * diff.dot(sol) + logdet;
+  }
+}
+
+void IhdrRegressor::RefreshMdf(uint32_t node) {
+  std::byte* r = NODE(node);
+  const uint32_t nc = NodeNc(r);
+  const uint32_t X = L.X;
+  float* xmean = Fl(r + L.xmean);
+  float* cbar = Fl(r + L.cbar);
+  float* basis = Fl(r + L.basis);
+  float* bc = Fl(r + L.bc);
+  float* cproj = Fl(r + L.cproj);
+  VecMap cb(cbar, X);
+  cb.setZero();
+  for (uint32_t i = 0; i < nc; ++i) cb += ConstVecMap(xmean + size_t{i} * X, X);
+  cb /= static_cast<float>(nc);
+  // Modified Gram–Schmidt on the scatter vectors c_i − c̄; near-dependent
+  // vectors (residual < 1e-4 of their norm) are dropped.
+  const uint32_t old_dim = NodeDim(r);
+  uint32_t dim = 0;
+  for (uint32_t i = 0; i < nc && dim < L.d; ++i) {
+    VecMap v(basis + size_t{dim} * X, X);
+    v = ConstVecMap(xmean + size_t{i} * X, X) - cb;
+    const float n0 = v.norm();
+    if (!(n0 > 0)) continue;
+    for (uint32_t k = 0; k < dim; ++k) {
+      ConstVecMap bk(basis + size_t{k} * X, X);
+      v -= bk.dot(v) * bk;
+    }
+    const float n1 = v.norm();
+    if (!(n1 > 1e-4f * n0)) continue;
+    v /= n1;
+    ++dim;
+  }
+  for (uint32_t k = dim; k < L.d; ++k) VecMap(basis + size_t{k} * X, X).setZero();
+  for (uint32_t k = 0; k < L.d; ++k) bc[k] = k < dim ? Dot(basis + size_t{k} * X, cbar, X) : 0.0f;
+  for (uint32_t i = 0; i < L.q; ++i) {
+    for (uint32_t k = 0; k < L.d; ++k) {
+      cproj[size_t{i} * L.d + k] =
+          (i < nc && k < dim) ? Dot(basis + size_t{k} * X, xmean + size_t{i} * X, X) - bc[k] : 0.0f;
+    }
+  }
+  if (dim < old_dim) {
+    // Dimensions that vanished: clear their covariance rows/columns.
+    float* gamma = Fl(r + L.gamma);
+    for (uint32_t i = 0; i < L.q; ++i) {
+      float* g = gamma + size_t{i} * L.d * L.d;
+      for (uint32_t a = 0; a < L.d; ++a)
+        for (uint32_t b = 0; b < L.d; ++b)
+          if (a >= dim || b >= dim) g[a * L.d + b] = 0;
+    }
+  }
+  Put<uint32_t>(r + 12, dim);
+  Put<uint32_t>(r + 20, 0);
+}
+
+// ---- Search ---------------------------------------------------------------
+
+void IhdrRegressor::Search(const float* x, SearchResult& out) {
+  out = SearchResult{};
+  entries_.clear();
+  xp_.clear();
+  leaf_entries_.clear();
+  frontier_.clear();
+  entries_.push_back({root_, -1, 0, 0});
+  xp_.resize(kMaxQ);
+  frontier_.push_back(0);
+  uint32_t primary = 0;
+  const uint32_t k = config_.params.beam;
+  while (!frontier_.empty()) {
+    cand_.clear();
+    uint32_t greedy = kNoNode;
+    double greedy_score = 0;
+    uint32_t greedy_parent = 0, greedy_slot = 0;
+    for (uint32_t e : frontier_) {
+      const uint32_t ref = entries_[e].ref;
+      if (IsLeaf(ref)) {
+        leaf_entries_.push_back(e);
+        if (e == primary) out.primary = static_cast<int32_t>(e);
+        continue;
+      }
+      const uint32_t node = Index(ref);
+      double* xp = xp_.data() + size_t{e} * kMaxQ;
+      Project(node, x, xp);
+      const std::byte* r = CNODE(node);
+      const uint32_t nc = NodeNc(r);
+      Scores(node, xp, scores_.data());
+      uint32_t bi = 0;
+      for (uint32_t i = 0; i < nc; ++i) {
+        if (scores_[i] < scores_[bi]) bi = i;
+        cand_.push_back({scores_[i], (e << 4) | i});
+      }
+      if (e == primary) {
+        greedy = bi;
+        greedy_score = scores_[bi];
+        greedy_parent = e;
+        greedy_slot = bi;
+      }
+    }
+    next_.clear();
+    if (greedy != kNoNode) {
+      const uint32_t child = U32(CNODE(Index(entries_[greedy_parent].ref)) + L.child)[greedy_slot];
+      entries_.push_back({child, static_cast<int32_t>(greedy_parent), greedy_slot, greedy_score});
+      primary = static_cast<uint32_t>(entries_.size() - 1);
+      next_.push_back(primary);
+    }
+    if (k > 1 && !cand_.empty()) {
+      const size_t want = std::min<size_t>(cand_.size(), k);
+      std::partial_sort(cand_.begin(), cand_.begin() + static_cast<std::ptrdiff_t>(want), cand_.end());
+      for (size_t c = 0; c < cand_.size() && next_.size() < k; ++c) {
+        const uint32_t pe = cand_[c].second >> 4, slot = cand_[c].second & 15;
+        if (pe == greedy_parent && slot == greedy_slot && greedy != kNoNode) continue;
+        const uint32_t child = U32(CNODE(Index(entries_[pe].ref)) + L.child)[slot];
+        entries_.push_back({child, static_cast<int32_t>(pe), slot, cand_[c].first});
+        next_.push_back(static_cast<uint32_t>(entries_.size() - 1));
+      }
+    }
+    if (xp_.size() < entries_.size() * kMaxQ) xp_.resize(entries_.size() * kMaxQ);
+    std::swap(frontier_, next_);
+  }
+  // Scan the microclusters of every reached leaf.
+  const uint32_t X = config_.shape.x_dim;
+  for (uint32_t e : leaf_entries_) {
+    const std::byte* lr = leaves_->record(Index(entries_[e].ref));
+    const uint32_t m = LeafCount(lr);
+    const uint32_t* ids = LeafIds(lr);
+    const bool is_primary = static_cast<int32_t>(e) == out.primary;
+    for (uint32_t j = 0; j < m; ++j) {
+      const float d2 = SquaredDistance(store_->x(ids[j]), x, X);
+      if (out.best == kNoPrototype || d2 < out.best_d2) {
+        out.best = ids[j];
+        out.best_d2 = d2;
+        out.best_entry = static_cast<int32_t>(e);
+      }
+      if (is_primary && (out.primary_best == kNoPrototype || d2 < out.primary_d2)) {
+        out.primary_best = ids[j];
+        out.primary_d2 = d2;
+      }
+    }
+  }
+}
+
+Retrieval IhdrRegressor::Retrieve(std::span<const float> x) {
+  SearchResult s;
+  Search(x.data(), s);
+  Retrieval r;
+  uint32_t id = kNoPrototype;
+  float d2 = 0;
+  const float dx = config_.params.delta_x;
+  if (s.best != kNoPrototype && s.best_d2 <= dx * dx) {
+    id = s.best, d2 = s.best_d2;
+  } else if (s.primary_best != kNoPrototype) {
+    id = s.primary_best, d2 = s.primary_d2;
+  } else if (s.best != kNoPrototype) {
+    id = s.best, d2 = s.best_d2;
+  }
+  if (id == kNoPrototype) return r;
+  r.prototype = id;
+  r.distance = std::sqrt(d2);
+  r.x_mean = XMean(id);
+  r.y_mean = YMean(id);
+  r.payload = store_->payload(id);
+  return r;
+}
+
+// ---- Learning -------------------------------------------------------------
+
+StatusOr<int> IhdrRegressor::AddPair(uint32_t node, const float* x, const float* y) {
+  SAIL_ASSIGN_OR_RETURN(uint32_t leaf, NewLeaf(NodeDepth(CNODE(node)) + 1));
+  std::byte* r = NODE(node);
+  const uint32_t i = NodeNc(r);
+  std::memcpy(Fl(r + L.xmean) + size_t{i} * L.X, x, 4ull * L.X);
+  if (L.Y > 0) std::memcpy(Fl(r + L.ymean) + size_t{i} * L.Y, y, 4ull * L.Y);
+  U64(r + L.count)[i] = 1;
+  U32(r + L.child)[i] = kLeafBit | leaf;
+  std::memset(Fl(r + L.gamma) + size_t{i} * L.d * L.d, 0, 4ull * L.d * L.d);
+  Put<uint32_t>(r + 8, i + 1);
+  Put<uint64_t>(r, NodeN(r) + 1);
+  RefreshMdf(node);
+  return static_cast<int>(i);
+}
+
+StatusOr<int> IhdrRegressor::UpdateInternal(uint32_t node, const float* x, const float* y,
+                                            const double* xp, bool allow_new) {
+  std::byte* r = NODE(node);
+  const uint32_t nc = NodeNc(r);
+  const uint32_t dim = NodeDim(r);
+  // Virtual label: the nearest y-cluster (the nearest projected x-cluster when
+  // there is no output space).
+  uint32_t j = 0;
+  float best = std::numeric_limits<float>::infinity();
+  for (uint32_t i = 0; i < nc; ++i) {
+    float d2;
+    if (L.Y > 0) {
+      d2 = SquaredDistance(Fl(r + L.ymean) + size_t{i} * L.Y, y, L.Y);
+    } else {
+      d2 = 0;
+      for (uint32_t a = 0; a < dim; ++a) {
+        const double t = xp[a] - Fl(r + L.cproj)[size_t{i} * L.d + a];
+        d2 += static_cast<float>(t * t);
+      }
+    }
+    if (d2 < best) best = d2, j = i;
+  }
+  const float dy = config_.params.delta_y;
+  if (allow_new && nc < L.q && L.Y > 0 && best > dy * dy) return AddPair(node, x, y);
+  uint64_t* counts = U64(r + L.count);
+  const uint64_t cnt = ++counts[j];
+  const AmnesicWeights w = AmnesicWeightsFor(cnt, config_.params.node_amnesic);
+  const float wo = static_cast<float>(w.w_old), wn = static_cast<float>(w.w_new);
+  VecMap xm(Fl(r + L.xmean) + size_t{j} * L.X, L.X);
+  xm = wo * xm + wn * ConstVecMap(x, L.X);
+  if (L.Y > 0) {
+    VecMap ym(Fl(r + L.ymean) + size_t{j} * L.Y, L.Y);
+    ym = wo * ym + wn * ConstVecMap(y, L.Y);
+  }
+  // Projected mean and covariance, exact in the current MDF frame.
+  float* cp = Fl(r + L.cproj) + size_t{j} * L.d;
+  float* g = Fl(r + L.gamma) + size_t{j} * L.d * L.d;
+  double diff[kMaxQ];
+  for (uint32_t a = 0; a < dim; ++a) {
+    cp[a] = static_cast<float>(w.w_old * cp[a] + w.w_new * xp[a]);
+    diff[a] = xp[a] - cp[a];
+  }
+  for (uint32_t a = 0; a < dim; ++a)
+    for (uint32_t b = 0; b < dim; ++b)
+      g[a * L.d + b] = static_cast<float>(w.w_old * g[a * L.d + b] + w.w_new * diff[a] * diff[b]);
+  const uint64_t n = NodeN(r) + 1;
+  Put<uint64_t>(r, n);
+  const uint32_t updates = Get<uint32_t>(r + 20) + 1;
+  Put<uint32_t>(r + 20, updates);
+  if (n <= kRefreshYoung || updates >= kRefreshEvery) RefreshMdf(node);
+  return -1;
+}
+
+void IhdrRegressor::SetChild(uint32_t parent_node, uint32_t slot, uint32_t ref) {
+  if (parent_node == kNoNode) {
+    root_ = ref;
+    SaveMeta();
+  } else {
+    U32(NODE(parent_node) + L.child)[slot] = ref;
+  }
+}
+
+namespace {
+
+// Deterministic k-means on m vectors (pointers) of dimension dim into at most k
+// groups: farthest-first initialisation from vector 0, then Lloyd iterations.
+// Returns the number of groups; assign[i] in [0, groups).
+uint32_t KMeans(const std::vector<const float*>& v, uint32_t dim, uint32_t k,
+                std::vector<uint32_t>& assign, std::vector<float>& centres) {
+  const uint32_t m = static_cast<uint32_t>(v.size());
+  std::vector<uint32_t> seeds{0};
+  std::vector<float> mind(m, std::numeric_limits<float>::infinity());
+  while (seeds.size() < k) {
+    const float* s = v[seeds.back()];
+    uint32_t far = 0;
+    float fd = -1;
+    for (uint32_t i = 0; i < m; ++i) {
+      mind[i] = std::min(mind[i], SquaredDistance(v[i], s, dim));
+      if (mind[i] > fd) fd = mind[i], far = i;
+    }
+    if (!(fd > 0)) break;
+    seeds.push_back(far);
+  }
+  const uint32_t g = static_cast<uint32_t>(seeds.size());
+  centres.assign(size_t{g} * dim, 0.0f);
+  for (uint32_t c = 0; c < g; ++c) std::memcpy(centres.data() + size_t{c} * dim, v[seeds[c]], 4ull * dim);
+  assign.assign(m, 0);
+  std::vector<uint32_t> sizes(g);
+  for (int it = 0; it < 8; ++it) {
+    bool changed = false;
+    for (uint32_t i = 0; i < m; ++i) {
+      uint32_t bc = 0;
+      float bd = std::numeric_limits<float>::infinity();
+      for (uint32_t c = 0; c < g; ++c) {
+        const float d = SquaredDistance(v[i], centres.data() + size_t{c} * dim, dim);
+        if (d < bd) bd = d, bc = c;
+      }
+      if (it == 0 || assign[i] != bc) changed = true;
+      assign[i] = bc;
+    }
+    if (!changed) break;
+    std::fill(centres.begin(), centres.end(), 0.0f);
+    std::fill(sizes.begin(), sizes.end(), 0);
+    for (uint32_t i = 0; i < m; ++i) {
+      VecMap(centres.data() + size_t{assign[i]} * dim, dim) += ConstVecMap(v[i], dim);
+      ++sizes[assign[i]];
+    }
+    for (uint32_t c = 0; c < g; ++c) {
+      if (sizes[c] > 0) VecMap(centres.data() + size_t{c} * dim, dim) /= static_cast<float>(sizes[c]);
+    }
+  }
+  // Compact away empty groups, keeping first-appearance order.
+  std::vector<uint32_t> remap(g, kNoNode);
+  uint32_t ng = 0;
+  for (uint32_t i = 0; i < m; ++i) {
+    if (remap[assign[i]] == kNoNode) remap[assign[i]] = ng++;
+    assign[i] = remap[assign[i]];
+  }
+  return ng;
+}
+
+}  // namespace
+
+StatusOr<uint32_t> IhdrRegressor::Spawn(uint32_t leaf, uint32_t parent_node, uint32_t slot) {
+  const std::byte* lr = leaves_->record(leaf);
+  const uint32_t m = LeafCount(lr);
+  const uint64_t leaf_n = LeafN(lr);
+  const uint32_t depth = LeafDepth(lr);
+  const std::vector<uint32_t> ids(LeafIds(lr), LeafIds(lr) + m);
+  std::vector<const float*> xs(m), ys(m);
+  for (uint32_t i = 0; i < m; ++i) xs[i] = store_->x(ids[i]), ys[i] = store_->y(ids[i]);
+  std::vector<uint32_t> assign;
+  std::vector<float> centres;
+  uint32_t g = L.Y > 0 ? KMeans(ys, L.Y, L.q, assign, centres) : 0;
+  if (g < 2) g = KMeans(xs, L.X, L.q, assign, centres);
+  if (g < 2) return Status::Internal("spawn: leaf holds no two distinct prototypes");
+
+  SAIL_ASSIGN_OR_RETURN(uint64_t ni, internal_->Append());
+  const uint32_t node = static_cast<uint32_t>(ni);
+  // Fills the node's pairs from an assignment; returns the number of pairs.
+  auto fill = [&](const std::vector<uint32_t>& as, uint32_t groups) {
+    std::byte* r = NODE(node);
+    std::memset(r, 0, L.stride);
+    Put<uint32_t>(r + 8, groups);
+    Put<uint32_t>(r + 16, depth);
+    std::vector<double> wsum(groups, 0.0);
+    for (uint32_t i = 0; i < m; ++i) wsum[as[i]] += static_cast<double>(store_->count(ids[i]));
+    uint64_t* counts = U64(r + L.count);
+    for (uint32_t i = 0; i < m; ++i) {
+      const uint32_t c = as[i];
+      const float w = static_cast<float>(static_cast<double>(store_->count(ids[i])) / wsum[c]);
+      VecMap(Fl(r + L.xmean) + size_t{c} * L.X, L.X) += w * ConstVecMap(xs[i], L.X);
+      if (L.Y > 0) VecMap(Fl(r + L.ymean) + size_t{c} * L.Y, L.Y) += w * ConstVecMap(ys[i], L.Y);
+      counts[c] += store_->count(ids[i]);
+    }
+    Put<uint64_t>(r, std::max<uint64_t>(leaf_n, m));
+    RefreshMdf(node);
+    // Γ_i: count-weighted scatter of the members' projected means.
+    r = NODE(node);
+    const uint32_t dim = NodeDim(r);
+    double xp[kMaxQ];
+    for (uint32_t i = 0; i < m; ++i) {
+      const uint32_t c = as[i];
+      Project(node, xs[i], xp);
+      const float* cp = Fl(r + L.cproj) + size_t{c} * L.d;
+      float* gm = Fl(r + L.gamma) + size_t{c} * L.d * L.d;
+      const double w = static_cast<double>(store_->count(ids[i])) / wsum[c];
+      for (uint32_t a = 0; a < dim; ++a)
+        for (uint32_t b = 0; b < dim; ++b)
+          gm[a * L.d + b] += static_cast<float>(w * (xp[a] - cp[a]) * (xp[b] - cp[b]));
+    }
+  };
+  fill(assign, g);
+  // Refine: move each prototype to the child the node's own SDNLL picks, so a
+  // retrieval of x̄ descends to where x̄ is stored.
+  std::vector<uint32_t> next(m);
+  double xp[kMaxQ];
+  double sc[kMaxQ];
+  for (int it = 0; it < kSpawnRefine; ++it) {
+    for (uint32_t i = 0; i < m; ++i) {
+      Project(node, xs[i], xp);
+      Scores(node, xp, sc);
+      uint32_t b = 0;
+      for (uint32_t c = 1; c < g; ++c)
+        if (sc[c] < sc[b]) b = c;
+      next[i] = b;
+    }
+    if (next == assign) break;
+    std::vector<uint32_t> remap(g, kNoNode);
+    uint32_t ng = 0;
+    for (uint32_t i = 0; i < m; ++i) {
+      if (remap[next[i]] == kNoNode) remap[next[i]] = ng++;
+    }
+    if (ng < 2) break;  // keep the label partition
+    for (uint32_t i = 0; i < m; ++i) next[i] = remap[next[i]];
+    assign = next;
+    g = ng;
+    fill(assign, g);
+  }
+  // Children: child 0 reuses the spawning leaf's record, the others are new.
+  std::vector<uint32_t> child(g);
+  child[0] = leaf;
+  for (uint32_t c = 1; c < g; ++c) {
+    SAIL_ASSIGN_OR_RETURN(child[c], NewLeaf(depth + 1));
+  }
+  {
+    std::byte* r0 = leaves_->mutable_record(leaf);
+    std::memset(r0, 0, L.leaf_stride);
+    Put<uint32_t>(r0 + 12, depth + 1);
+  }
+  for (uint32_t i = 0; i < m; ++i) {
+    std::byte* cr = leaves_->mutable_record(child[assign[i]]);
+    const uint32_t cnt = LeafCount(cr);
+    LeafIds(cr)[cnt] = ids[i];
+    Put<uint32_t>(cr + 8, cnt + 1);
+    Put<uint64_t>(cr, LeafN(cr) + store_->count(ids[i]));
+    store_->set_leaf(ids[i], child[assign[i]]);
+  }
+  std::byte* r = NODE(node);
+  for (uint32_t c = 0; c < g; ++c) U32(r + L.child)[c] = kLeafBit | child[c];
+  SetChild(parent_node, slot, node);
+  return node;
+}
+
+StatusOr<LearnResult> IhdrRegressor::Learn(std::span<const float> x, std::span<const float> y) {
+  SearchResult s;
+  Search(x.data(), s);
+  const float dx = config_.params.delta_x;
+  LearnResult out;
+  ++samples_;
+  SaveMeta();
+  // The path (root first) to an entry, as entry indices.
+  auto path_to = [&](int32_t e) {
+    path_.clear();
+    for (int32_t i = e; i >= 0; i = entries_[i].parent) path_.push_back(static_cast<uint32_t>(i));
+    std::reverse(path_.begin(), path_.end());
+  };
+  if (s.best != kNoPrototype && s.best_d2 <= dx * dx) {
+    // Seen before (within δx): update the prototype and the clusters on its path.
+    path_to(s.best_entry);
+    for (size_t i = 0; i + 1 < path_.size(); ++i) {
+      const Entry& e = entries_[path_[i]];
+      SAIL_RETURN_IF_ERROR(UpdateInternal(Index(e.ref), x.data(), y.data(),
+                                          xp_.data() + size_t{path_[i]} * kMaxQ, false).status());
+    }
+    store_->Update(s.best, x, y, config_.params.leaf_amnesic);
+    const uint32_t leaf = Index(entries_[s.best_entry].ref);
+    std::byte* lr = leaves_->mutable_record(leaf);
+    Put<uint64_t>(lr, LeafN(lr) + 1);
+    out.prototype = s.best;
+    out.distance = std::sqrt(s.best_d2);
+    const uint32_t m = LeafCount(lr);
+    const double nspp = m == 0 ? 0 : 2.0 * (static_cast<double>(LeafN(lr)) - m) / (double(m) * m);
+    if (m >= L.q && nspp > config_.params.spawn_nspp) {
+      const Entry& le = entries_[s.best_entry];
+      const uint32_t parent = le.parent < 0 ? kNoNode : Index(entries_[le.parent].ref);
+      auto sp = Spawn(leaf, parent, le.slot);
+      if (!sp.ok() && sp.status().code() != StatusCode::kInternal) return sp.status();
+    }
+    return out;
+  }
+  // New prototype: descend from the root as HDR trains: at each internal node
+  // update the pair of the sample's virtual label (or add a pair with a fresh
+  // leaf), then go to the child the node's updated SDNLL picks, so that the
+  // retrieval of x right after this call follows the same path.
+  out.created = true;
+  out.distance = s.best == kNoPrototype ? 0.0f : std::sqrt(s.best_d2);
+  uint32_t ref = root_;
+  uint32_t parent = kNoNode, slot = 0;
+  double xp[kMaxQ];
+  double sc[kMaxQ];
+  uint32_t leaf = 0;
+  for (;;) {
+    if (IsLeaf(ref)) {
+      leaf = Index(ref);
+      if (LeafCount(leaves_->record(leaf)) < L.bl) break;
+      SAIL_ASSIGN_OR_RETURN(uint32_t spawned, Spawn(leaf, parent, slot));
+      ref = spawned;
+    }
+    const uint32_t node = Index(ref);
+    Project(node, x.data(), xp);
+    SAIL_ASSIGN_OR_RETURN(int added, UpdateInternal(node, x.data(), y.data(), xp, true));
+    uint32_t c;
+    if (added >= 0) {
+      c = static_cast<uint32_t>(added);
+    } else {
+      Project(node, x.data(), xp);
+      Scores(node, xp, sc);
+      const uint32_t nc = NodeNc(CNODE(node));
+      c = 0;
+      for (uint32_t i = 1; i < nc; ++i)
+        if (sc[i] < sc[c]) c = i;
+    }
+    parent = node;
+    slot = c;
+    ref = U32(CNODE(node) + L.child)[c];
+  }
+  SAIL_ASSIGN_OR_RETURN(out.prototype, store_->Create(x, y, leaf));
+  std::byte* lr = leaves_->mutable_record(leaf);
+  const uint32_t m = LeafCount(lr);
+  LeafIds(lr)[m] = out.prototype;
+  Put<uint32_t>(lr + 8, m + 1);
+  Put<uint64_t>(lr, LeafN(lr) + 1);
+  return out;
+}
+
+// ---- State ----------------------------------------------------------------
+
+void IhdrRegressor::HashState(Hasher& h) const {
+  HashConfig(config_, h);
+  h.UpdateU64(root_);
+  h.UpdateU64(samples_);
+  h.UpdateU64(internal_->size());
+  for (uint64_t i = 0; i < internal_->size(); ++i) h.Update(internal_->record(i), internal_->stride());
+  h.UpdateU64(leaves_->size());
+  for (uint64_t i = 0; i < leaves_->size(); ++i) h.Update(leaves_->record(i), leaves_->stride());
+  store_->HashState(h);
+}
+
+TreeStats IhdrRegressor::Stats() const {
+  TreeStats s;
+  s.prototypes = store_->size();
+  s.nodes = internal_->size() + leaves_->size();
+  uint32_t max_depth = 0;
+  for (uint64_t i = 0; i < leaves_->size(); ++i) max_depth = std::max(max_depth, LeafDepth(leaves_->record(i)));
+  s.depth = max_depth + 1;
+  s.nodes_per_depth.assign(s.depth, 0);
+  s.prototypes_per_depth.assign(s.depth, 0);
+  for (uint64_t i = 0; i < internal_->size(); ++i) {
+    const uint32_t d = NodeDepth(internal_->record(i));
+    if (d < s.depth) ++s.nodes_per_depth[d];
+  }
+  for (uint64_t i = 0; i < leaves_->size(); ++i) {
+    const std::byte* r = leaves_->record(i);
+    ++s.nodes_per_depth[LeafDepth(r)];
+    s.prototypes_per_depth[LeafDepth(r)] += LeafCount(r);
+  }
+  s.memory_bytes = store_->arena().mapped_bytes() + internal_->mapped_bytes() + leaves_->mapped_bytes();
+  return s;
+}
+
+Status IhdrRegressor::Flush() {
+  SaveMeta();
+  SAIL_RETURN_IF_ERROR(leaves_->Flush());
+  SAIL_RETURN_IF_ERROR(internal_->Flush());
+  return store_->arena().Flush();
+}
+
+Status IhdrRegressor::CheckInvariants() const {
+  const uint64_t np = store_->size();
+  std::vector<uint8_t> seen(np, 0);
+  std::vector<uint8_t> leaf_seen(leaves_->size(), 0), node_seen(internal_->size(), 0);
+  std::vector<uint32_t> stack{root_};
+  while (!stack.empty()) {
+    const uint32_t ref = stack.back();
+    stack.pop_back();
+    if (IsLeaf(ref)) {
+      const uint32_t li = Index(ref);
+      if (li >= leaves_->size() || leaf_seen[li]) return Status::Corruption("bad or repeated leaf reference");
+      leaf_seen[li] = 1;
+      const std::byte* r = leaves_->record(li);
+      const uint32_t m = LeafCount(r);
+      if (m > L.bl) return Status::Corruption("leaf over capacity");
+      for (uint32_t j = 0; j < m; ++j) {
+        const uint32_t id = LeafIds(r)[j];
+        if (id >= np || seen[id]) return Status::Corruption("bad or repeated prototype id in a leaf");
+        if (store_->leaf(id) != li) return Status::Corruption("prototype leaf back-pointer mismatch");
+        seen[id] = 1;
+      }
+    } else {
+      if (ref >= internal_->size() || node_seen[ref]) return Status::Corruption("bad or repeated node reference");
+      node_seen[ref] = 1;
+      const std::byte* r = internal_->record(ref);
+      const uint32_t nc = NodeNc(r);
+      if (nc < 1 || nc > L.q || NodeDim(r) > L.d) return Status::Corruption("bad internal node header");
+      for (uint32_t c = 0; c < nc; ++c) stack.push_back(U32(r + L.child)[c]);
+    }
+  }
+  for (uint64_t i = 0; i < np; ++i) {
+    if (!seen[i]) return Status::Corruption("prototype " + std::to_string(i) + " is in no leaf");
+  }
+  return Status::Ok();
+}
+
+#undef L
+#undef NODE
+#undef CNODE
+
+}  // namespace sail::engine::ihdr

@@ -1,0 +1,139 @@
+// IhdrRegressor: the incremental hierarchical discriminant regressor (Weng &
+// Hwang, TNN 2007) as reconstructed in ../shared/design/algorithm.md §1 and
+// documented in docs/ihdr.md.
+//
+// Tree. Internal nodes hold up to q x-cluster/y-cluster pairs. A sample's
+// virtual label is its nearest y-cluster (Euclidean in output space, on y
+// directly); the paired x-cluster is amnesic-updated with x. The centres of the
+// x-clusters span the node's MDF subspace (Gram–Schmidt, ≤ q−1 dims); inputs are
+// projected onto it and the orthogonal directions are disregarded. A child is
+// chosen by the size-dependent negative log-likelihood (SDNLL) with metric
+//   W_i = w_e ρ² I + w_m S_w + w_g Γ_i   (Euclidean → Mahalanobis → Gaussian as
+// the node's sample count n grows; b_e = min((n−1)(q−1), n_s),
+// b_m = min(max(2(n−q)/q, 0), n_s), b_g = max(2(n−q)/q², 0)).
+// Leaves hold up to leaf_capacity microclusters (prototype ids).
+//
+// Retrieval: k-best (beam) descent by SDNLL; the greedy (best-child) path is
+// always kept and ends in the "primary" leaf. The answer is the Euclidean-
+// nearest prototype over all beam leaves if it lies within delta_x (the input
+// was seen), else the nearest prototype in the primary leaf (the discriminant
+// answer), else the nearest over the beam.
+// Learning: the same search; within delta_x → amnesic update of that
+// prototype's x̄ and ȳ (leaf_amnesic) and of the x/y-clusters on its path
+// (node_amnesic); else a new prototype in the primary leaf (or in the new leaf
+// of a new cluster pair, when y is farther than delta_y from every y-cluster of
+// a node on the path that has < q pairs). A full leaf that must take a new
+// prototype spawns first; a leaf also spawns when NSPP = 2(n − n_mc)/n_mc²
+// exceeds spawn_nspp. Spawning: virtual labels by k-means on the microclusters'
+// ȳ (x̄ if y is degenerate) into ≤ q groups, then the groups are refined by the
+// new node's own SDNLL so that each prototype sits where retrieval looks for it.
+// Prototype ids never change; spawning only moves ids between leaves.
+//
+// Storage: prototypes.arena (PrototypeStore), internal.arena, leaves.arena
+// (fixed-stride records, docs/ihdr.md). No heap allocation per call once the
+// scratch buffers have grown to the tree's depth.
+// Thread-safety: none (see engine/regressor.h). Deterministic: same samples in
+// the same order give bit-identical files and HashState.
+#ifndef SAIL_ENGINE_IHDR_IHDR_H_
+#define SAIL_ENGINE_IHDR_IHDR_H_
+
+#include <memory>
+#include <vector>
+
+#include "engine/ihdr/arena.h"
+#include "engine/ihdr/model_config.h"
+#include "engine/ihdr/prototype_store.h"
+#include "engine/regressor.h"
+
+namespace sail::engine::ihdr {
+
+class IhdrRegressor final : public Regressor {
+ public:
+  // Creates the tree files (empty root leaf) in dir, or anonymous when dir is
+  // empty. REQUIRES: ValidateConfig(config).ok(), config.kind == "ihdr".
+  static StatusOr<std::unique_ptr<IhdrRegressor>> Create(FileSystem* fs, const std::string& dir,
+                                                         const ModelConfig& config,
+                                                         std::unique_ptr<PrototypeStore> store);
+  // Opens and verifies the tree files of dir (kCorruption on any mismatch).
+  static StatusOr<std::unique_ptr<IhdrRegressor>> Open(FileSystem* fs, const std::string& dir,
+                                                       const ModelConfig& config,
+                                                       std::unique_ptr<PrototypeStore> store);
+  ~IhdrRegressor() override;
+
+  const RegressorShape& shape() const noexcept override { return config_.shape; }
+  std::string_view kind() const noexcept override { return "ihdr"; }
+  Retrieval Retrieve(std::span<const float> x) override;
+  StatusOr<LearnResult> Learn(std::span<const float> x, std::span<const float> y) override;
+  std::span<std::byte> Payload(uint32_t prototype) override { return store_->payload(prototype); }
+  std::span<const float> XMean(uint32_t prototype) const override {
+    return {store_->x(prototype), config_.shape.x_dim};
+  }
+  std::span<const float> YMean(uint32_t prototype) const override {
+    return {store_->y(prototype), config_.shape.y_dim};
+  }
+  uint64_t prototype_count() const noexcept override { return store_->size(); }
+  void HashState(Hasher& h) const override;
+  TreeStats Stats() const override;
+  Status Flush() override;
+
+  const IhdrParams& params() const noexcept { return config_.params; }
+  // Checks structural invariants (every prototype in exactly one leaf, leaf
+  // back-pointers, child refs in range). For tests; O(size).
+  Status CheckInvariants() const;
+
+ private:
+  struct Layout;
+  struct Entry {
+    uint32_t ref;     // node reference (kLeafBit set: leaf index)
+    int32_t parent;   // index of the parent entry, −1 for the root
+    uint32_t slot;    // cluster slot in the parent
+    double score;     // SDNLL at the parent
+  };
+  struct SearchResult {
+    int32_t primary = -1;         // entry of the primary leaf
+    uint32_t best = kNoPrototype; // nearest over the beam leaves
+    float best_d2 = 0;
+    int32_t best_entry = -1;
+    uint32_t primary_best = kNoPrototype;  // nearest within the primary leaf
+    float primary_d2 = 0;
+  };
+
+  IhdrRegressor(const ModelConfig& config, std::unique_ptr<PrototypeStore> store,
+                std::unique_ptr<Arena> internal, std::unique_ptr<Arena> leaves);
+  void InitScratch();
+  void Search(const float* x, SearchResult& out);
+  // SDNLL of every cluster of internal node `node` for the projection xp.
+  void Scores(uint32_t node, const double* xp, double* scores) const;
+  void Project(uint32_t node, const float* x, double* xp) const;
+  void RefreshMdf(uint32_t node);
+  // Updates the pair of x's virtual label; returns the new pair's slot when a
+  // pair was created (allow_new), else −1.
+  StatusOr<int> UpdateInternal(uint32_t node, const float* x, const float* y, const double* xp, bool allow_new);
+  StatusOr<uint32_t> NewLeaf(uint32_t depth);
+  StatusOr<int> AddPair(uint32_t node, const float* x, const float* y);
+  // Turns leaf into an internal node; returns its internal index. parent_node
+  // is kNoNode for the root.
+  StatusOr<uint32_t> Spawn(uint32_t leaf, uint32_t parent_node, uint32_t slot);
+  void SetChild(uint32_t parent_node, uint32_t slot, uint32_t ref);
+  void SaveMeta();
+
+  ModelConfig config_;
+  std::unique_ptr<PrototypeStore> store_;
+  std::unique_ptr<Arena> internal_;
+  std::unique_ptr<Arena> leaves_;
+  std::unique_ptr<Layout> layout_;
+  uint32_t root_ = 0;
+  uint64_t samples_ = 0;
+
+  // Scratch (grown, never shrunk; no allocation per call in steady state).
+  std::vector<Entry> entries_;
+  std::vector<double> xp_;  // kMaxQ doubles per entry
+  std::vector<uint32_t> frontier_, next_, leaf_entries_;
+  std::vector<std::pair<double, uint32_t>> cand_;
+  std::vector<double> scores_;
+  std::vector<uint32_t> path_;
+};
+
+}  // namespace sail::engine::ihdr
+
+#endif  // SAIL_ENGINE_IHDR_IHDR_H_

@@ -1,0 +1,324 @@
+#include "engine/ihdr/ihdr.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdio>
+#include <random>
+
+#include "engine/ihdr/open_regressor.h"
+#include "tests/ihdr/test_util.h"
+
+namespace sail::engine::ihdr {
+namespace {
+
+using testing::RandomVector;
+using testing::TempDir;
+
+std::unique_ptr<Regressor> Make(RegressorKind kind, RegressorShape shape, IhdrParams p,
+                                const std::string& dir = "") {
+  RegressorOptions o;
+  o.kind = kind;
+  o.shape = shape;
+  o.directory = dir;
+  o.params = p;
+  auto r = OpenRegressor(o);
+  EXPECT_TRUE(r.ok()) << r.status().ToString();
+  return r.ok() ? std::move(r).value() : nullptr;
+}
+
+uint64_t HashOf(const Regressor& r) {
+  Hasher h;
+  r.HashState(h);
+  return h.Digest();
+}
+
+// Clustered samples: inputs near one of `clusters` centres, outputs a function of the centre.
+struct Stream {
+  std::vector<std::vector<float>> x, y;
+};
+Stream Clustered(uint64_t seed, int n, uint32_t xd, uint32_t yd, int clusters, float spread) {
+  std::mt19937_64 rng(seed);
+  std::vector<std::vector<float>> cx, cy;
+  for (int c = 0; c < clusters; ++c) {
+    cx.push_back(RandomVector(rng, xd, 1.0f));
+    cy.push_back(RandomVector(rng, yd, 1.0f));
+  }
+  Stream s;
+  std::uniform_int_distribution<int> pick(0, clusters - 1);
+  for (int i = 0; i < n; ++i) {
+    const int c = pick(rng);
+    std::vector<float> x = RandomVector(rng, xd, spread);
+    for (uint32_t k = 0; k < xd; ++k) x[k] += cx[c][k];
+    s.x.push_back(std::move(x));
+    s.y.push_back(cy[c]);
+  }
+  return s;
+}
+
+TEST(IhdrTest, EmptyTreeRetrievesNothing) {
+  auto r = Make(RegressorKind::kIhdr, {8, 2, 0}, {});
+  ASSERT_NE(r, nullptr);
+  EXPECT_FALSE(r->Retrieve(std::vector<float>(8, 0.0f)).found());
+}
+
+// Item 1: a sample learned once is recalled with its exact output: right after
+// it is learned (every sample, always), and at the end of a long stream of
+// distinct random samples (the worst case for a tree: no structure to route by;
+// later learning moves the internal clusters, see docs/ihdr.md "Recall").
+TEST(IhdrTest, OneInstanceRecallIsExact) {
+  IhdrParams p;
+  p.delta_x = 0.5f;
+  auto r = Make(RegressorKind::kIhdr, {540, 20, 16}, p);
+  ASSERT_NE(r, nullptr);
+  std::mt19937_64 rng(11);
+  std::vector<std::vector<float>> xs, ys;
+  const int n = 3000;
+  for (int i = 0; i < n; ++i) {
+    xs.push_back(RandomVector(rng, 540));
+    ys.push_back(RandomVector(rng, 20));
+    auto l = r->Learn(xs.back(), ys.back());
+    ASSERT_TRUE(l.ok()) << l.status().ToString();
+    ASSERT_TRUE(l->created);
+    ASSERT_EQ(l->prototype, static_cast<uint32_t>(i));
+    Retrieval got = r->Retrieve(xs[i]);
+    ASSERT_EQ(got.prototype, static_cast<uint32_t>(i));
+    ASSERT_EQ(got.distance, 0.0f);
+    ASSERT_TRUE(std::equal(ys[i].begin(), ys[i].end(), got.y_mean.begin()));
+  }
+  EXPECT_GT(r->Stats().depth, 2u);
+  int exact = 0;
+  for (int i = 0; i < n; ++i) {
+    Retrieval got = r->Retrieve(xs[i]);
+    if (got.prototype == static_cast<uint32_t>(i) && got.distance == 0.0f &&
+        std::equal(ys[i].begin(), ys[i].end(), got.y_mean.begin())) {
+      ++exact;
+    }
+  }
+  std::printf("late recall of random samples: %d/%d\n", exact, n);
+  EXPECT_GE(exact, n / 5);
+  auto* t = dynamic_cast<IhdrRegressor*>(r.get());
+  ASSERT_NE(t, nullptr);
+  EXPECT_TRUE(t->CheckInvariants().ok());
+}
+
+// Item 3: deterministic state.
+TEST(IhdrTest, SameSamplesSameOrderSameHash) {
+  const Stream s = Clustered(5, 3000, 64, 8, 40, 0.15f);
+  IhdrParams p;
+  p.delta_x = 2.0f;
+  TempDir tmp;
+  auto a = Make(RegressorKind::kIhdr, {64, 8, 4}, p);
+  auto b = Make(RegressorKind::kIhdr, {64, 8, 4}, p, tmp.sub("m"));
+  for (size_t i = 0; i < s.x.size(); ++i) {
+    ASSERT_TRUE(a->Learn(s.x[i], s.y[i]).ok());
+    ASSERT_TRUE(b->Learn(s.x[i], s.y[i]).ok());
+  }
+  EXPECT_EQ(HashOf(*a), HashOf(*b));
+  EXPECT_GT(a->Stats().nodes, 1u);
+  EXPECT_LT(a->prototype_count(), s.x.size());  // some samples updated prototypes
+  // A different order gives a different state.
+  auto c = Make(RegressorKind::kIhdr, {64, 8, 4}, p);
+  for (size_t i = s.x.size(); i-- > 0;) ASSERT_TRUE(c->Learn(s.x[i], s.y[i]).ok());
+  EXPECT_NE(HashOf(*a), HashOf(*c));
+}
+
+// Item 3: the leaf rule against a reference model (double-precision list of
+// microclusters, create when farther than δx, else amnesic update of the
+// nearest). A tree that never spawns is a single leaf.
+TEST(IhdrTest, LeafMatchesReferenceModelRandomized) {
+  for (uint64_t seed = 1; seed <= 5; ++seed) {
+    std::mt19937_64 rng(seed);
+    const uint32_t xd = 12, yd = 3;
+    IhdrParams p;
+    p.delta_x = 1.5f + static_cast<float>(seed % 3);
+    p.leaf_capacity = 4096;
+    p.spawn_nspp = 1e18;
+    p.leaf_amnesic = {3, 10, 2, 5};  // small t1/t2/m so every regime of μ(n) is exercised
+    auto r = Make(RegressorKind::kIhdr, {xd, yd, 0}, p);
+    auto nn = Make(RegressorKind::kNearestNeighbor, {xd, yd, 0}, p);
+    struct Ref { std::vector<double> x, y; uint64_t n; };
+    std::vector<Ref> ref;
+    const Stream s = Clustered(seed, 1500, xd, yd, 30, 0.6f);
+    for (size_t i = 0; i < s.x.size(); ++i) {
+      // Reference step.
+      size_t best = ref.size();
+      double bd = 0;
+      for (size_t k = 0; k < ref.size(); ++k) {
+        double d = 0;
+        for (uint32_t a = 0; a < xd; ++a) d += (ref[k].x[a] - s.x[i][a]) * (ref[k].x[a] - s.x[i][a]);
+        if (best == ref.size() || d < bd) bd = d, best = k;
+      }
+      const bool create = best == ref.size() || std::sqrt(bd) > p.delta_x;
+      if (create) {
+        ref.push_back({std::vector<double>(s.x[i].begin(), s.x[i].end()),
+                       std::vector<double>(s.y[i].begin(), s.y[i].end()), 1});
+      } else {
+        Ref& m = ref[best];
+        ++m.n;
+        const AmnesicWeights w = AmnesicWeightsFor(m.n, p.leaf_amnesic);
+        for (uint32_t a = 0; a < xd; ++a) m.x[a] = w.w_old * m.x[a] + w.w_new * s.x[i][a];
+        for (uint32_t a = 0; a < yd; ++a) m.y[a] = w.w_old * m.y[a] + w.w_new * s.y[i][a];
+      }
+      for (Regressor* reg : {r.get(), nn.get()}) {
+        auto l = reg->Learn(s.x[i], s.y[i]);
+        ASSERT_TRUE(l.ok());
+        ASSERT_EQ(l->created, create) << reg->kind() << " sample " << i;
+        ASSERT_EQ(l->prototype, create ? ref.size() - 1 : best) << reg->kind() << " sample " << i;
+      }
+    }
+    for (Regressor* reg : {r.get(), nn.get()}) {
+      ASSERT_EQ(reg->prototype_count(), ref.size());
+      for (size_t k = 0; k < ref.size(); ++k) {
+        for (uint32_t a = 0; a < xd; ++a) ASSERT_NEAR(reg->XMean(k)[a], ref[k].x[a], 1e-4);
+        for (uint32_t a = 0; a < yd; ++a) ASSERT_NEAR(reg->YMean(k)[a], ref[k].y[a], 1e-4);
+      }
+    }
+    EXPECT_GT(ref.size(), 30u);
+    EXPECT_LT(ref.size(), 1500u);
+  }
+}
+
+// The tree keeps its invariants through spawning, and learned prototypes
+// within δx of a query are found.
+TEST(IhdrTest, TreeInvariantsAndRecallUnderSpawning) {
+  const Stream s = Clustered(9, 6000, 96, 6, 300, 0.2f);
+  IhdrParams p;
+  p.delta_x = 1.0f;
+  auto r = Make(RegressorKind::kIhdr, {96, 6, 0}, p);
+  std::vector<uint32_t> last(s.x.size());
+  for (size_t i = 0; i < s.x.size(); ++i) {
+    auto l = r->Learn(s.x[i], s.y[i]);
+    ASSERT_TRUE(l.ok());
+    last[i] = l->prototype;
+  }
+  auto* t = dynamic_cast<IhdrRegressor*>(r.get());
+  ASSERT_TRUE(t->CheckInvariants().ok()) << t->CheckInvariants().ToString();
+  const TreeStats st = r->Stats();
+  EXPECT_GE(st.depth, 3u);
+  uint64_t in_leaves = 0;
+  for (uint64_t v : st.prototypes_per_depth) in_leaves += v;
+  EXPECT_EQ(in_leaves, st.prototypes);
+  // Each prototype's own mean retrieves itself.
+  int self = 0;
+  for (uint64_t k = 0; k < r->prototype_count(); ++k) {
+    std::vector<float> xm(r->XMean(k).begin(), r->XMean(k).end());
+    if (r->Retrieve(xm).prototype == k) ++self;
+  }
+  std::printf("self recall on clustered data: %d/%llu\n", self, static_cast<unsigned long long>(r->prototype_count()));
+  EXPECT_GE(self, static_cast<int>(r->prototype_count() / 2));
+}
+
+// Item 4: reopen-after-write gives identical outputs; flipped bytes are corruption.
+TEST(IhdrTest, ReopenGivesIdenticalPredictions) {
+  TempDir tmp;
+  const std::string dir = tmp.sub("model");
+  const Stream s = Clustered(3, 4000, 540, 10, 200, 0.4f);
+  const Stream q = Clustered(4, 300, 540, 10, 200, 0.4f);
+  IhdrParams p;
+  p.delta_x = 8.0f;
+  std::vector<std::vector<float>> before;
+  uint64_t h1;
+  {
+    auto r = Make(RegressorKind::kIhdr, {540, 10, 32}, p, dir);
+    for (size_t i = 0; i < s.x.size(); ++i) ASSERT_TRUE(r->Learn(s.x[i], s.y[i]).ok());
+    for (const auto& x : q.x) {
+      Retrieval got = r->Retrieve(x);
+      before.emplace_back(got.y_mean.begin(), got.y_mean.end());
+    }
+    h1 = HashOf(*r);
+    ASSERT_TRUE(r->Flush().ok());
+  }
+  RegressorOptions o;
+  o.kind = RegressorKind::kAny;
+  o.directory = dir;
+  auto r = OpenRegressor(o);
+  ASSERT_TRUE(r.ok()) << r.status().ToString();
+  EXPECT_EQ((*r)->kind(), "ihdr");
+  EXPECT_EQ(HashOf(**r), h1);
+  for (size_t i = 0; i < q.x.size(); ++i) {
+    Retrieval got = (*r)->Retrieve(q.x[i]);
+    ASSERT_TRUE(std::equal(before[i].begin(), before[i].end(), got.y_mean.begin())) << i;
+  }
+}
+
+void FlipByte(const std::string& path, long offset) {
+  FILE* f = std::fopen(path.c_str(), "r+b");
+  ASSERT_NE(f, nullptr) << path;
+  std::fseek(f, 0, SEEK_END);
+  const long size = std::ftell(f);
+  if (offset < 0) offset += size;
+  std::fseek(f, offset, SEEK_SET);
+  const int c = std::fgetc(f);
+  std::fseek(f, offset, SEEK_SET);
+  std::fputc(c ^ 0x01, f);
+  std::fclose(f);
+}
+
+TEST(IhdrTest, FlippedByteAnywhereIsCorruption) {
+  struct Case { const char* file; long offset; };
+  const Case cases[] = {
+      {"prototypes.arena", 4096 + 17},   {"prototypes.arena", 100},  {"internal.arena", 4096 + 999},
+      {"internal.arena", 20},            {"leaves.arena", 4096 + 40}, {"leaves.arena.sum", 20},
+      {"prototypes.arena.sum", -1},
+  };
+  const Stream s = Clustered(8, 1500, 32, 4, 60, 0.3f);
+  for (const Case& c : cases) {
+    TempDir tmp;
+    const std::string dir = tmp.sub("m");
+    {
+      IhdrParams p;
+      p.delta_x = 0.5f;
+      auto r = Make(RegressorKind::kIhdr, {32, 4, 8}, p, dir);
+      for (size_t i = 0; i < s.x.size(); ++i) ASSERT_TRUE(r->Learn(s.x[i], s.y[i]).ok());
+    }
+    FlipByte(dir + "/" + c.file, c.offset);
+    RegressorOptions o;
+    o.kind = RegressorKind::kAny;
+    o.directory = dir;
+    auto r = OpenRegressor(o);
+    ASSERT_FALSE(r.ok()) << c.file << " @" << c.offset;
+    EXPECT_EQ(r.status().code(), StatusCode::kCorruption) << r.status().ToString();
+  }
+}
+
+TEST(IhdrTest, ForeignOrMissingDirectory) {
+  TempDir tmp;
+  RegressorOptions o;
+  o.kind = RegressorKind::kAny;
+  o.directory = tmp.sub("nothing");
+  auto r = OpenRegressor(o);
+  ASSERT_FALSE(r.ok());
+  EXPECT_EQ(r.status().code(), StatusCode::kNotFound);
+  // A foreign file where the prototypes file should be.
+  const std::string dir = tmp.sub("foreign");
+  ASSERT_TRUE(DefaultFileSystem()->CreateDir(dir).ok());
+  const std::string junk(5000, 'j');
+  ASSERT_TRUE(WriteFileAtomically(DefaultFileSystem(), dir + "/prototypes.arena", junk.data(), junk.size()).ok());
+  o.directory = dir;
+  r = OpenRegressor(o);
+  ASSERT_FALSE(r.ok());
+  EXPECT_EQ(r.status().code(), StatusCode::kCorruption);
+  // Kind and shape mismatches.
+  const std::string m = tmp.sub("m");
+  { auto a = Make(RegressorKind::kNearestNeighbor, {4, 1, 0}, {}, m); }
+  o.directory = m;
+  o.kind = RegressorKind::kIhdr;
+  EXPECT_EQ(OpenRegressor(o).status().code(), StatusCode::kInvalidArgument);
+  o.kind = RegressorKind::kNearestNeighbor;
+  o.shape = {5, 1, 0};
+  EXPECT_EQ(OpenRegressor(o).status().code(), StatusCode::kInvalidArgument);
+}
+
+TEST(IhdrTest, RejectsBadParams) {
+  RegressorOptions o;
+  o.shape = {4, 1, 0};
+  o.params.q = 1;
+  EXPECT_EQ(OpenRegressor(o).status().code(), StatusCode::kInvalidArgument);
+  o.params = {};
+  o.params.delta_x = -1;
+  EXPECT_EQ(OpenRegressor(o).status().code(), StatusCode::kInvalidArgument);
+}
+
+}  // namespace
+}  // namespace sail::engine::ihdr
