@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdio>
 #include <cstring>
 #include <random>
 
@@ -60,12 +61,16 @@ TEST(ResamplerTest, KeepsA1kHzToneAt1kHz) {
     EXPECT_NEAR(static_cast<double>(y.size()), 11025.0, 2.0) << rate;
     // Skip the filter's start-up; the peak is at 1000 Hz on a 1 Hz grid.
     const std::vector<float> mid(y.begin() + 1000, y.end() - 1000);
+    const double peak = PeakFrequency(mid, kSampleRate, 50, 5500);
     EXPECT_NEAR(PeakFrequency(mid, kSampleRate, 900, 1100), 1000.0, 1.0) << rate;
-    EXPECT_NEAR(PeakFrequency(mid, kSampleRate, 50, 5500), 1000.0, 1.0) << rate;
+    EXPECT_NEAR(peak, 1000.0, 1.0) << rate;
     // Amplitude kept (RMS of a 0.5 sine is 0.3536).
     double e = 0;
     for (const float v : mid) e += static_cast<double>(v) * v;
-    EXPECT_NEAR(std::sqrt(e / mid.size()), 0.5 / std::sqrt(2.0), 0.005) << rate;
+    const double rms = std::sqrt(e / mid.size());
+    EXPECT_NEAR(rms, 0.5 / std::sqrt(2.0), 0.005) << rate;
+    std::printf("1 kHz tone from %d Hz: %zu samples out, spectral peak %.1f Hz, RMS %.4f\n", rate,
+                y.size(), peak, rms);
   }
 }
 

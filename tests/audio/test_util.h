@@ -86,21 +86,34 @@ inline std::vector<float> Tone(double hz, int rate, int n, double amp = 0.5) {
   return x;
 }
 
-// Frequency (Hz) of the strongest component of x at `rate`, found by a DFT
-// scan on a 1 Hz grid between lo and hi (Hann window).
+// Power of x at frequency f (Hann-windowed DFT at one frequency).
+inline double PowerAt(const std::vector<double>& w, int rate, double f) {
+  double re = 0, im = 0;
+  for (size_t i = 0; i < w.size(); ++i) {
+    const double ph = 2 * std::numbers::pi * f * static_cast<double>(i) / rate;
+    re += w[i] * std::cos(ph);
+    im -= w[i] * std::sin(ph);
+  }
+  return re * re + im * im;
+}
+
+// Frequency (Hz) of the strongest component of x at `rate` between lo and hi:
+// a 2 Hz scan, then a 0.1 Hz refinement around the best point.
 inline double PeakFrequency(const std::vector<float>& x, int rate, double lo, double hi) {
   const size_t n = x.size();
   std::vector<double> w(n);
   for (size_t i = 0; i < n; ++i) w[i] = x[i] * (0.5 - 0.5 * std::cos(2 * std::numbers::pi * i / (n - 1)));
   double best_f = lo, best = -1;
-  for (double f = lo; f <= hi; f += 1.0) {
-    double re = 0, im = 0;
-    for (size_t i = 0; i < n; ++i) {
-      const double ph = 2 * std::numbers::pi * f * i / rate;
-      re += w[i] * std::cos(ph);
-      im -= w[i] * std::sin(ph);
+  for (double f = lo; f <= hi; f += 2.0) {
+    const double p = PowerAt(w, rate, f);
+    if (p > best) {
+      best = p;
+      best_f = f;
     }
-    const double p = re * re + im * im;
+  }
+  const double c = best_f;
+  for (double f = c - 2; f <= c + 2; f += 0.1) {
+    const double p = PowerAt(w, rate, f);
     if (p > best) {
       best = p;
       best_f = f;
