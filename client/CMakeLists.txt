@@ -12,3 +12,11 @@ target_link_libraries(sailctl PRIVATE
   nlohmann_json::nlohmann_json
 )
 sail_warnings(sailctl)
+
+# Daemon commands and the protocol client (issue 5).
+target_sources(sailctl PRIVATE
+  connection.cc daemon_command.cc
+  cmd_status.cc cmd_say.cc cmd_teacher.cc cmd_watch.cc cmd_plot.cc cmd_snapshot.cc)
+target_link_libraries(sailctl PRIVATE sail_protocol PkgConfig::SNDFILE)
+# The protocol client as a library, for tests and benchmarks.
+sail_library(sail_client_connection SOURCES connection.cc DEPS sail_protocol sail_util)

@@ -30,6 +30,17 @@ int Fail(const std::string& message);
 
 void RegisterFeaturesCommand(CLI::App& app, Context& ctx);
 void RegisterCorpusCommand(CLI::App& app, Context& ctx);
+// Daemon commands (talk to saild over the protocol; client/connection.h).
+void RegisterStatusCommand(CLI::App& app, Context& ctx);
+void RegisterSayCommand(CLI::App& app, Context& ctx);
+void RegisterSilenceCommand(CLI::App& app, Context& ctx);
+void RegisterImposeCommand(CLI::App& app, Context& ctx);
+void RegisterRewardCommand(CLI::App& app, Context& ctx);
+void RegisterFreezeCommands(CLI::App& app, Context& ctx);  // freeze, unfreeze
+void RegisterWatchCommand(CLI::App& app, Context& ctx);
+void RegisterPlotCommand(CLI::App& app, Context& ctx);
+void RegisterArmCommand(CLI::App& app, Context& ctx);
+void RegisterSnapshotCommand(CLI::App& app, Context& ctx);
 
 }  // namespace sail::client
 

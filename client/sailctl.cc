@@ -25,6 +25,16 @@ int main(int argc, char** argv) {
   // The command table: one line per command file.
   RegisterFeaturesCommand(app, ctx);
   RegisterCorpusCommand(app, ctx);
+  RegisterStatusCommand(app, ctx);
+  RegisterSayCommand(app, ctx);
+  RegisterSilenceCommand(app, ctx);
+  RegisterImposeCommand(app, ctx);
+  RegisterRewardCommand(app, ctx);
+  RegisterFreezeCommands(app, ctx);
+  RegisterWatchCommand(app, ctx);
+  RegisterPlotCommand(app, ctx);
+  RegisterArmCommand(app, ctx);
+  RegisterSnapshotCommand(app, ctx);
 
   try {
     app.parse(argc, argv);

@@ -57,7 +57,7 @@ StatusOr<std::string> DrawTimelinePng(std::span<const TimelineSample> s, int eff
     return Status::InvalidArgument("plot size must be within 320x240 .. 8192x8192");
   }
   cv::Mat img(height, width, CV_8UC3, cv::Scalar(255, 255, 255));
-  const int left = 110, right = 20, top = 30, bottom = 40;
+  const int left = 150, right = 20, top = 30, bottom = 40;
   const int plot_w = width - left - right;
   const int n_panels = 6;
   const int gap = 12;

@@ -1,0 +1,85 @@
+// sailctl say FILE [--id KEY] [--json]: sends an utterance. The file is read
+// with libsndfile at its own rate and channel count and sent as raw float32
+// PCM (never base64); the daemon resamples it to 11025 Hz mono. Long files go
+// in chunks of at most kChunkFrames frames ("more": true on all but the
+// last), pipelined; chunk i > 0 carries the key "KEY#i". The reply comes when
+// the audio has been applied: it prints the ticks the utterance occupied.
+#include <sndfile.h>
+
+#include <cstdio>
+#include <cstring>
+#include <memory>
+#include <vector>
+
+#include "client/daemon_command.h"
+
+namespace sail::client {
+namespace {
+
+struct SayArgs {
+  std::string file;
+  std::string id;
+  bool json = false;
+};
+
+int RunSay(const Context& ctx, const SayArgs& a) {
+  SF_INFO info{};
+  SNDFILE* f = sf_open(a.file.c_str(), SFM_READ, &info);
+  if (!f) return Fail("say: cannot read " + a.file + ": " + sf_strerror(nullptr));
+  std::vector<float> pcm(static_cast<size_t>(info.frames) * static_cast<size_t>(info.channels));
+  const sf_count_t got = pcm.empty() ? 0 : sf_readf_float(f, pcm.data(), info.frames);
+  sf_close(f);
+  if (got <= 0) return Fail("say: " + a.file + " holds no audio frames");
+  pcm.resize(static_cast<size_t>(got) * static_cast<size_t>(info.channels));
+  const int ch = info.channels;
+  // Chunks stay well under the daemon's 8 MiB payload cap.
+  const size_t chunk_frames = static_cast<size_t>(std::max(1, (4 << 20) / (4 * ch)));
+  const size_t frames = static_cast<size_t>(got);
+  return WithConnection(ctx, "say", [&](Connection& c) {
+    size_t chunks = 0;
+    for (size_t off = 0; off < frames; off += chunk_frames, ++chunks) {
+      const size_t n = std::min(chunk_frames, frames - off);
+      nlohmann::json args = {{"rate", info.samplerate}, {"channels", ch}, {"format", "f32"}, {"frames", n}};
+      if (off + n < frames) args["more"] = true;
+      if (!a.id.empty()) args["id"] = chunks == 0 ? a.id : a.id + "#" + std::to_string(chunks);
+      std::string payload(n * static_cast<size_t>(ch) * 4, '\0');
+      std::memcpy(payload.data(), pcm.data() + off * static_cast<size_t>(ch), payload.size());  // LE host
+      if (Status s = c.Send("say", args, payload); !s.ok()) return Fail("say: " + s.message());
+    }
+    nlohmann::json first, last;
+    for (size_t i = 0; i < chunks; ++i) {
+      auto r = c.Receive();
+      if (!r.ok()) return Fail("say: " + r.status().message());
+      if (r->is_event) {
+        --i;
+        continue;
+      }
+      if (!r->ok) return Fail("say: " + DescribeError(r->error));
+      if (i == 0) first = r->result;
+      last = r->result;
+    }
+    nlohmann::json out = last;
+    if (first.contains("first_tick")) out["first_tick"] = first["first_tick"];
+    out["chunks"] = chunks;
+    out["source_rate"] = info.samplerate;
+    out["source_channels"] = ch;
+    out["source_frames"] = frames;
+    if (a.json) return PrintJson(out);
+    std::printf("said %s: ticks %s..%s\n", a.file.c_str(), out["first_tick"].dump().c_str(),
+                out["tick"].dump().c_str());
+    return kExitOk;
+  });
+}
+
+}  // namespace
+
+void RegisterSayCommand(CLI::App& app, Context& ctx) {
+  auto a = std::make_shared<SayArgs>();
+  CLI::App* cmd = app.add_subcommand("say", "send an utterance (any rate/channels libsndfile reads)");
+  cmd->add_option("FILE", a->file, "audio file")->required();
+  cmd->add_option("--id", a->id, "idempotency key");
+  cmd->add_flag("--json", a->json, "print the reply as JSON");
+  cmd->callback([&ctx, a] { ctx.exit_code = RunSay(ctx, *a); });
+}
+
+}  // namespace sail::client
