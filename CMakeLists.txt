@@ -46,6 +46,7 @@ pkg_check_modules(SAMPLERATE REQUIRED IMPORTED_TARGET samplerate)
 pkg_check_modules(SYSTEMD IMPORTED_TARGET libsystemd)
 if(SAIL_BUILD_BENCH)
   find_package(benchmark REQUIRED)
+  find_package(OpenMP REQUIRED)  # faiss-targets.cmake links OpenMP::OpenMP_CXX
   find_package(faiss REQUIRED)
 endif()
 
