@@ -1,0 +1,1 @@
+sail_test(arm_test SOURCES arm_test.cc DEPS sail_sim)
