@@ -852,4 +852,139 @@ Status SnapshotStore::CollectGarbage(GcStats* stats_out) {
   return Status::Ok();
 }
 
+Status SnapshotStore::Compact(double max_live_fraction, CompactStats* stats_out) {
+  CompactStats stats;
+  if (!(max_live_fraction > 0 && max_live_fraction <= 1)) {
+    return Status::InvalidArgument("compact: live fraction must be in (0, 1]");
+  }
+  SAIL_ASSIGN_OR_RETURN(std::vector<SnapshotRow> rows, catalog_->ListSnapshots(false));
+  SAIL_ASSIGN_OR_RETURN(std::vector<SegmentRow> segs, catalog_->ListSegments());
+  index_cache_.clear();
+  std::vector<std::shared_ptr<const Index>> indexes;
+  for (const SnapshotRow& row : rows) {
+    auto index = LoadIndex(row);
+    if (!index.ok()) return index.status().WithContext("compact refused (nothing changed)");
+    indexes.push_back(*index);
+  }
+  // Live bytes per segment: distinct pages, distinct blocks, manifests.
+  std::map<uint32_t, uint64_t> live;
+  std::set<std::pair<uint32_t, uint32_t>> seen_pages;
+  std::set<std::pair<uint32_t, uint64_t>> seen_blocks;
+  for (size_t i = 0; i < rows.size(); ++i) {
+    live[rows[i].segment] += rows[i].manifest_length;
+    for (const FileIndex& f : indexes[i]->files) {
+      for (const BlockRef& b : f.blocks) {
+        if (seen_blocks.insert({b.segment, b.offset}).second) live[b.segment] += b.length;
+      }
+      for (const PageEntry& e : f.pages) {
+        if (e.segment != 0 && seen_pages.insert({e.segment, e.slot}).second) live[e.segment] += f.page_size;
+      }
+    }
+  }
+  std::set<uint32_t> victims;
+  uint64_t victim_bytes = 0;
+  for (const SegmentRow& sr : segs) {
+    auto it = live.find(sr.id);
+    if (it == live.end()) continue;  // unreferenced: plain GC deletes it
+    // Header and footer count as live: a small segment that is all live
+    // (e.g. a snapshot that changed nothing) is never worth rewriting.
+    const uint64_t used = it->second + kSegmentHeaderBytes + kFooterBytes;
+    if (static_cast<double>(used) < max_live_fraction * static_cast<double>(sr.bytes)) {
+      victims.insert(sr.id);
+      victim_bytes += sr.bytes;
+    }
+  }
+  if (victims.empty()) {
+    if (stats_out != nullptr) *stats_out = stats;
+    return Status::Ok();
+  }
+  const uint32_t seg_id = next_segment_++;
+  const std::string final_path = SegmentPath(seg_id);
+  const std::string tmp_path = final_path + ".tmp";
+  const int64_t now = env_->NowUnixMillis();
+  std::vector<SnapshotRow> changed_rows;
+  Status s = [&]() -> Status {
+    SAIL_ASSIGN_OR_RETURN(std::unique_ptr<WritableFile> wf, env_->NewWritableFile(tmp_path));
+    SegmentWriter w(std::move(wf), options_.write_buffer_bytes);
+    SAIL_RETURN_IF_ERROR(w.Append(EncodeSegmentHeader(seg_id, now)));
+    // 1. Live pages of the victims, each copied once (checksummed on the way).
+    std::map<std::pair<uint32_t, uint32_t>, uint32_t> moved;  // old (segment, slot) -> new slot
+    uint32_t slot = 0;
+    std::string page;
+    for (const auto& index : indexes) {
+      for (const FileIndex& f : index->files) {
+        page.resize(f.page_size);
+        for (const PageEntry& e : f.pages) {
+          if (victims.count(e.segment) == 0 || moved.count({e.segment, e.slot}) != 0) continue;
+          SAIL_RETURN_IF_ERROR(ReadStoredPage(e, f.page_size, page.data()).WithContext("compact"));
+          SAIL_RETURN_IF_ERROR(w.Append(page));
+          moved[{e.segment, e.slot}] = slot;
+          slot += f.page_size / kSlotBytes;
+          ++stats.pages_copied;
+        }
+      }
+    }
+    // 2. Blocks stored in a victim or pointing into one; 3. manifests.
+    std::map<std::pair<uint32_t, uint64_t>, BlockRef> new_blocks;  // old (segment, offset) -> new ref
+    for (size_t i = 0; i < rows.size(); ++i) {
+      Index updated = *indexes[i];
+      bool touched = victims.count(rows[i].segment) != 0;
+      for (FileIndex& f : updated.files) {
+        for (size_t b = 0; b < f.blocks.size(); ++b) {
+          const size_t first = b * f.pages_per_block;
+          const size_t n = f.blocks[b].entries;
+          bool redo = victims.count(f.blocks[b].segment) != 0;
+          for (size_t p = first; p < first + n; ++p) {
+            auto m = moved.find({f.pages[p].segment, f.pages[p].slot});
+            if (f.pages[p].segment != 0 && m != moved.end()) {
+              f.pages[p].segment = seg_id;
+              f.pages[p].slot = m->second;
+              redo = true;
+            }
+          }
+          if (!redo) continue;
+          touched = true;
+          const auto key = std::make_pair(f.blocks[b].segment, f.blocks[b].offset);
+          auto nb = new_blocks.find(key);
+          if (nb == new_blocks.end()) {
+            std::string enc = EncodeBlock(f.pages, first, n);
+            BlockRef r{seg_id, static_cast<uint32_t>(n), w.offset(), static_cast<uint32_t>(enc.size()),
+                       Checksum64(enc.data(), enc.size())};
+            SAIL_RETURN_IF_ERROR(w.Append(enc));
+            ++stats.blocks_rewritten;
+            nb = new_blocks.emplace(key, r).first;
+          }
+          f.blocks[b] = nb->second;
+        }
+      }
+      if (!touched) continue;
+      std::string manifest = EncodeManifest(updated);
+      SnapshotRow r = rows[i];
+      r.segment = seg_id;
+      r.manifest_offset = w.offset();
+      r.manifest_length = manifest.size();
+      r.manifest_checksum = Checksum64(manifest.data(), manifest.size());
+      SAIL_RETURN_IF_ERROR(w.Append(manifest));
+      ++stats.manifests_rewritten;
+      changed_rows.push_back(std::move(r));
+    }
+    SAIL_RETURN_IF_ERROR(w.Finish());
+    stats.bytes_written = w.offset();
+    SAIL_RETURN_IF_ERROR(env_->RenameFile(tmp_path, final_path));
+    SAIL_RETURN_IF_ERROR(env_->SyncDir(dir_ + "/segments"));
+    return catalog_->UpdateManifests(changed_rows, SegmentRow{seg_id, stats.bytes_written, now});
+  }();
+  index_cache_.clear();
+  if (!s.ok()) {
+    segments_.erase(seg_id);
+    if (env_->FileExists(tmp_path)) (void)env_->RemoveFile(tmp_path);
+    if (env_->FileExists(final_path)) (void)env_->RemoveFile(final_path);
+    return s.WithContext("compact");
+  }
+  stats.segments_compacted = victims.size();
+  stats.bytes_reclaimed = victim_bytes > stats.bytes_written ? victim_bytes - stats.bytes_written : 0;
+  if (stats_out != nullptr) *stats_out = stats;
+  return CollectGarbage(nullptr);
+}
+
 }  // namespace sail::storage

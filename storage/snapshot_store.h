@@ -103,6 +103,15 @@ struct GcStats {
   uint64_t live_page_bytes = 0;   // distinct stored pages retained snapshots reference
 };
 
+struct CompactStats {
+  uint64_t segments_compacted = 0;  // victims (deleted by the GC that follows)
+  uint64_t pages_copied = 0;
+  uint64_t blocks_rewritten = 0;
+  uint64_t manifests_rewritten = 0;
+  uint64_t bytes_written = 0;       // size of the new segment (0 = nothing to do)
+  uint64_t bytes_reclaimed = 0;     // victim bytes minus bytes written
+};
+
 // One file of a snapshot, as `snapshot show` lists it.
 struct SnapshotFileInfo {
   std::string name;
@@ -172,6 +181,16 @@ class SnapshotStore {
   // files, then fsync of segments/). Refuses to delete anything if a retained
   // snapshot's index cannot be read.
   Status CollectGarbage(GcStats* stats = nullptr);
+  // Bounds space amplification: segments whose bytes are less than
+  // max_live_fraction referenced by retained snapshots (pages superseded in
+  // every retained snapshot are dead weight) have their live pages copied
+  // into one new segment; index blocks pointing at them and the manifests of
+  // the affected snapshots are rewritten there, then the catalog redirects the
+  // manifests in one transaction and CollectGarbage deletes the victims.
+  // Same commit order as Create; a crash at any point leaves either the old or
+  // the new references, both complete. Cost: O(live bytes of the victims).
+  // REQUIRES: 0 < max_live_fraction <= 1.
+  Status Compact(double max_live_fraction, CompactStats* stats = nullptr);
 
   const std::string& dir() const { return dir_; }
   Catalog* catalog() { return catalog_.get(); }

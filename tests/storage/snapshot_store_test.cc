@@ -407,6 +407,101 @@ TEST_F(SnapshotStoreTest, RetentionCollectsUnreferencedSegments) {
   EXPECT_EQ(list->size(), 2u);
 }
 
+uint64_t SegmentBytes(const std::string& dir) {
+  uint64_t total = 0;
+  auto kids = Env::Default()->GetChildren(dir);
+  EXPECT_TRUE(kids.ok());
+  for (const std::string& n : *kids) total += *Env::Default()->GetFileSize(dir + "/" + n);
+  return total;
+}
+
+// Pages superseded in every retained snapshot are reclaimed by compaction.
+TEST_F(SnapshotStoreTest, CompactionReclaimsDeadPagesAndKeepsContent) {
+  auto store = OpenStore();
+  ScribbleAt(live_.get(), 90, 400);  // base: (almost) every page non-zero
+  Snap(store.get(), 1);
+  std::map<uint64_t, Content> model;
+  for (int t = 2; t <= 6; ++t) {
+    // Rewrite the whole first half of the 4 KiB file and of the 16 KiB file.
+    live_->Get("r_tree.nodes")->Write(0, Bytes(static_cast<uint64_t>(t), 20 * 4096));
+    live_->Get("p_tree.protos")->Write(0, Bytes(100 + static_cast<uint64_t>(t), 4 * 16384));
+    SnapshotRow r = Snap(store.get(), t);
+    model[r.id] = live_->Read();
+  }
+  ASSERT_SAIL_OK(store->Retain(2));
+  for (auto it = model.begin(); it != model.end();) {
+    it = store->Get(it->first).ok() ? std::next(it) : model.erase(it);
+  }
+  ASSERT_EQ(model.size(), 2u);
+  const uint64_t before = SegmentBytes(dir_.Sub("store/segments"));
+  CompactStats cs;
+  ASSERT_SAIL_OK(store->Compact(0.6, &cs));
+  EXPECT_EQ(cs.segments_compacted, 1u);  // the base segment was about half dead
+  EXPECT_GT(cs.pages_copied, 0u);
+  const uint64_t after = SegmentBytes(dir_.Sub("store/segments"));
+  EXPECT_LT(after, before);
+  for (const auto& [id, content] : model) EXPECT_EQ(SnapshotContent(store.get(), id), content);
+  VerifyReport rep;
+  ASSERT_SAIL_OK(store->Verify(0, &rep));
+  // Nothing left to do: a second pass writes nothing.
+  CompactStats again;
+  ASSERT_SAIL_OK(store->Compact(0.6, &again));
+  EXPECT_EQ(again.bytes_written, 0u);
+  // Snapshots taken after compaction still share pages correctly.
+  live_->Get("level2.arena")->Write(0, "after");
+  SnapshotRow r = Snap(store.get(), 7);
+  EXPECT_EQ(SnapshotContent(store.get(), r.id), live_->Read());
+  store = OpenStore();
+  for (const auto& [id, content] : model) EXPECT_EQ(SnapshotContent(store.get(), id), content);
+  EXPECT_EQ(store->Compact(0, nullptr).code(), StatusCode::kInvalidArgument);
+}
+
+TEST_F(SnapshotStoreTest, FaultAtEverySiteOfCompact) {
+  int failures = 0;
+  for (FaultOp op : {FaultOp::kCreate, FaultOp::kWrite, FaultOp::kSync, FaultOp::kRename, FaultOp::kSyncDir,
+                     FaultOp::kRemove}) {
+    for (uint64_t n = 1;; ++n) {
+      // A fresh store in which the base segment is mostly dead.
+      TempDir d;
+      FaultInjectionEnv env(Env::Default());
+      auto open = [&] {
+        auto s = SnapshotStore::Open(&env, d.Sub("store"), SnapshotStoreOptions{256, 8192});
+        EXPECT_TRUE(s.ok()) << s.status().ToString();
+        return std::move(*s);
+      };
+      auto store = open();
+      ScribbleAt(live_.get(), 91, 400);
+      Snap(store.get(), 1);
+      std::map<uint64_t, Content> model;
+      for (int t = 2; t <= 3; ++t) {
+        live_->Get("r_tree.nodes")->Write(0, Bytes(static_cast<uint64_t>(t), 30 * 4096));
+        SnapshotRow r = Snap(store.get(), t);
+        model[r.id] = live_->Read();
+      }
+      ASSERT_SAIL_OK(store->Retain(2));
+      env.FailNth(op, n, n % 2 ? EIO : ENOSPC);
+      CompactStats cs;
+      Status s = store->Compact(0.9, &cs);
+      env.ClearFaults();
+      store.reset();
+      ASSERT_SAIL_OK(env.DropUnsyncedData());
+      store = open();
+      for (const auto& [id, content] : model) ASSERT_EQ(SnapshotContent(store.get(), id), content) << id;
+      VerifyReport rep;
+      ASSERT_SAIL_OK(store->Verify(0, &rep));
+      if (s.ok()) {
+        EXPECT_EQ(cs.segments_compacted, 1u);
+        break;  // the n-th op of this kind does not exist: every site was hit
+      }
+      ++failures;
+      // The failed compaction can be retried once the fault is gone.
+      ASSERT_SAIL_OK(store->Compact(0.9, &cs));
+      for (const auto& [id, content] : model) ASSERT_EQ(SnapshotContent(store.get(), id), content) << id;
+    }
+  }
+  EXPECT_GT(failures, 6);
+}
+
 TEST_F(SnapshotStoreTest, OpenSweepsUncommittedSegments) {
   {
     auto store = OpenStore();
@@ -665,6 +760,8 @@ TEST_F(SnapshotStoreTest, RandomizedAgainstModel) {
         kept[row.id] = model[row.id];
       }
       model = std::move(kept);
+    } else if (op < 92) {
+      ASSERT_SAIL_OK(store->Compact(0.5 + 0.1 * static_cast<double>(rng() % 5)));
     } else if (op < 95) {
       store.reset();
       store = OpenStore();
