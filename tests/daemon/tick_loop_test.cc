@@ -1,0 +1,199 @@
+// The tick loop with the real agent (engine/agent): stepped determinism, event
+// timing, idempotency, completions, realtime progress, shutdown.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <future>
+#include <memory>
+#include <numbers>
+#include <thread>
+
+#include "daemon/idempotency.h"
+#include "daemon/tick_loop.h"
+#include "engine/agent/agent.h"
+
+namespace sail::daemon {
+namespace {
+
+std::unique_ptr<TickLoop> MakeLoop(ClockMode clock) {
+  engine::AgentConfig cfg;
+  cfg.effectors = 4;
+  auto agent = engine::Agent::Open(cfg);
+  EXPECT_TRUE(agent.ok()) << agent.status().ToString();
+  TickLoopConfig tc;
+  tc.clock = clock;
+  tc.telemetry_capacity = 20000;
+  auto loop = std::make_unique<TickLoop>(std::move(agent).value(), tc);
+  loop->Start();
+  return loop;
+}
+
+InputResult SubmitAndWait(TickLoop& loop, Input in) {
+  auto p = std::make_shared<std::promise<InputResult>>();
+  auto f = p->get_future();
+  in.done = [p](InputResult r) { p->set_value(std::move(r)); };
+  loop.Submit(std::move(in));
+  return f.get();
+}
+
+nlohmann::json StatusOf(TickLoop& loop) {
+  auto p = std::make_shared<std::promise<nlohmann::json>>();
+  auto f = p->get_future();
+  loop.Query([p](const nlohmann::json& s) { p->set_value(s); });
+  return f.get();
+}
+
+Input Tone(double freq, double seconds, double amp = 0.3) {
+  Input in;
+  in.kind = Input::Kind::kAudio;
+  const size_t n = static_cast<size_t>(seconds * engine::kSampleRate);
+  for (size_t i = 0; i < n; ++i) {
+    in.samples.push_back(static_cast<float>(amp * std::sin(2 * std::numbers::pi * freq * i / engine::kSampleRate)));
+  }
+  return in;
+}
+Input Silence(double seconds) {
+  Input in;
+  in.kind = Input::Kind::kSilence;
+  in.silence_samples = static_cast<uint64_t>(std::llround(seconds * engine::kSampleRate));
+  return in;
+}
+Input Impose(int action, int ticks) {
+  Input in;
+  in.kind = Input::Kind::kImpose;
+  in.value = action;
+  in.ticks = ticks;
+  return in;
+}
+
+// A short teaching session: tones, imposed actions, rewards, a freeze.
+void Teach(TickLoop& loop) {
+  for (int rep = 0; rep < 3; ++rep) {
+    SubmitAndWait(loop, Tone(440, 0.4));
+    SubmitAndWait(loop, Impose(1, 10));
+    SubmitAndWait(loop, Silence(0.5));
+    SubmitAndWait(loop, Tone(1200, 0.4));
+    SubmitAndWait(loop, Impose(2, 10));
+    Input r;
+    r.kind = Input::Kind::kReward;
+    r.value = 1;
+    SubmitAndWait(loop, std::move(r));
+    SubmitAndWait(loop, Silence(0.5));
+  }
+}
+
+TEST(TickLoopTest, SteppedRunsAreDeterministic) {
+  auto a = MakeLoop(ClockMode::kStepped);
+  auto b = MakeLoop(ClockMode::kStepped);
+  Teach(*a);
+  Teach(*b);
+  const auto sa = StatusOf(*a), sb = StatusOf(*b);
+  EXPECT_GT(sa["tick"].get<uint64_t>(), 100u);
+  EXPECT_EQ(sa["tick"], sb["tick"]);
+  EXPECT_EQ(sa["state_hash"], sb["state_hash"]);
+  const auto ta = a->ring().Last(100000), tb = b->ring().Last(100000);
+  ASSERT_EQ(ta.size(), tb.size());
+  for (size_t i = 0; i < ta.size(); ++i) {
+    EXPECT_EQ(ta[i].t.executed_action, tb[i].t.executed_action) << i;
+    EXPECT_EQ(ta[i].tip_x, tb[i].tip_x) << i;
+  }
+  EXPECT_TRUE(a->Stop().ok());
+  EXPECT_TRUE(b->Stop().ok());
+}
+
+TEST(TickLoopTest, SteppedEventAppliesAtTheExactTick) {
+  auto loop = MakeLoop(ClockMode::kStepped);
+  // 551 samples = 2 full hops + 151 buffered: the impose lands in tick 2.
+  auto r = SubmitAndWait(*loop, [] {
+    Input in = Silence(0);
+    in.silence_samples = 551;
+    return in;
+  }());
+  ASSERT_TRUE(r.status.ok());
+  EXPECT_EQ(r.result["tick"], 2);
+  EXPECT_EQ(r.result["pending_samples"], 151);
+  auto imp = SubmitAndWait(*loop, Impose(3, 5));
+  EXPECT_EQ(imp.result["tick"], 2);
+  EXPECT_EQ(imp.result["until_tick"], 7);
+  SubmitAndWait(*loop, Silence(0.5));
+  const auto recs = loop->ring().Last(100);
+  ASSERT_GE(recs.size(), 10u);
+  for (const auto& rec : recs) {
+    const bool in_window = rec.t.tick >= 2 && rec.t.tick < 7;
+    EXPECT_EQ(rec.t.imposed_action, in_window ? 3 : 0) << "tick " << rec.t.tick;
+    if (in_window) {
+      EXPECT_EQ(rec.arm_action, 3) << "the arm executes the imposed action";
+    }
+  }
+}
+
+TEST(TickLoopTest, IdempotencyKeyIsAppliedOnce) {
+  auto loop = MakeLoop(ClockMode::kStepped);
+  Input a = Silence(1);
+  a.key = "once";
+  auto r1 = SubmitAndWait(*loop, std::move(a));
+  EXPECT_FALSE(r1.result.contains("duplicate"));
+  const auto t1 = StatusOf(*loop)["tick"];
+  Input b = Silence(1);
+  b.key = "once";
+  auto r2 = SubmitAndWait(*loop, std::move(b));
+  EXPECT_EQ(r2.result["duplicate"], true);
+  EXPECT_EQ(r2.result["applied_tick"], 0);
+  EXPECT_EQ(StatusOf(*loop)["tick"], t1);
+}
+
+std::string KeyName(int i) {
+  std::string k = std::to_string(i);
+  k.insert(0, 1, 'k');  // (GCC 12 warns falsely on "k" + std::string)
+  return k;
+}
+
+TEST(IdempotencyKeysTest, RemembersAtLeastTenThousand) {
+  IdempotencyKeys keys;
+  for (int i = 0; i < 20000; ++i) keys.Insert(KeyName(i), static_cast<uint64_t>(i));
+  for (int i = 10000; i < 20000; ++i) ASSERT_TRUE(keys.Find(KeyName(i))) << i;
+  IdempotencyKeys small(3);
+  for (int i = 0; i < 5; ++i) small.Insert(KeyName(i), 0);
+  EXPECT_FALSE(small.Find("k0"));
+  EXPECT_FALSE(small.Find("k1"));
+  EXPECT_TRUE(small.Find("k4"));
+  EXPECT_EQ(small.size(), 3u);
+}
+
+TEST(TickLoopTest, FreezeStopsLearningButNotBehaviour) {
+  auto loop = MakeLoop(ClockMode::kStepped);
+  Teach(*loop);
+  Input f;
+  f.kind = Input::Kind::kFreeze;
+  f.value = 1;
+  auto fr = SubmitAndWait(*loop, std::move(f));
+  EXPECT_EQ(fr.result["frozen"], true);
+  const auto before = StatusOf(*loop);
+  SubmitAndWait(*loop, Tone(440, 0.4));
+  const auto after = StatusOf(*loop);
+  EXPECT_EQ(after["frozen"], true);
+  EXPECT_GT(after["tick"].get<uint64_t>(), before["tick"].get<uint64_t>());
+  // The trees did not grow while frozen.
+  EXPECT_EQ(after["trees"], before["trees"]);
+}
+
+TEST(TickLoopTest, RealtimeTicksWithoutInput) {
+  auto loop = MakeLoop(ClockMode::kRealtime);
+  // No input at all: the loop feeds silence (the agent is never off).
+  while (StatusOf(*loop)["tick"].get<uint64_t>() < 20) std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  const auto s = StatusOf(*loop);
+  EXPECT_EQ(s["clock"], "realtime");
+  EXPECT_TRUE(s.contains("realtime"));
+  EXPECT_TRUE(loop->Stop().ok());
+}
+
+TEST(TickLoopTest, StopRefusesLaterInputs) {
+  auto loop = MakeLoop(ClockMode::kStepped);
+  ASSERT_TRUE(loop->Stop().ok());
+  auto r = SubmitAndWait(*loop, Silence(1));
+  EXPECT_TRUE(r.shutting_down);
+  EXPECT_FALSE(r.status.ok());
+}
+
+}  // namespace
+}  // namespace sail::daemon
