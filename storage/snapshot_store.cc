@@ -617,47 +617,84 @@ Status SnapshotStore::Restore(uint64_t id, const std::string& live_dir, uint64_t
     if (b != nullptr && b->page_size != f.page_size) b = nullptr;
     const bool compare_live = b == nullptr && existed;  // unknown content: read and compare
     std::unique_ptr<RandomAccessFile> reader;
-    uint64_t live_size = 0;
     if (compare_live) {
       SAIL_ASSIGN_OR_RETURN(reader, env_->NewRandomAccessFile(path));
-      SAIL_ASSIGN_OR_RETURN(live_size, env_->GetFileSize(path));
     }
     SAIL_ASSIGN_OR_RETURN(std::unique_ptr<WritableFile> w, env_->NewAppendableFile(path));
     SAIL_RETURN_IF_ERROR(w->Truncate(f.size).WithContext(where));
     const uint32_t ps = f.page_size;
     const uint64_t npages = f.pages.size();
     const uint64_t bpages = b != nullptr ? b->pages.size() : 0;
-    page.resize(ps);
-    live.resize(ps);
-    for (uint64_t p = 0; p < npages; ++p) {
-      const PageEntry& e = f.pages[p];
-      const uint64_t off = p * ps;
-      const uint64_t len = std::min<uint64_t>(ps, f.size - off);
-      bool need;
-      if (b != nullptr) {
-        // Live == basis. A page the truncate changed (the last, partial one,
-        // or pages that used to be past the end) is rewritten unless zero.
-        const bool last_partial = len < ps || (b->size % ps != 0 && p == b->size / ps);
-        if (p < bpages && !last_partial) {
-          need = b->pages[p].checksum != e.checksum;
-        } else {
-          need = p >= bpages ? e.segment != 0 : true;
-        }
-      } else if (compare_live) {
-        ++stats.pages_compared;
-        std::fill(live.begin(), live.end(), '\0');
-        size_t got = 0;
-        if (off < live_size) SAIL_RETURN_IF_ERROR(reader->Read(off, ps, live.data(), &got));
-        if (got > len) std::fill(live.begin() + static_cast<std::ptrdiff_t>(len), live.end(), '\0');
-        need = Checksum64(live.data(), ps) != e.checksum;
-      } else {
-        need = e.segment != 0;  // a new file is all zeros after the truncate
+    // Phase 1: which pages differ.
+    std::vector<uint64_t> need;
+    constexpr uint64_t kChunkPages = 64;  // live pages compared per read
+    for (uint64_t p0 = 0; p0 < npages; p0 += kChunkPages) {
+      const uint64_t pn = std::min(npages, p0 + kChunkPages);
+      size_t got = 0;
+      if (compare_live) {
+        live.assign((pn - p0) * ps, '\0');
+        SAIL_RETURN_IF_ERROR(reader->Read(p0 * ps, live.size(), live.data(), &got));
+        std::fill(live.begin() + static_cast<std::ptrdiff_t>(got), live.end(), '\0');
       }
-      if (!need) continue;
-      Status rs = ReadStoredPage(e, ps, page.data());
-      if (!rs.ok()) return rs.WithContext(where + ", file " + f.name + " page " + std::to_string(p));
+      for (uint64_t p = p0; p < pn; ++p) {
+        const PageEntry& e = f.pages[p];
+        const uint64_t len = std::min<uint64_t>(ps, f.size - p * ps);
+        bool differs;
+        if (b != nullptr) {
+          // Live == basis. A page the truncate changed (the last, partial one,
+          // or pages that used to be past the end) is rewritten unless zero.
+          const bool last_partial = len < ps || (b->size % ps != 0 && p == b->size / ps);
+          if (p < bpages && !last_partial) {
+            differs = b->pages[p].checksum != e.checksum;
+          } else {
+            differs = p >= bpages ? e.segment != 0 : true;
+          }
+        } else if (compare_live) {
+          ++stats.pages_compared;
+          differs = Checksum64(live.data() + (p - p0) * ps, ps) != e.checksum;
+        } else {
+          differs = e.segment != 0;  // a new file is all zeros after the truncate
+        }
+        if (differs) need.push_back(p);
+      }
+    }
+    // Phase 2: copy them in segment order (sequential reads), coalescing runs
+    // that are contiguous both in the segment and in the file.
+    std::sort(need.begin(), need.end(), [&f](uint64_t x, uint64_t y) {
+      const PageEntry& a = f.pages[x];
+      const PageEntry& c = f.pages[y];
+      return a.segment != c.segment ? a.segment < c.segment : a.slot != c.slot ? a.slot < c.slot : x < y;
+    });
+    const uint32_t slots_per_page = ps / kSlotBytes;
+    for (size_t i = 0; i < need.size();) {
+      const PageEntry& e0 = f.pages[need[i]];
+      size_t j = i + 1;
+      while (j < need.size() && j - i < 256 && e0.segment != 0 && need[j] == need[j - 1] + 1 &&
+             f.pages[need[j]].segment == e0.segment &&
+             f.pages[need[j]].slot == f.pages[need[j - 1]].slot + slots_per_page) {
+        ++j;
+      }
+      const size_t run = j - i;
+      page.resize(run * ps);
+      if (e0.segment == 0) {
+        std::fill(page.begin(), page.end(), '\0');
+      } else {
+        SAIL_ASSIGN_OR_RETURN(const RandomAccessFile* seg, Segment(e0.segment));
+        const uint64_t soff = kSegmentHeaderBytes + uint64_t{e0.slot} * kSlotBytes;
+        Status rs = seg->ReadExact(soff, page.size(), page.data());
+        for (size_t k = 0; rs.ok() && k < run; ++k) {
+          if (Checksum64(page.data() + k * ps, ps) != f.pages[need[i + k]].checksum) {
+            rs = Status::Corruption("page " + std::to_string(need[i + k]) + ": checksum mismatch in segment " +
+                                    SegmentName(e0.segment) + " at offset " + std::to_string(soff + k * ps));
+          }
+        }
+        if (!rs.ok()) return rs.WithContext(where + ", file " + f.name);
+      }
+      const uint64_t off = need[i] * ps;
+      const uint64_t len = std::min<uint64_t>(run * ps, f.size - off);
       SAIL_RETURN_IF_ERROR(w->Write(off, std::string_view(page.data(), len)).WithContext(where));
-      ++stats.pages_written;
+      stats.pages_written += run;
+      i = j;
     }
     SAIL_RETURN_IF_ERROR(w->Close());
   }

@@ -54,7 +54,7 @@ inline constexpr uint32_t kIndexBlockVersion = 1;
 struct SnapshotStoreOptions {
   // Pages per index block (a block is 16 + 16 * this bytes). Smaller blocks
   // write less index per scattered dirty page; larger ones make manifests shorter.
-  uint32_t pages_per_block = 256;
+  uint32_t pages_per_block = 64;
   // Segment writer buffer.
   size_t write_buffer_bytes = 1u << 20;
 };

@@ -164,6 +164,7 @@ int main(int argc, char** argv) {
   std::printf("\n%9s %9s %12s %12s %10s %10s %10s\n", "dirty%", "pages", "written MiB", "written %", "ms p50",
               "ms max", "blocks");
   bool first_run = true;
+  SnapshotRow last_row = base;
   for (double pct : a.dirty_pct) {
     const uint64_t n = std::max<uint64_t>(1, static_cast<uint64_t>(static_cast<double>(pages) * pct / 100.0));
     std::vector<double> ms;
@@ -184,6 +185,7 @@ int main(int argc, char** argv) {
       }
       auto [row, t] = snap("dirty", &st);
       ms.push_back(t);
+      last_row = row;
     }
     std::sort(ms.begin(), ms.end());
     const double p50 = ms[ms.size() / 2];
@@ -198,19 +200,39 @@ int main(int argc, char** argv) {
     first_run = false;
   }
 
-  // Rollback to the base (everything dirtied since must be rewritten), then undo.
+  auto reopen = [&] {
+    files.clear();
+    open_files();
+    ptrs.clear();
+    for (auto& f : files) ptrs.push_back(f.get());
+  };
   SnapshotMeta cur;
   cur.tick = ++tick;
-  RestoreStats rs;
+  // Rollback to the previous snapshot (one round of the last dirty share differs).
+  auto prev = store->Get(last_row.parent.value_or(base.id));
+  if (!prev.ok()) Die("get", prev.status());
+  RestoreStats rs_prev;
   auto t0 = std::chrono::steady_clock::now();
-  auto undo = store->Rollback(base.id, ptrs, live_dir, cur, &rs);
+  auto undo_prev = store->Rollback(prev->id, ptrs, live_dir, cur, &rs_prev);
   auto t1 = std::chrono::steady_clock::now();
+  if (!undo_prev.ok()) Die("rollback", undo_prev.status());
+  const double rollback_prev_ms = Ms(t1 - t0);
+  reopen();
+  RestoreStats rs_prev_undo;
+  t0 = std::chrono::steady_clock::now();
+  auto redo_prev = store->Rollback(undo_prev->id, ptrs, live_dir, cur, &rs_prev_undo);
+  t1 = std::chrono::steady_clock::now();
+  if (!redo_prev.ok()) Die("undo rollback", redo_prev.status());
+  const double undo_prev_ms = Ms(t1 - t0);
+  reopen();
+  // Rollback to the base (everything dirtied since must be rewritten), then undo.
+  RestoreStats rs;
+  t0 = std::chrono::steady_clock::now();
+  auto undo = store->Rollback(base.id, ptrs, live_dir, cur, &rs);
+  t1 = std::chrono::steady_clock::now();
   if (!undo.ok()) Die("rollback", undo.status());
   const double rollback_ms = Ms(t1 - t0);
-  files.clear();
-  open_files();
-  ptrs.clear();
-  for (auto& f : files) ptrs.push_back(f.get());
+  reopen();
   RestoreStats rs2;
   t0 = std::chrono::steady_clock::now();
   auto redo = store->Rollback(undo->id, ptrs, live_dir, cur, &rs2);
@@ -232,7 +254,9 @@ int main(int argc, char** argv) {
   GcStats gc;
   if (Status s = store->Retain(3, &gc); !s.ok()) Die("retain", s);
 
-  std::printf("\nrollback to base: %.0f ms (%" PRIu64 " pages rewritten); undo: %.0f ms (%" PRIu64 " pages)\n",
+  std::printf("\nrollback to previous snapshot: %.0f ms (%" PRIu64 " pages rewritten); undo: %.0f ms (%" PRIu64 " pages)\n",
+              rollback_prev_ms, rs_prev.pages_written, undo_prev_ms, rs_prev_undo.pages_written);
+  std::printf("rollback to base: %.0f ms (%" PRIu64 " pages rewritten); undo: %.0f ms (%" PRIu64 " pages)\n",
               rollback_ms, rs.pages_written, undo_ms, rs2.pages_written);
   std::printf("recovery restore (every page compared): %.0f ms (%" PRIu64 " pages compared, %" PRIu64 " written)\n",
               recover_ms, rs3.pages_compared, rs3.pages_written);
@@ -241,7 +265,9 @@ int main(int argc, char** argv) {
               " MiB in %" PRIu64 " segments, of which %" PRIu64 " MiB referenced pages\n",
               gc.snapshots_deleted, gc.segments_deleted, gc.bytes_freed >> 20, gc.bytes_live >> 20, gc.segments_live,
               gc.live_page_bytes >> 20);
-  json += "],\"rollback_ms\":" + std::to_string(rollback_ms) + ",\"rollback_pages\":" + std::to_string(rs.pages_written) +
+  json += "],\"rollback_prev_ms\":" + std::to_string(rollback_prev_ms) + ",\"rollback_prev_pages\":" +
+          std::to_string(rs_prev.pages_written) + ",\"undo_prev_ms\":" + std::to_string(undo_prev_ms) +
+          ",\"rollback_ms\":" + std::to_string(rollback_ms) + ",\"rollback_pages\":" + std::to_string(rs.pages_written) +
           ",\"undo_ms\":" + std::to_string(undo_ms) + ",\"recover_ms\":" + std::to_string(recover_ms) +
           ",\"verify_ms\":" + std::to_string(verify_ms) + ",\"store_live_bytes\":" + std::to_string(gc.bytes_live) +
           ",\"store_referenced_page_bytes\":" + std::to_string(gc.live_page_bytes) + "}\n";
