@@ -11,6 +11,11 @@ AgentParams DefaultAgentParams() {
   // whose noise is averaged over 10 frames, and groups more coarsely (§IV).
   p.trees.l1.delta_x = 1.5f;
   p.trees.l2.delta_x = 2.0f;
+  // Bigger leaves than the regressor's default: the agent's decisions hinge
+  // on the nearest prototype, and with 24-32 microclusters per leaf the beam
+  // search missed it often enough to break task transfer (docs/agent.md).
+  p.trees.l1.leaf_capacity = 64;
+  p.trees.l2.leaf_capacity = 64;
   return p;
 }
 

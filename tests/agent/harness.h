@@ -9,6 +9,8 @@
 #include <array>
 #include <cmath>
 #include <cstdint>
+#include <cstdlib>
+#include <string>
 #include <memory>
 #include <random>
 #include <vector>
@@ -61,7 +63,14 @@ class Harness {
     CoreConfig c;
     c.effectors = o.effectors;
     c.ablate = o.ablate;
+    // Exploration knob: SAIL_AGENT_REGRESSOR=ihdr|nn overrides the test's choice.
+    if (const char* k = std::getenv("SAIL_AGENT_REGRESSOR")) c.ablate.ihdr = std::string(k) == "nn";
     c.params = o.params;
+    if (const char* k = std::getenv("SAIL_AGENT_INTERNAL")) c.params.value.internal_weight = std::atof(k);
+    if (const char* k = std::getenv("SAIL_AGENT_THETA")) c.params.value.theta = std::atof(k);
+    if (const char* k = std::getenv("SAIL_AGENT_EPS")) c.params.value.epsilon = std::atof(k);
+    if (const char* k = std::getenv("SAIL_AGENT_BEAM")) c.params.trees.l1.beam = c.params.trees.l2.beam = static_cast<uint32_t>(std::atoi(k));
+    if (const char* k = std::getenv("SAIL_AGENT_LEAF")) c.params.trees.l1.leaf_capacity = c.params.trees.l2.leaf_capacity = static_cast<uint32_t>(std::atoi(k));
     auto core = TwoLevelCore::Create(c, MakeTreeFactory(""));
     status_ = core.status();
     if (core.ok()) core_ = std::move(core).value();

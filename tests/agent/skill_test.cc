@@ -58,9 +58,11 @@ void Dump(const Harness& h, size_t from, size_t to) {
   }
 }
 
-TEST(SkillTest, BasicSkillWithinThreePairings) {
+class SkillTest : public ::testing::TestWithParam<bool> {};  // param: brute force
+
+TEST_P(SkillTest, BasicSkillWithinThreePairings) {
   Options o;
-  o.ablate.ihdr = true;
+  o.ablate.ihdr = GetParam();
   Harness h(o);
   ASSERT_TRUE(h.ok()) << h.status().ToString();
   const std::vector<std::pair<Pattern, int>> skills = {{Pattern::Make(1), 1}, {Pattern::Make(2), 2},
@@ -72,7 +74,8 @@ TEST(SkillTest, BasicSkillWithinThreePairings) {
   const size_t s = h.now();
   const Trial t = TestSkill(h, skills, 7);
   if (getenv("SAIL_AGENT_DUMP")) Dump(h, s, s + 260);
-  std::printf("basic skill: %d/%d hits, %d wrong, %d silence fires\n", t.hits, t.trials, t.wrong, t.silence_fires);
+  std::printf("[%s] basic skill:", GetParam() ? "nn" : "ihdr");
+  std::printf(" %d/%d hits, %d wrong, %d silence fires\n", t.hits, t.trials, t.wrong, t.silence_fires);
   EXPECT_GE(t.hits * 100, 95 * t.trials);
   EXPECT_EQ(t.silence_fires, 0);
 }
@@ -132,14 +135,41 @@ TransferResult RunTransfer(const Options& o, int practice, int tests, bool dump 
   return res;
 }
 
-TEST(SkillTest, TaskTransferFullAgent) {
+TEST_P(SkillTest, TaskTransferFullAgent) {
   Options o;
-  o.ablate.ihdr = true;
+  o.ablate.ihdr = GetParam();
   const TransferResult r = RunTransfer(o, 6, 10, getenv("SAIL_AGENT_DUMP") != nullptr);
+  std::printf("[%s] ", GetParam() ? "nn" : "ihdr");
   std::printf("transfer (full): training a %d/6; test C -> a %d/%d, C -> a then b %d/%d\n", r.training_a, r.first,
               r.trials, r.chain, r.trials);
   EXPECT_GE(r.chain * 10, 9 * r.trials);
 }
+
+// Item 5: the same stream without the P-tree, and without attention.
+TEST_P(SkillTest, TransferFailsWithoutPtree) {
+  Options o;
+  o.ablate.ihdr = GetParam();
+  o.ablate.ptree = true;
+  const TransferResult r = RunTransfer(o, 6, 10);
+  std::printf("[%s] ", GetParam() ? "nn" : "ihdr");
+  std::printf("transfer (--ablate ptree): training a %d/6; test C -> a %d/%d, C -> a then b %d/%d\n", r.training_a,
+              r.first, r.trials, r.chain, r.trials);
+  EXPECT_LE(r.chain * 10, 2 * r.trials);
+}
+
+TEST_P(SkillTest, TransferFailsWithoutAttention) {
+  Options o;
+  o.ablate.ihdr = GetParam();
+  o.ablate.attention = true;
+  const TransferResult r = RunTransfer(o, 6, 10);
+  std::printf("[%s] ", GetParam() ? "nn" : "ihdr");
+  std::printf("transfer (--ablate attention): training a %d/6; test C -> a %d/%d, C -> a then b %d/%d\n",
+              r.training_a, r.first, r.trials, r.chain, r.trials);
+  EXPECT_LE(r.chain * 10, 2 * r.trials);
+}
+
+INSTANTIATE_TEST_SUITE_P(Regressors, SkillTest, ::testing::Values(false, true),
+                         [](const ::testing::TestParamInfo<bool>& i) { return i.param ? "nn" : "ihdr"; });
 
 }  // namespace
 }  // namespace sail::engine::testing
