@@ -149,6 +149,11 @@ class AgentImpl final : public Agent {
 }  // namespace
 
 StatusOr<std::unique_ptr<Agent>> Agent::Open(const AgentConfig& config) {
+  if (!config.memory_dir.empty()) {
+    std::error_code ec;
+    std::filesystem::create_directories(config.memory_dir, ec);
+    if (ec) return Status::FromErrno(ec.value(), "memory directory " + config.memory_dir);
+  }
   CoreConfig cc;
   cc.effectors = config.effectors;
   cc.ablate = config.ablate;

@@ -1,0 +1,245 @@
+// The agent core: attention (item 2, Fig. 18), determinism, freeze, input
+// validation, on synthetic sensory streams.
+#include <cstdio>
+
+#include <gtest/gtest.h>
+
+#include "audio/context.h"
+#include "engine/agent/attention.h"
+#include "tests/agent/harness.h"
+
+namespace sail::engine::testing {
+namespace {
+
+// Item 2: once an (imposed) action starts, attention moves to the action
+// channel; when it ends and the next utterance comes, back to audition; and
+// the trees see the losing channel as zeros.
+TEST(AttentionTest, FollowsActionOnsetAndNextUtterance) {
+  Options o;
+  o.ablate.ihdr = true;
+  Harness h(o);
+  ASSERT_TRUE(h.ok());
+  const Pattern A = Pattern::Make(1), B = Pattern::Make(2);
+  h.Silence(40);
+  const size_t pa = h.now();
+  h.Play(A);
+  const size_t act = h.now();
+  h.Impose(1);
+  const size_t end = h.now();
+  h.Silence(5);
+  const size_t pb = h.now();
+  h.Play(B);
+  const auto& log = h.log();
+  // During the utterance: audition.
+  for (size_t i = pa; i < act; ++i) EXPECT_EQ(log[i].attention, 0) << "tick " << i;
+  // The action is sensed one tick after it is executed; attention follows at once.
+  int first_action_attention = -1;
+  for (size_t i = act; i < end; ++i) {
+    if (log[i].attention == 1) {
+      first_action_attention = static_cast<int>(i - act);
+      break;
+    }
+  }
+  std::printf("attention -> action %d tick(s) after the action started\n", first_action_attention);
+  ASSERT_GE(first_action_attention, 0);
+  EXPECT_LE(first_action_attention, 1);
+  for (size_t i = act + 1; i < end; ++i) EXPECT_EQ(log[i].attention, 1) << "tick " << i;
+  // After the action: the next utterance takes attention back within a tick.
+  int back = -1;
+  for (size_t i = pb; i < h.now(); ++i) {
+    if (log[i].attention == 0) {
+      back = static_cast<int>(i - pb);
+      break;
+    }
+  }
+  std::printf("attention -> audition %d tick(s) after the next utterance began\n", back);
+  ASSERT_GE(back, 0);
+  EXPECT_LE(back, 1);
+  // In long silence after an action, audition eventually wins back too.
+  Harness h2(o);
+  h2.Silence(40);
+  h2.Play(A);
+  h2.Impose(1);
+  const size_t s2 = h2.now();
+  h2.Silence(kGapTicks);
+  int quiet_back = -1;
+  for (size_t i = s2; i < h2.now(); ++i) {
+    if (h2.log()[i].attention == 0) {
+      quiet_back = static_cast<int>(i - s2);
+      break;
+    }
+  }
+  std::printf("in silence, attention -> audition %d ticks after the action ended\n", quiet_back);
+  EXPECT_GE(quiet_back, 0);
+}
+
+TEST(AttentionTest, TreesSeeTheLosingChannelZeroed) {
+  Options o;
+  o.ablate.ihdr = true;
+  Harness h(o);
+  ASSERT_TRUE(h.ok());
+  h.Silence(40);
+  h.Play(Pattern::Make(1));
+  const audio::ContextLayout layout = h.core().layout();
+  // While the arm moves, action sensation is attended: audition is zeroed.
+  h.Impose(1, 10);
+  ASSERT_EQ(h.log().back().attention, 1);
+  auto ctx = h.core().last_context();
+  EXPECT_EQ(audio::ChannelNorm(layout, ctx, audio::Channel::kAudition), 0.0);
+  EXPECT_GT(audio::ChannelNorm(layout, ctx, audio::Channel::kAction), 0.0);
+  // The attention choice is sensed in the next frame (the attention component).
+  EXPECT_EQ(ctx[static_cast<size_t>((audio::ContextLayout::kFrames - 1) * layout.frame_dim() +
+                                    layout.attention_offset())],
+            static_cast<float>(DefaultAgentParams().context.attention_gain));
+  // The next utterance: audition attended, the (still sensed) action zeroed.
+  h.Silence(5);
+  h.Play(Pattern::Make(2));
+  ASSERT_EQ(h.log().back().attention, 0);
+  ctx = h.core().last_context();
+  EXPECT_EQ(audio::ChannelNorm(layout, ctx, audio::Channel::kAction), 0.0);
+  EXPECT_GT(audio::ChannelNorm(layout, ctx, audio::Channel::kAudition), 0.0);
+}
+
+TEST(AttentionTest, AblationPassesBothChannels) {
+  Options o;
+  o.ablate.ihdr = true;
+  o.ablate.attention = true;
+  Harness h(o);
+  h.Silence(40);
+  h.Play(Pattern::Make(1));
+  h.Impose(1, 10);
+  const audio::ContextLayout layout = h.core().layout();
+  EXPECT_GT(audio::ChannelNorm(layout, h.core().last_context(), audio::Channel::kAudition), 0.0);
+  EXPECT_GT(audio::ChannelNorm(layout, h.core().last_context(), audio::Channel::kAction), 0.0);
+  EXPECT_EQ(h.log().back().attention, 0);
+}
+
+// A short mixed session: skills, transfer practice, punishment.
+uint64_t RunSession(Harness& h) {
+  const Pattern A = Pattern::Make(1), B = Pattern::Make(2), C = Pattern::Make(7);
+  h.Silence(20);
+  for (int r = 0; r < 2; ++r) {
+    h.Play(A);
+    h.Impose(1);
+    h.Silence(60);
+    h.Play(B);
+    h.Impose(2);
+    h.Silence(60);
+  }
+  h.Play(C);
+  h.Play(A);
+  h.Silence(30);
+  h.Reward(-1);
+  h.Silence(30);
+  return h.core().LearnedHash();
+}
+
+TEST(CoreTest, DeterministicStateHash) {
+  for (bool nn : {false, true}) {
+    Options o;
+    o.ablate.ihdr = nn;
+    Harness h1(o), h2(o);
+    const uint64_t a = RunSession(h1), b = RunSession(h2);
+    EXPECT_EQ(a, b);
+    Hasher x, y;
+    h1.core().HashState(x);
+    h2.core().HashState(y);
+    EXPECT_EQ(x.Digest(), y.Digest());
+    // A different seed gives a different memory (the hash is not constant).
+    Options o3 = o;
+    o3.seed = 2;
+    Harness h3(o3);
+    EXPECT_NE(RunSession(h3), a);
+  }
+}
+
+TEST(CoreTest, FreezeKeepsBehaviourAndLearnedState) {
+  Options o;
+  o.ablate.ihdr = true;
+  Harness h(o);
+  RunSession(h);
+  h.core().SetFrozen(true);
+  const uint64_t learned = h.core().LearnedHash();
+  Hasher before;
+  h.core().HashState(before);
+  const size_t s = h.now();
+  h.Play(Pattern::Make(1));
+  h.Silence(40);
+  h.Reward(-1);
+  h.Impose(2, 5);
+  // Behaviour went on: the skill fired while frozen.
+  EXPECT_GT(h.Count(s, h.now(), 1), 0);
+  EXPECT_EQ(h.core().LearnedHash(), learned);
+  Hasher after;
+  h.core().HashState(after);
+  EXPECT_NE(after.Digest(), before.Digest());  // tick, attention, context window moved on
+  h.core().SetFrozen(false);
+  h.Silence(3);
+  EXPECT_NE(h.core().LearnedHash(), learned);
+}
+
+TEST(CoreTest, RejectsMalformedInputWithoutChangingState) {
+  Options o;
+  o.ablate.ihdr = true;
+  Harness h(o);
+  h.Silence(10);
+  Hasher before;
+  h.core().HashState(before);
+  std::array<float, 13> audio{};
+  std::array<float, 12> short_audio{};
+  std::array<float, 2> bad_k{};
+  std::array<float, 3> out_of_range{0.0f, 2.0f, 0.0f};
+  CoreTelemetry t;
+  CoreInput in;
+  in.audio = short_audio;
+  EXPECT_EQ(h.core().Tick(in, &t).code(), StatusCode::kInvalidArgument);
+  in.audio = audio;
+  in.effectors = bad_k;
+  EXPECT_EQ(h.core().Tick(in, &t).code(), StatusCode::kInvalidArgument);
+  in.effectors = out_of_range;
+  EXPECT_EQ(h.core().Tick(in, &t).code(), StatusCode::kInvalidArgument);
+  in.effectors = {};
+  in.imposed_action = 4;
+  EXPECT_EQ(h.core().Tick(in, &t).code(), StatusCode::kInvalidArgument);
+  in.imposed_action = 0;
+  in.reward = 2;
+  EXPECT_EQ(h.core().Tick(in, &t).code(), StatusCode::kInvalidArgument);
+  in.reward = 0;
+  audio[3] = std::numeric_limits<float>::quiet_NaN();
+  EXPECT_EQ(h.core().Tick(in, &t).code(), StatusCode::kInvalidArgument);
+  Hasher after;
+  h.core().HashState(after);
+  EXPECT_EQ(before.Digest(), after.Digest());
+}
+
+TEST(CoreTest, RejectsBadConfiguration) {
+  CoreConfig c;
+  c.effectors = 0;
+  EXPECT_EQ(TwoLevelCore::Create(c, MakeTreeFactory("")).status().code(), StatusCode::kInvalidArgument);
+  c.effectors = 3;
+  c.params.primed.sensation_blocks = 7;
+  EXPECT_EQ(TwoLevelCore::Create(c, MakeTreeFactory("")).status().code(), StatusCode::kInvalidArgument);
+  c.params = DefaultAgentParams();
+  c.params.puq1.gamma = 1.5;
+  EXPECT_EQ(TwoLevelCore::Create(c, MakeTreeFactory("")).status().code(), StatusCode::kInvalidArgument);
+}
+
+TEST(CoreTest, AblationsShapeTheTrees) {
+  CoreConfig c;
+  c.effectors = 3;
+  auto full = TwoLevelCore::Create(c, MakeTreeFactory(""));
+  ASSERT_TRUE(full.ok());
+  EXPECT_EQ(full.value()->Trees().size(), 3u);
+  EXPECT_EQ(full.value()->Trees()[0].second->kind(), "ihdr");
+  c.ablate.ptree = true;
+  c.ablate.level2 = true;
+  c.ablate.ihdr = true;
+  auto small = TwoLevelCore::Create(c, MakeTreeFactory(""));
+  ASSERT_TRUE(small.ok());
+  ASSERT_EQ(small.value()->Trees().size(), 1u);
+  EXPECT_EQ(small.value()->Trees()[0].first, "l1.r");
+  EXPECT_EQ(small.value()->Trees()[0].second->kind(), "nn");
+}
+
+}  // namespace
+}  // namespace sail::engine::testing
