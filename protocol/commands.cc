@@ -132,8 +132,8 @@ std::optional<WireError> ValidateArgs(const CommandSpec& spec, const nlohmann::j
   if (!args.is_object()) {
     return WireError{WireCode::kBadArgument, cmd + ": \"args\" must be an object"};
   }
-  for (const auto& [key, value] : args.items()) {
-    (void)value;
+  for (auto it = args.begin(); it != args.end(); ++it) {
+    const std::string& key = it.key();
     bool known = std::any_of(spec.args.begin(), spec.args.end(),
                              [&](const ArgSpec& a) { return a.name == key; });
     if (!known) return WireError{WireCode::kBadArgument, cmd + ": unknown argument '" + key + "'"};
@@ -158,7 +158,8 @@ std::optional<WireError> ValidateArgs(const CommandSpec& spec, const nlohmann::j
         if (!v.is_number_integer()) return type_error();
         bool in_range;
         if (v.is_number_unsigned()) {
-          in_range = static_cast<double>(v.get<uint64_t>()) <= a.max;
+          const auto x = static_cast<double>(v.get<uint64_t>());
+          in_range = x >= a.min && x <= a.max;
         } else {
           const auto x = static_cast<double>(v.get<int64_t>());
           in_range = x >= a.min && x <= a.max;

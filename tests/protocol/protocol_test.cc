@@ -125,6 +125,18 @@ TEST(MessageTest, Errors) {
     WireError e;
     EXPECT_FALSE(Parse(c.header, &e)) << c.header;
     EXPECT_EQ(e.code, c.code) << c.header << " -> " << WireCodeName(e.code) << ": " << e.message;
+    // Parsed from text, non-negative integers are unsigned: ranges must hold too.
+  }
+  for (const char* h : {R"({"cmd":"impose","args":{"action":1,"ticks":0}})",
+                        R"({"cmd":"plot","args":{"width":10}})"}) {
+    WireError e;
+    EXPECT_FALSE(Parse(h, &e)) << h;
+    EXPECT_EQ(e.code, WireCode::kOutOfRange) << h;
+  }
+  for (const auto& c : cases) {
+    WireError e;
+    EXPECT_FALSE(Parse(c.header, &e)) << c.header;
+    EXPECT_EQ(e.code, c.code) << c.header << " -> " << WireCodeName(e.code) << ": " << e.message;
     EXPECT_FALSE(e.message.empty());
   }
 }

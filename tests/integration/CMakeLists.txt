@@ -1,0 +1,17 @@
+# Integration tests: the real saild + the real sailctl over the real socket.
+# They need saild, which needs the real agent (sail_agent).
+set(_integration_tests daemon_integration_test bad_input_test concurrency_test)
+if(TARGET saild)
+  add_library(sail_daemon_harness STATIC daemon_harness.cc)
+  target_link_libraries(sail_daemon_harness PUBLIC nlohmann_json::nlohmann_json Threads::Threads)
+  sail_warnings(sail_daemon_harness)
+  foreach(t ${_integration_tests})
+    sail_test(${t} SOURCES ${t}.cc DEPS sail_daemon_harness sail_client_connection LABELS integration)
+    add_dependencies(${t} saild sailctl)
+  endforeach()
+else()
+  foreach(t ${_integration_tests})
+    sail_register_test_source(${CMAKE_CURRENT_SOURCE_DIR}/${t}.cc)
+  endforeach()
+  message(STATUS "tests/integration: saild not built (no sail_agent yet); integration tests skipped")
+endif()

@@ -1,0 +1,155 @@
+#include "tests/integration/daemon_harness.h"
+
+#include <fcntl.h>
+#include <signal.h>
+#include <sys/socket.h>
+#include <sys/un.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cstdlib>
+#include <cstring>
+#include <fstream>
+#include <sstream>
+#include <thread>
+
+namespace sail::testing {
+
+std::string BinaryDir() {
+  const char* b = std::getenv("SAIL_BINARY_DIR");
+  return b ? b : ".";
+}
+std::string SaildPath() { return BinaryDir() + "/daemon/saild"; }
+std::string SailctlPath() { return BinaryDir() + "/client/sailctl"; }
+
+std::string MakeTempDir() {
+  const char* t = std::getenv("TMPDIR");
+  std::string tmpl = std::string(t && *t ? t : "/tmp") + "/sail-it-XXXXXX";
+  if (!::mkdtemp(tmpl.data())) return {};
+  return tmpl;
+}
+
+namespace {
+
+bool CanConnect(const std::string& path) {
+  const int fd = ::socket(AF_UNIX, SOCK_STREAM, 0);
+  sockaddr_un a{};
+  a.sun_family = AF_UNIX;
+  std::strncpy(a.sun_path, path.c_str(), sizeof a.sun_path - 1);
+  const bool ok = ::connect(fd, reinterpret_cast<sockaddr*>(&a), sizeof a) == 0;
+  ::close(fd);
+  return ok;
+}
+
+std::string ReadAll(int fd) {
+  std::string s;
+  char buf[65536];
+  for (ssize_t n; (n = ::read(fd, buf, sizeof buf)) > 0;) s.append(buf, static_cast<size_t>(n));
+  return s;
+}
+
+}  // namespace
+
+Daemon::Daemon(const std::string& clock, std::vector<std::string> extra) : dir_(MakeTempDir()) {
+  std::vector<std::string> args = {SaildPath(), "--memory", memory(), "--clock", clock};
+  args.insert(args.end(), extra.begin(), extra.end());
+  const std::string log_path = dir_ + "/saild.log";
+  pid_ = ::fork();
+  if (pid_ == 0) {
+    const int fd = ::open(log_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0600);
+    ::dup2(fd, 2);
+    std::vector<char*> argv;
+    for (auto& a : args) argv.push_back(a.data());
+    argv.push_back(nullptr);
+    ::execv(argv[0], argv.data());
+    std::_Exit(127);
+  }
+  // Wait for the socket; give up only if the process is gone.
+  for (;;) {
+    if (CanConnect(socket())) {
+      ready_ = true;
+      return;
+    }
+    int st;
+    if (::waitpid(pid_, &st, WNOHANG) == pid_) {
+      pid_ = -1;
+      return;
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+}
+
+Daemon::~Daemon() {
+  if (pid_ > 0) Terminate();
+  if (!dir_.empty() && std::getenv("SAIL_KEEP_TEST_DIRS") == nullptr) {
+    std::string cmd = "rm -rf '" + dir_ + "'";
+    if (std::system(cmd.c_str()) != 0) {
+      // Best effort.
+    }
+  }
+}
+
+std::string Daemon::log() const {
+  std::ifstream f(dir_ + "/saild.log");
+  std::stringstream ss;
+  ss << f.rdbuf();
+  return ss.str();
+}
+
+int Daemon::Terminate() {
+  if (pid_ <= 0) return -1;
+  ::kill(pid_, SIGTERM);
+  int st = 0;
+  ::waitpid(pid_, &st, 0);
+  pid_ = -1;
+  return WIFEXITED(st) ? WEXITSTATUS(st) : -1;
+}
+
+RunResult Sailctl(const std::string& socket, const std::vector<std::string>& args,
+                  const std::vector<std::string>& env) {
+  int out[2], err[2];
+  RunResult r;
+  if (::pipe(out) != 0 || ::pipe(err) != 0) return r;
+  const pid_t pid = ::fork();
+  if (pid == 0) {
+    ::dup2(out[1], 1);
+    ::dup2(err[1], 2);
+    ::close(out[0]);
+    ::close(err[0]);
+    ::setenv("SAIL_SOCKET", socket.c_str(), 1);
+    for (const auto& e : env) {
+      const auto eq = e.find('=');
+      ::setenv(e.substr(0, eq).c_str(), e.substr(eq + 1).c_str(), 1);
+    }
+    std::vector<std::string> all = {SailctlPath()};
+    all.insert(all.end(), args.begin(), args.end());
+    std::vector<char*> argv;
+    for (auto& a : all) argv.push_back(a.data());
+    argv.push_back(nullptr);
+    ::execv(argv[0], argv.data());
+    std::_Exit(127);
+  }
+  ::close(out[1]);
+  ::close(err[1]);
+  std::string e_text;
+  std::thread te([&] { e_text = ReadAll(err[0]); });
+  r.out = ReadAll(out[0]);
+  te.join();
+  r.err = e_text;
+  ::close(out[0]);
+  ::close(err[0]);
+  int st = 0;
+  ::waitpid(pid, &st, 0);
+  r.exit_code = WIFEXITED(st) ? WEXITSTATUS(st) : -1;
+  return r;
+}
+
+nlohmann::json Status(const std::string& socket) {
+  const RunResult r = Sailctl(socket, {"status", "--json"});
+  if (r.exit_code != 0) return nlohmann::json::object();
+  auto j = nlohmann::json::parse(r.out, nullptr, false);
+  return j.is_discarded() ? nlohmann::json::object() : j;
+}
+
+}  // namespace sail::testing
