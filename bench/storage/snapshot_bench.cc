@@ -16,6 +16,7 @@
 // run on the disk you care about, with the machine otherwise quiet.
 #include <algorithm>
 #include <chrono>
+#include <ctime>
 #include <cinttypes>
 #include <cstdio>
 #include <cstdlib>
@@ -38,6 +39,14 @@ using sail::Status;
 using namespace sail::storage;
 
 double Ms(std::chrono::steady_clock::duration d) { return std::chrono::duration<double, std::milli>(d).count(); }
+
+// CPU time of this process (user + system), to separate our work from
+// waiting for the disk or for a CPU on a loaded machine.
+double CpuMs() {
+  timespec ts{};
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+  return static_cast<double>(ts.tv_sec) * 1e3 + static_cast<double>(ts.tv_nsec) / 1e6;
+}
 
 [[noreturn]] void Die(const std::string& what, const Status& s) {
   std::fprintf(stderr, "snapshot_bench: %s: %s\n", what.c_str(), s.ToString().c_str());
@@ -139,13 +148,16 @@ int main(int argc, char** argv) {
   auto store = std::move(*store_or);
 
   int64_t tick = 0;
+  double last_cpu_ms = 0;
   auto snap = [&](const std::string& label, CreateStats* st) {
     SnapshotMeta m;
     m.label = label;
     m.tick = ++tick;
+    const double c0 = CpuMs();
     auto t0 = std::chrono::steady_clock::now();
     auto r = store->Create(ptrs, m, true, st);
     auto t1 = std::chrono::steady_clock::now();
+    last_cpu_ms = CpuMs() - c0;
     if (!r.ok()) Die("create", r.status());
     return std::make_pair(*r, Ms(t1 - t0));
   };
@@ -161,13 +173,13 @@ int main(int argc, char** argv) {
                      ",\"page_size\":" + std::to_string(a.page_size) +
                      ",\"pages_per_block\":" + std::to_string(a.pages_per_block) + ",\"pattern\":\"" + a.pattern +
                      "\",\"base_ms\":" + std::to_string(base_ms) + ",\"runs\":[";
-  std::printf("\n%9s %9s %12s %12s %10s %10s %10s\n", "dirty%", "pages", "written MiB", "written %", "ms p50",
-              "ms max", "blocks");
+  std::printf("\n%9s %9s %12s %12s %10s %10s %10s %10s\n", "dirty%", "pages", "written MiB", "written %", "ms p50",
+              "ms max", "cpu ms p50", "blocks");
   bool first_run = true;
   SnapshotRow last_row = base;
   for (double pct : a.dirty_pct) {
     const uint64_t n = std::max<uint64_t>(1, static_cast<uint64_t>(static_cast<double>(pages) * pct / 100.0));
-    std::vector<double> ms;
+    std::vector<double> ms, cpu;
     CreateStats st;
     for (int r = 0; r < a.rounds; ++r) {
       uint64_t done = 0;
@@ -185,18 +197,22 @@ int main(int argc, char** argv) {
       }
       auto [row, t] = snap("dirty", &st);
       ms.push_back(t);
+      cpu.push_back(last_cpu_ms);
       last_row = row;
     }
     std::sort(ms.begin(), ms.end());
+    std::sort(cpu.begin(), cpu.end());
     const double p50 = ms[ms.size() / 2];
+    const double cpu50 = cpu[cpu.size() / 2];
     const double written_pct = 100.0 * static_cast<double>(st.segment_bytes) / static_cast<double>(per_file * files.size());
-    std::printf("%9.2f %9" PRIu64 " %12.1f %12.2f %10.1f %10.1f %10" PRIu64 "\n", pct, st.pages_written,
-                static_cast<double>(st.segment_bytes) / (1 << 20), written_pct, p50, ms.back(), st.blocks_written);
+    std::printf("%9.2f %9" PRIu64 " %12.1f %12.2f %10.1f %10.1f %10.1f %10" PRIu64 "\n", pct, st.pages_written,
+                static_cast<double>(st.segment_bytes) / (1 << 20), written_pct, p50, ms.back(), cpu50,
+                st.blocks_written);
     json += std::string(first_run ? "" : ",") + "{\"dirty_pct\":" + std::to_string(pct) +
             ",\"pages_written\":" + std::to_string(st.pages_written) +
             ",\"bytes_written\":" + std::to_string(st.segment_bytes) + ",\"written_pct\":" +
             std::to_string(written_pct) + ",\"ms_p50\":" + std::to_string(p50) + ",\"ms_max\":" +
-            std::to_string(ms.back()) + "}";
+            std::to_string(ms.back()) + ",\"cpu_ms_p50\":" + std::to_string(cpu50) + "}";
     first_run = false;
   }
 
