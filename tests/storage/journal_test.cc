@@ -338,6 +338,37 @@ TEST(JournalTest, FaultAtEveryWriteAndSyncSite) {
   }
 }
 
+// Faults while starting a new segment: the append fails cleanly (or goes on
+// in the old segment), nothing acknowledged is lost, and rolling works later.
+TEST(JournalTest, FaultsWhileRollingSegments) {
+  for (FaultOp op : {FaultOp::kCreate, FaultOp::kWrite, FaultOp::kSync, FaultOp::kSyncDir}) {
+    TempDir d;
+    FaultInjectionEnv env(Env::Default());
+    JournalOptions o;
+    o.max_segment_bytes = 600;
+    auto j = Journal::Open(&env, d.Sub("j"), o);
+    ASSERT_TRUE(j.ok());
+    uint64_t acked = 0;
+    for (uint64_t i = 1; i <= 40; ++i) {
+      if (i % 5 == 0) env.FailNth(op, 1, i % 10 == 0 ? ENOSPC : EIO);
+      auto s = (*j)->Append(Type(acked + 1), Key(acked + 1), Payload(acked + 1));
+      env.ClearFaults();
+      if (s.ok()) {
+        ASSERT_EQ(*s, acked + 1);
+        acked = *s;
+      }
+    }
+    EXPECT_GT((*j)->segment_count(), 2u) << FaultOpName(op);
+    EXPECT_GT(acked, 20u);
+    j->reset();
+    ASSERT_SAIL_OK(env.DropUnsyncedData());
+    auto j2 = Journal::Open(&env, d.Sub("j"), o);
+    ASSERT_TRUE(j2.ok()) << FaultOpName(op) << ": " << j2.status().ToString();
+    EXPECT_EQ((*j2)->last_seq(), acked);
+    ExpectPrefix(ReadAll(&env, d.Sub("j")), acked);
+  }
+}
+
 // The tail repair itself can fail (truncate refused): appends keep failing
 // with a clear error until it succeeds.
 TEST(JournalTest, FailedRepairBlocksAppendsUntilItSucceeds) {
