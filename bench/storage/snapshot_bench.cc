@@ -136,6 +136,12 @@ int main(int argc, char** argv) {
       p[i] = x;
     }
   }
+  // Write the 1 GiB fill back now: left to the kernel's flusher it would
+  // compete with the measured fdatasyncs for the next minute (an artefact of
+  // the benchmark's bulk fill; a learning agent dirties a few MB per minute).
+  for (auto& f : files) {
+    if (Status s = f->Sync(); !s.ok()) Die("msync", s);
+  }
   std::vector<PagedFile*> ptrs;
   for (auto& f : files) ptrs.push_back(f.get());
   const uint64_t pages_per_file = per_file / a.page_size;
@@ -269,6 +275,14 @@ int main(int argc, char** argv) {
   const double verify_ms = Ms(t1 - t0);
   GcStats gc;
   if (Status s = store->Retain(3, &gc); !s.ok()) Die("retain", s);
+  // Space: compaction of segments less than half referenced, then the live size.
+  CompactStats cs;
+  t0 = std::chrono::steady_clock::now();
+  if (Status s = store->Compact(0.5, &cs); !s.ok()) Die("compact", s);
+  t1 = std::chrono::steady_clock::now();
+  const double compact_ms = Ms(t1 - t0);
+  GcStats gc2;
+  if (Status s = store->CollectGarbage(&gc2); !s.ok()) Die("gc", s);
 
   std::printf("\nrollback to previous snapshot: %.0f ms (%" PRIu64 " pages rewritten); undo: %.0f ms (%" PRIu64 " pages)\n",
               rollback_prev_ms, rs_prev.pages_written, undo_prev_ms, rs_prev_undo.pages_written);
@@ -281,7 +295,12 @@ int main(int argc, char** argv) {
               " MiB in %" PRIu64 " segments, of which %" PRIu64 " MiB referenced pages\n",
               gc.snapshots_deleted, gc.segments_deleted, gc.bytes_freed >> 20, gc.bytes_live >> 20, gc.segments_live,
               gc.live_page_bytes >> 20);
-  json += "],\"rollback_prev_ms\":" + std::to_string(rollback_prev_ms) + ",\"rollback_prev_pages\":" +
+  std::printf("compact(0.5): %.0f ms, %" PRIu64 " segments, %" PRIu64 " pages copied, %" PRIu64
+              " MiB written; store now %" PRIu64 " MiB for %" PRIu64 " MiB of referenced pages\n",
+              compact_ms, cs.segments_compacted, cs.pages_copied, cs.bytes_written >> 20, gc2.bytes_live >> 20,
+              gc2.live_page_bytes >> 20);
+  json += "],\"compact_ms\":" + std::to_string(compact_ms) + ",\"store_bytes_after_compact\":" +
+          std::to_string(gc2.bytes_live) + ",\"rollback_prev_ms\":" + std::to_string(rollback_prev_ms) + ",\"rollback_prev_pages\":" +
           std::to_string(rs_prev.pages_written) + ",\"undo_prev_ms\":" + std::to_string(undo_prev_ms) +
           ",\"rollback_ms\":" + std::to_string(rollback_ms) + ",\"rollback_pages\":" + std::to_string(rs.pages_written) +
           ",\"undo_ms\":" + std::to_string(undo_ms) + ",\"recover_ms\":" + std::to_string(recover_ms) +
