@@ -390,7 +390,14 @@ StatusOr<SnapshotRow> SnapshotStore::Create(std::span<PagedFile* const> files_in
   SAIL_ASSIGN_OR_RETURN(std::optional<Head> head, catalog_->GetHead());
   std::shared_ptr<const Index> parent;
   if (head) {
-    SAIL_ASSIGN_OR_RETURN(parent, LoadIndex(head->snapshot_id));
+    auto p = LoadIndex(head->snapshot_id);
+    if (p.ok()) {
+      parent = *p;
+    } else if (p.status().code() != StatusCode::kCorruption) {
+      return p.status().WithContext("snapshot create");
+    }
+    // A corrupt head index: capture every page (a complete, independent
+    // snapshot) rather than refuse to snapshot at all.
   }
 
   const uint32_t seg_id = next_segment_;

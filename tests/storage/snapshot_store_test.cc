@@ -366,6 +366,35 @@ TEST_F(SnapshotStoreTest, VerifyFindsAFlippedByteAnywhere) {
   }
 }
 
+// With the head's segment damaged, a new snapshot is still possible: it
+// captures every page instead of building on the unreadable parent.
+TEST_F(SnapshotStoreTest, CreateAfterCorruptHeadCapturesEverything) {
+  auto store = OpenStore();
+  ScribbleAt(live_.get(), 80, 50);
+  Snap(store.get(), 1);
+  live_->Get("r_tree.nodes")->Write(0, "changed");
+  SnapshotRow s2 = Snap(store.get(), 2);
+  store.reset();
+  const std::string seg = dir_.Sub("store/segments/" + std::string(10 - std::to_string(s2.segment).size(), '0') +
+                                   std::to_string(s2.segment) + ".seg");
+  std::string data;
+  ASSERT_SAIL_OK(Env::Default()->ReadFileToString(seg, &data));
+  data[data.size() - 20] ^= 1;  // inside s2's manifest
+  ASSERT_SAIL_OK(Env::Default()->WriteFileAtomically(seg, data));
+  store = OpenStore();
+  live_->Get("level2.arena")->Write(100, "more");
+  CreateStats st;
+  SnapshotRow s3 = Snap(store.get(), 3, &st);
+  EXPECT_EQ(st.pages_examined, st.pages_total);
+  EXPECT_EQ(SnapshotContent(store.get(), s3.id), live_->Read());
+  VerifyReport rep;
+  EXPECT_EQ(store->Verify(0, &rep).code(), StatusCode::kCorruption);
+  ASSERT_EQ(rep.intact.size(), 3u);
+  EXPECT_TRUE(rep.intact[0].second);
+  EXPECT_FALSE(rep.intact[1].second);
+  EXPECT_TRUE(rep.intact[2].second);
+}
+
 TEST_F(SnapshotStoreTest, RetentionCollectsUnreferencedSegments) {
   auto store = OpenStore();
   std::map<uint64_t, Content> model;
