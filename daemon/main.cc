@@ -72,6 +72,7 @@ int main(int argc, char** argv) {
   std::vector<std::string> ablate;
   double idle_timeout = 300, telemetry_seconds = 600;
   size_t watch_buffer = 256 * 1024;
+  int rt_priority = 10;
   app.add_option("--memory", memory, "directory of all persistent state (created if absent)")->required();
   app.add_option("--socket", socket_path, "Unix socket path (default DIR/saild.sock)");
   app.add_option("--clock", clock, "realtime | stepped")->check(CLI::IsMember({"realtime", "stepped"}));
@@ -86,6 +87,8 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(size_t{4096}, size_t{1} << 30));
   app.add_option("--telemetry-seconds", telemetry_seconds, "seconds of per-tick telemetry kept for plot/arm")
       ->check(CLI::Range(1.0, 86400.0));
+  app.add_option("--rt-priority", rt_priority, "realtime: SCHED_FIFO priority of the tick thread (0 = off)")
+      ->check(CLI::Range(0, 99));
   app.add_option("--log-level", log_level, "trace|debug|info|warn|error");
   try {
     app.parse(argc, argv);
@@ -151,6 +154,7 @@ int main(int argc, char** argv) {
 
   daemon::TickLoopConfig tcfg;
   tcfg.clock = clock == "stepped" ? daemon::ClockMode::kStepped : daemon::ClockMode::kRealtime;
+  tcfg.rt_priority = rt_priority;
   tcfg.telemetry_capacity = static_cast<size_t>(telemetry_seconds / daemon::kTickSeconds) + 1;
   daemon::TickLoop loop(std::move(agent).value(), tcfg);
 

@@ -1,6 +1,10 @@
 #include "daemon/tick_loop.h"
 
+#include <pthread.h>
+#include <sched.h>
+
 #include <algorithm>
+#include <cstring>
 #include <cmath>
 #include <cstdio>
 #include <fstream>
@@ -339,6 +343,19 @@ void TickLoop::FailAll(std::vector<Input>& inputs) {
 
 void TickLoop::Run() {
   const bool realtime = config_.clock == ClockMode::kRealtime;
+  if (realtime && config_.rt_priority > 0) {
+    // The tick thread sleeps >95% of the time; a real-time class keeps other
+    // processes on a busy machine from delaying its wake-ups.
+    sched_param sp{};
+    sp.sched_priority = config_.rt_priority;
+    const int err = pthread_setschedparam(pthread_self(), SCHED_FIFO, &sp);
+    if (err != 0) {
+      spdlog::info("tick thread stays SCHED_OTHER (SCHED_FIFO {} refused: {})", config_.rt_priority,
+                   std::strerror(err));
+    } else {
+      spdlog::info("tick thread runs SCHED_FIFO priority {}", config_.rt_priority);
+    }
+  }
   t0_ = Clock::now();
   grid_index_ = 0;
   std::vector<Input> batch;

@@ -66,6 +66,9 @@ struct TickLoopConfig {
   uint64_t max_backlog_samples = 11025 * 600;  // queued real audio (10 min); silence is free
   size_t idempotency_capacity = IdempotencyKeys::kDefaultCapacity;
   size_t step_window = 4096;                   // ticks behind step_us percentiles
+  // Realtime: SCHED_FIFO priority for the tick thread (0 = leave it normal).
+  // Best effort: without CAP_SYS_NICE or RLIMIT_RTPRIO it stays normal (logged).
+  int rt_priority = 10;
 };
 
 // The outcome of one input, given to its completion.
