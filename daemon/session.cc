@@ -22,7 +22,9 @@ Session::Session(Server& server, Socket socket, bool needs_auth, uint64_t id, st
 Session::~Session() = default;
 
 void Session::Start() {
-  Queue(protocol::EncodeGreeting(server_.greeting()));
+  protocol::Greeting g = server_.greeting();
+  g.auth_required = needs_auth_;  // TCP sessions must "auth" first
+  Queue(protocol::EncodeGreeting(g));
   ArmIdleTimer();
   DoRead();
 }
