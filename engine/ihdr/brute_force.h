@@ -42,6 +42,12 @@ class BruteForceRegressor final : public Regressor {
   Status Flush() override;
 
   const IhdrParams& params() const noexcept { return config_.params; }
+  // Bulk loading: creates a prototype (x̄ = x, ȳ = y) without searching, as if
+  // x were farther than delta_x from every prototype. For benchmarks that
+  // grow a baseline memory to 1e6 prototypes without O(N²) scans.
+  StatusOr<uint32_t> Append(std::span<const float> x, std::span<const float> y) {
+    return store_->Create(x, y, 0);
+  }
 
  private:
   // Nearest prototype and its squared distance (kNoPrototype when empty).

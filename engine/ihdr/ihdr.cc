@@ -14,11 +14,6 @@ namespace {
 constexpr uint32_t kLeafBit = 0x80000000u;
 constexpr uint32_t kNoNode = 0xffffffffu;
 constexpr int kMaxDim = static_cast<int>(kMaxQ) - 1;
-// The MDF basis is re-fitted on every update of a young node and then every
-// kRefreshEvery updates (projected means and covariances are updated exactly in
-// between; see docs/ihdr.md "Cost").
-constexpr uint64_t kRefreshYoung = 256;
-constexpr uint64_t kRefreshEvery = 16;
 constexpr int kSpawnRefine = 3;
 
 using SmallMat = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, kMaxDim, kMaxDim>;
@@ -41,12 +36,12 @@ struct TreeMeta {
 // Offsets inside one internal-node record (docs/ihdr.md "internal.arena").
 struct IhdrRegressor::Layout {
   uint32_t X, Y, q, d, bl;
-  size_t child, count, xmean, ymean, cbar, basis, bc, cproj, gamma, stride;
+  size_t child, count, xmean, ymean, cbar, basis, bc, cproj, gamma, cproj_live, gamma_live, stride;
   size_t leaf_stride;
 
   Layout(const RegressorShape& s, const IhdrParams& p)
       : X(s.x_dim), Y(s.y_dim), q(p.q), d(p.q - 1), bl(p.leaf_capacity) {
-    size_t at = 32;  // n u64, nc u32, dim u32, depth u32, updates u32, reserved u64
+    size_t at = 32;  // n u64, nc u32, dim u32, depth u32, reserved u32, n_route u64
     child = at; at = Align8(at + 4ull * q);
     count = at; at += 8ull * q;
     xmean = at; at = Align8(at + 4ull * q * X);
@@ -56,6 +51,8 @@ struct IhdrRegressor::Layout {
     bc = at; at = Align8(at + 4ull * d);
     cproj = at; at = Align8(at + 4ull * q * d);
     gamma = at; at = Align8(at + 4ull * q * d * d);
+    cproj_live = at; at = Align8(at + 4ull * q * d);
+    gamma_live = at; at = Align8(at + 4ull * q * d * d);
     stride = Align8(at);
     leaf_stride = Align8(16 + 4ull * bl);
   }
@@ -199,7 +196,7 @@ void IhdrRegressor::Scores(uint32_t node, const double* xp, double* scores) cons
     return;
   }
   const IhdrParams& p = config_.params;
-  const double n = static_cast<double>(NodeN(r));
+  const double n = static_cast<double>(Get<uint64_t>(r + 24));  // n when the routing was fitted
   const double q = p.q;
   const double be = std::min((n - 1) * (q - 1), p.n_s);
   const double bm = std::min(std::max(2 * (n - q) / q, 0.0), p.n_s);
@@ -285,7 +282,7 @@ void IhdrRegressor::RefreshMdf(uint32_t node) {
   }
   if (dim < old_dim) {
     // Dimensions that vanished: clear their covariance rows/columns.
-    float* gamma = Fl(r + L.gamma);
+    float* gamma = Fl(r + L.gamma_live);
     for (uint32_t i = 0; i < L.q; ++i) {
       float* g = gamma + size_t{i} * L.d * L.d;
       for (uint32_t a = 0; a < L.d; ++a)
@@ -294,7 +291,11 @@ void IhdrRegressor::RefreshMdf(uint32_t node) {
     }
   }
   Put<uint32_t>(r + 12, dim);
-  Put<uint32_t>(r + 20, 0);
+  // The routing snapshot takes the live covariances (kept in the previous
+  // frame; the frames of a node change little between snapshots) and n.
+  std::memcpy(r + L.gamma, r + L.gamma_live, 4ull * L.q * L.d * L.d);
+  std::memcpy(r + L.cproj_live, r + L.cproj, 4ull * L.q * L.d);
+  Put<uint64_t>(r + 24, NodeN(r));
 }
 
 // ---- Search ---------------------------------------------------------------
@@ -416,10 +417,11 @@ StatusOr<int> IhdrRegressor::AddPair(uint32_t node, const float* x, const float*
   if (L.Y > 0) std::memcpy(Fl(r + L.ymean) + size_t{i} * L.Y, y, 4ull * L.Y);
   U64(r + L.count)[i] = 1;
   U32(r + L.child)[i] = kLeafBit | leaf;
-  std::memset(Fl(r + L.gamma) + size_t{i} * L.d * L.d, 0, 4ull * L.d * L.d);
+  std::memset(Fl(r + L.gamma_live) + size_t{i} * L.d * L.d, 0, 4ull * L.d * L.d);
   Put<uint32_t>(r + 8, i + 1);
   Put<uint64_t>(r, NodeN(r) + 1);
   RefreshMdf(node);
+  SAIL_RETURN_IF_ERROR(Rehome(node));
   return static_cast<int>(i);
 }
 
@@ -458,8 +460,8 @@ StatusOr<int> IhdrRegressor::UpdateInternal(uint32_t node, const float* x, const
     ym = wo * ym + wn * ConstVecMap(y, L.Y);
   }
   // Projected mean and covariance, exact in the current MDF frame.
-  float* cp = Fl(r + L.cproj) + size_t{j} * L.d;
-  float* g = Fl(r + L.gamma) + size_t{j} * L.d * L.d;
+  float* cp = Fl(r + L.cproj_live) + size_t{j} * L.d;
+  float* g = Fl(r + L.gamma_live) + size_t{j} * L.d * L.d;
   double diff[kMaxQ];
   for (uint32_t a = 0; a < dim; ++a) {
     cp[a] = static_cast<float>(w.w_old * cp[a] + w.w_new * xp[a]);
@@ -470,10 +472,92 @@ StatusOr<int> IhdrRegressor::UpdateInternal(uint32_t node, const float* x, const
       g[a * L.d + b] = static_cast<float>(w.w_old * g[a * L.d + b] + w.w_new * diff[a] * diff[b]);
   const uint64_t n = NodeN(r) + 1;
   Put<uint64_t>(r, n);
-  const uint32_t updates = Get<uint32_t>(r + 20) + 1;
-  Put<uint32_t>(r + 20, updates);
-  if (n <= kRefreshYoung || updates >= kRefreshEvery) RefreshMdf(node);
+  // The routing (MDF basis, projected means, covariances, n) is re-fitted only
+  // when n reaches a power of two, and every prototype below is then re-homed,
+  // so between snapshots routing is fixed and retrieval finds what was stored.
+  if ((n & (n - 1)) == 0) {
+    RefreshMdf(node);
+    SAIL_RETURN_IF_ERROR(Rehome(node));
+  }
   return -1;
+}
+
+Status IhdrRegressor::InsertExisting(uint32_t id, uint32_t ref, uint32_t parent_node, uint32_t slot) {
+  double xp[kMaxQ];
+  double sc[kMaxQ];
+  const float* x = store_->x(id);
+  for (;;) {
+    if (IsLeaf(ref)) {
+      const uint32_t leaf = Index(ref);
+      std::byte* lr = leaves_->mutable_record(leaf);
+      const uint32_t m = LeafCount(lr);
+      if (m < L.bl) {
+        LeafIds(lr)[m] = id;
+        Put<uint32_t>(lr + 8, m + 1);
+        Put<uint64_t>(lr, LeafN(lr) + store_->count(id));
+        store_->set_leaf(id, leaf);
+        return Status::Ok();
+      }
+      SAIL_ASSIGN_OR_RETURN(ref, Spawn(leaf, parent_node, slot));
+    }
+    const uint32_t node = Index(ref);
+    Project(node, x, xp);
+    Scores(node, xp, sc);
+    const uint32_t nc = NodeNc(CNODE(node));
+    uint32_t c = 0;
+    for (uint32_t i = 1; i < nc; ++i)
+      if (sc[i] < sc[c]) c = i;
+    parent_node = node;
+    slot = c;
+    ref = U32(CNODE(node) + L.child)[c];
+  }
+}
+
+Status IhdrRegressor::Rehome(uint32_t node) {
+  // Prototypes below each child, in a fixed (depth-first) order.
+  std::vector<std::pair<uint32_t, uint32_t>> below;  // (prototype, child slot)
+  std::vector<uint32_t> stack;
+  const uint32_t nc = NodeNc(CNODE(node));
+  for (uint32_t c = 0; c < nc; ++c) {
+    stack.assign(1, U32(CNODE(node) + L.child)[c]);
+    while (!stack.empty()) {
+      const uint32_t ref = stack.back();
+      stack.pop_back();
+      if (IsLeaf(ref)) {
+        const std::byte* lr = leaves_->record(Index(ref));
+        for (uint32_t j = 0; j < LeafCount(lr); ++j) below.push_back({LeafIds(lr)[j], c});
+      } else {
+        const std::byte* r = CNODE(Index(ref));
+        for (uint32_t k = NodeNc(r); k-- > 0;) stack.push_back(U32(r + L.child)[k]);
+      }
+    }
+  }
+  double xp[kMaxQ];
+  double sc[kMaxQ];
+  for (const auto& [id, c] : below) {
+    Project(node, store_->x(id), xp);
+    Scores(node, xp, sc);
+    uint32_t b = 0;
+    for (uint32_t i = 1; i < nc; ++i)
+      if (sc[i] < sc[b]) b = i;
+    if (b == c) continue;
+    // Remove id from its leaf (order of the others kept), then insert it below child b.
+    const uint32_t leaf = store_->leaf(id);
+    std::byte* lr = leaves_->mutable_record(leaf);
+    const uint32_t m = LeafCount(lr);
+    uint32_t* ids = LeafIds(lr);
+    uint32_t at = 0;
+    while (at < m && ids[at] != id) ++at;
+    if (at == m) return Status::Internal("rehome: prototype not in its leaf");
+    for (uint32_t j = at; j + 1 < m; ++j) ids[j] = ids[j + 1];
+    ids[m - 1] = 0;
+    Put<uint32_t>(lr + 8, m - 1);
+    const uint64_t pc = store_->count(id);
+    Put<uint64_t>(lr, LeafN(lr) > pc ? LeafN(lr) - pc : 0);
+    SAIL_RETURN_IF_ERROR(InsertExisting(id, U32(CNODE(node) + L.child)[b], node, b));
+    rehomed_ = true;
+  }
+  return Status::Ok();
 }
 
 void IhdrRegressor::SetChild(uint32_t parent_node, uint32_t slot, uint32_t ref) {
@@ -594,6 +678,7 @@ StatusOr<uint32_t> IhdrRegressor::Spawn(uint32_t leaf, uint32_t parent_node, uin
         for (uint32_t b = 0; b < dim; ++b)
           gm[a * L.d + b] += static_cast<float>(w * (xp[a] - cp[a]) * (xp[b] - cp[b]));
     }
+    std::memcpy(r + L.gamma_live, r + L.gamma, 4ull * L.q * L.d * L.d);
   };
   fill(assign, g);
   // Refine: move each prototype to the child the node's own SDNLL picks, so a
@@ -621,6 +706,22 @@ StatusOr<uint32_t> IhdrRegressor::Spawn(uint32_t leaf, uint32_t parent_node, uin
     assign = next;
     g = ng;
     fill(assign, g);
+  }
+  // Place every prototype where the final routing sends it (children may stay
+  // empty); keep the label partition only if routing would put all in one.
+  {
+    std::vector<uint32_t> seen(g, 0);
+    uint32_t distinct = 0;
+    for (uint32_t i = 0; i < m; ++i) {
+      Project(node, xs[i], xp);
+      Scores(node, xp, sc);
+      uint32_t b = 0;
+      for (uint32_t c = 1; c < g; ++c)
+        if (sc[c] < sc[b]) b = c;
+      next[i] = b;
+      if (seen[b]++ == 0) ++distinct;
+    }
+    if (distinct >= 2) assign = next;
   }
   // Children: child 0 reuses the spawning leaf's record, the others are new.
   std::vector<uint32_t> child(g);
@@ -660,6 +761,7 @@ StatusOr<LearnResult> IhdrRegressor::Learn(std::span<const float> x, std::span<c
     for (int32_t i = e; i >= 0; i = entries_[i].parent) path_.push_back(static_cast<uint32_t>(i));
     std::reverse(path_.begin(), path_.end());
   };
+  rehomed_ = false;
   if (s.best != kNoPrototype && s.best_d2 <= dx * dx) {
     // Seen before (within δx): update the prototype and the clusters on its path.
     path_to(s.best_entry);
@@ -669,14 +771,14 @@ StatusOr<LearnResult> IhdrRegressor::Learn(std::span<const float> x, std::span<c
                                           xp_.data() + size_t{path_[i]} * kMaxQ, false).status());
     }
     store_->Update(s.best, x, y, config_.params.leaf_amnesic);
-    const uint32_t leaf = Index(entries_[s.best_entry].ref);
+    const uint32_t leaf = store_->leaf(s.best);
     std::byte* lr = leaves_->mutable_record(leaf);
     Put<uint64_t>(lr, LeafN(lr) + 1);
     out.prototype = s.best;
     out.distance = std::sqrt(s.best_d2);
     const uint32_t m = LeafCount(lr);
     const double nspp = m == 0 ? 0 : 2.0 * (static_cast<double>(LeafN(lr)) - m) / (double(m) * m);
-    if (m >= L.q && nspp > config_.params.spawn_nspp) {
+    if (!rehomed_ && m >= L.q && nspp > config_.params.spawn_nspp) {
       const Entry& le = entries_[s.best_entry];
       const uint32_t parent = le.parent < 0 ? kNoNode : Index(entries_[le.parent].ref);
       auto sp = Spawn(leaf, parent, le.slot);
@@ -704,18 +806,15 @@ StatusOr<LearnResult> IhdrRegressor::Learn(std::span<const float> x, std::span<c
     }
     const uint32_t node = Index(ref);
     Project(node, x.data(), xp);
-    SAIL_ASSIGN_OR_RETURN(int added, UpdateInternal(node, x.data(), y.data(), xp, true));
-    uint32_t c;
-    if (added >= 0) {
-      c = static_cast<uint32_t>(added);
-    } else {
-      Project(node, x.data(), xp);
-      Scores(node, xp, sc);
-      const uint32_t nc = NodeNc(CNODE(node));
-      c = 0;
-      for (uint32_t i = 1; i < nc; ++i)
-        if (sc[i] < sc[c]) c = i;
-    }
+    SAIL_RETURN_IF_ERROR(UpdateInternal(node, x.data(), y.data(), xp, true).status());
+    // Route by the node's (possibly re-fitted) SDNLL, exactly as Retrieve will;
+    // a new pair usually, but not always, wins for the sample that made it.
+    Project(node, x.data(), xp);
+    Scores(node, xp, sc);
+    const uint32_t nc = NodeNc(CNODE(node));
+    uint32_t c = 0;
+    for (uint32_t i = 1; i < nc; ++i)
+      if (sc[i] < sc[c]) c = i;
     parent = node;
     slot = c;
     ref = U32(CNODE(node) + L.child)[c];

@@ -115,6 +115,14 @@ class IhdrRegressor final : public Regressor {
   // is kNoNode for the root.
   StatusOr<uint32_t> Spawn(uint32_t leaf, uint32_t parent_node, uint32_t slot);
   void SetChild(uint32_t parent_node, uint32_t slot, uint32_t ref);
+  // Re-homing: after node's routing changed (a new pair, or its sample count
+  // reached a power of two), every prototype below it that the node now routes
+  // to another child is moved there. Amortised O(1) projections per sample and
+  // level (docs/ihdr.md "Recall").
+  Status Rehome(uint32_t node);
+  // Inserts existing prototype id below ref (greedy SDNLL descent, spawning a
+  // full leaf on the way).
+  Status InsertExisting(uint32_t id, uint32_t ref, uint32_t parent_node, uint32_t slot);
   void SaveMeta();
 
   ModelConfig config_;
@@ -132,6 +140,7 @@ class IhdrRegressor final : public Regressor {
   std::vector<std::pair<double, uint32_t>> cand_;
   std::vector<double> scores_;
   std::vector<uint32_t> path_;
+  bool rehomed_ = false;  // set when a Rehome moved anything during this call
 };
 
 }  // namespace sail::engine::ihdr

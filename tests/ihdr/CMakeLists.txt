@@ -1,2 +1,5 @@
 sail_test(ihdr_brute_force_test SOURCES brute_force_test.cc DEPS sail_ihdr)
 sail_test(ihdr_test SOURCES ihdr_test.cc DEPS sail_ihdr)
+# Runs the real binary; gtest_main is linked by sail_test but this file has its own main().
+sail_test(ihdr_cli_test SOURCES sail_ihdr_cli_test.cc DEPS sail_ihdr ARGS $<TARGET_FILE:sail-ihdr>)
+add_dependencies(ihdr_cli_test sail-ihdr)

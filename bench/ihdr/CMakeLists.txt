@@ -1,0 +1,8 @@
+# ihdr_bench: IHDR vs brute force vs hnswlib vs FAISS IndexHNSWFlat, on speech
+# contexts and synthetic clustered 540-d data, at 1e4/1e5/1e6 prototypes.
+# One command (docs/ihdr.md "Benchmark"):
+#   OMP_NUM_THREADS=1 build/release/bench/ihdr/ihdr_bench --json docs/ihdr_bench.json
+add_executable(ihdr_bench ihdr_bench.cc)
+target_link_libraries(ihdr_bench PRIVATE sail_ihdr sail_audio faiss nlohmann_json::nlohmann_json CLI11::CLI11)
+target_compile_options(ihdr_bench PRIVATE -mavx2 -mfma)
+sail_warnings(ihdr_bench)
