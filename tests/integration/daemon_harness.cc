@@ -8,11 +8,14 @@
 #include <unistd.h>
 
 #include <chrono>
+#include <cstdio>
 #include <cstdlib>
 #include <cstring>
 #include <fstream>
 #include <sstream>
 #include <thread>
+
+extern "C" char** environ;
 
 namespace sail::testing {
 
@@ -55,16 +58,17 @@ Daemon::Daemon(const std::string& clock, std::vector<std::string> extra) : dir_(
   std::vector<std::string> args = {SaildPath(), "--memory", memory(), "--clock", clock};
   args.insert(args.end(), extra.begin(), extra.end());
   const std::string log_path = dir_ + "/saild.log";
+  std::vector<char*> argv;
+  for (auto& a : args) argv.push_back(a.data());
+  argv.push_back(nullptr);
+  const int log_fd = ::open(log_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0600);
   pid_ = ::fork();
   if (pid_ == 0) {
-    const int fd = ::open(log_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0600);
-    ::dup2(fd, 2);
-    std::vector<char*> argv;
-    for (auto& a : args) argv.push_back(a.data());
-    argv.push_back(nullptr);
+    ::dup2(log_fd, 2);
     ::execv(argv[0], argv.data());
-    std::_Exit(127);
+    ::_exit(127);
   }
+  ::close(log_fd);
   // Wait for the socket; give up only if the process is gone.
   for (;;) {
     if (CanConnect(socket())) {
@@ -108,27 +112,36 @@ int Daemon::Terminate() {
 
 RunResult Sailctl(const std::string& socket, const std::vector<std::string>& args,
                   const std::vector<std::string>& env) {
+  // Everything the child needs is built before fork(): tests fork while other
+  // threads run, so the child may only call async-signal-safe functions.
+  std::vector<std::string> all = {SailctlPath()};
+  all.insert(all.end(), args.begin(), args.end());
+  std::vector<char*> argv;
+  for (auto& a : all) argv.push_back(a.data());
+  argv.push_back(nullptr);
+  std::vector<std::string> env_strings;
+  for (char** e = environ; *e; ++e) {
+    const std::string kv(*e);
+    if (kv.rfind("SAIL_SOCKET=", 0) == 0) continue;
+    bool overridden = false;
+    for (const auto& o : env) overridden |= kv.substr(0, kv.find('=') + 1) == o.substr(0, o.find('=') + 1);
+    if (!overridden) env_strings.push_back(kv);
+  }
+  env_strings.push_back("SAIL_SOCKET=" + socket);
+  env_strings.insert(env_strings.end(), env.begin(), env.end());
+  std::vector<char*> envp;
+  for (auto& e : env_strings) envp.push_back(e.data());
+  envp.push_back(nullptr);
+
   int out[2], err[2];
   RunResult r;
-  if (::pipe(out) != 0 || ::pipe(err) != 0) return r;
+  if (::pipe2(out, O_CLOEXEC) != 0 || ::pipe2(err, O_CLOEXEC) != 0) return r;
   const pid_t pid = ::fork();
   if (pid == 0) {
     ::dup2(out[1], 1);
     ::dup2(err[1], 2);
-    ::close(out[0]);
-    ::close(err[0]);
-    ::setenv("SAIL_SOCKET", socket.c_str(), 1);
-    for (const auto& e : env) {
-      const auto eq = e.find('=');
-      ::setenv(e.substr(0, eq).c_str(), e.substr(eq + 1).c_str(), 1);
-    }
-    std::vector<std::string> all = {SailctlPath()};
-    all.insert(all.end(), args.begin(), args.end());
-    std::vector<char*> argv;
-    for (auto& a : all) argv.push_back(a.data());
-    argv.push_back(nullptr);
-    ::execv(argv[0], argv.data());
-    std::_Exit(127);
+    ::execve(argv[0], argv.data(), envp.data());
+    ::_exit(127);
   }
   ::close(out[1]);
   ::close(err[1]);
