@@ -59,7 +59,10 @@ int RunSay(const Context& ctx, const SayArgs& a) {
       last = r->result;
     }
     nlohmann::json out = last;
-    if (first.contains("first_tick")) out["first_tick"] = first["first_tick"];
+    if (first.contains("first_tick") && last.contains("tick")) {
+      out["first_tick"] = first["first_tick"];
+      out["ticks"] = last["tick"].get<uint64_t>() - first["first_tick"].get<uint64_t>();
+    }
     out["chunks"] = chunks;
     out["source_rate"] = info.samplerate;
     out["source_channels"] = ch;
