@@ -147,10 +147,11 @@ StatusOr<AudioBuffer> ReadAudioFile(const std::string& path) {
   AudioBuffer buf;
   buf.source_rate = r->source_rate();
   buf.source_channels = r->source_channels();
-  if (r->declared_frames() > 0) {
-    buf.samples.reserve(static_cast<size_t>(
-        static_cast<double>(r->declared_frames()) * kSampleRate / r->source_rate() + 64));
-  }
+  // Reserve from the header's frame count, but never trust a (possibly
+  // corrupt) header with more than ~100 minutes' worth up front.
+  const double expected =
+      static_cast<double>(r->declared_frames()) * kSampleRate / r->source_rate() + 64;
+  buf.samples.reserve(static_cast<size_t>(std::min(expected, 64.0 * 1024 * 1024)));
   bool eof = false;
   while (!eof) SAIL_RETURN_IF_ERROR(r->Read(kReadChunkFrames, &buf.samples, &eof));
   buf.source_frames = r->source_frames_read();
