@@ -2,14 +2,16 @@
 // OGG, AIFF, ...), any rate and channel count -> mono float in [-1, 1) at
 // 11025 Hz, through StreamResampler. Writing 16-bit PCM WAV (the corpus).
 //
-// Errors (one Status, message names the file):
+// Errors (one Status, message names the file; docs/audio.md lists them):
 //   missing file                  -> kNotFound
-//   not audio / truncated header  -> kCorruption ("not a readable audio file: ...")
+//   zero-length file / not a file -> kInvalidArgument ("empty file (0 bytes)")
+//   not audio                     -> kCorruption ("not a readable audio file (...)")
+//   truncated WAV                 -> kCorruption ("truncated WAV: ...")
 //   zero frames                   -> kInvalidArgument ("no audio frames")
-//   NaN / Inf sample              -> kCorruption ("non-finite sample at frame N")
+//   NaN / Inf sample              -> kCorruption ("non-finite sample (NaN/Inf) at frame N, channel C")
 //   rate libsamplerate can't take -> kInvalidArgument
-// A WAV whose data chunk is cut short is read up to where the data ends
-// (libsndfile's behaviour); a header without any data is "no audio frames".
+// libsndfile quietly shortens a RIFF/WAVE data chunk that runs past the end of
+// the file; Open() walks the RIFF chunks itself and reports the cut instead.
 //
 // Thread-safety: an AudioFileReader is not shared between threads; the free
 // functions are reentrant.
