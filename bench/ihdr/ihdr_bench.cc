@@ -389,6 +389,7 @@ int main(int argc, char** argv) {
   std::vector<std::string> methods{"ihdr", "brute_force", "hnswlib", "faiss_hnswflat"};
   size_t timed = 2000;
   double bf_seconds = 20;
+  size_t hnsw_max = 100000;
   app.add_option("--json", json_path, "where to write the JSON results");
   app.add_option("--fsdd", fsdd, "FSDD recordings folder (dataset a)");
   app.add_option("--sizes", sizes, "prototype counts to measure at")->delimiter(',');
@@ -396,6 +397,7 @@ int main(int argc, char** argv) {
   app.add_option("--methods", methods, "ihdr,brute_force,hnswlib,faiss_hnswflat")->delimiter(',');
   app.add_option("--timed", timed, "timed learn+retrieve queries per checkpoint");
   app.add_option("--bf-seconds", bf_seconds, "time budget of brute force per checkpoint");
+  app.add_option("--hnsw-max", hnsw_max, "largest size measured for hnswlib/FAISS (their 1e6 builds take hours on this machine)");
   CLI11_PARSE(app, argc, argv);
   std::sort(sizes.begin(), sizes.end());
   const size_t n_train = sizes.back(), n_query = timed * sizes.size();
@@ -412,7 +414,11 @@ int main(int argc, char** argv) {
       else if (mn == "hnswlib") m = std::make_unique<HnswMethod>(n_train + n_query + 16);
       else if (mn == "faiss_hnswflat") m = std::make_unique<FaissMethod>();
       else { std::fprintf(stderr, "unknown method %s\n", mn.c_str()); return 2; }
-      for (auto& r : RunMethod(*m, d, sizes, timed, bf_seconds)) results.push_back(r);
+      std::vector<size_t> msizes = sizes;
+      if (mn == "hnswlib" || mn == "faiss_hnswflat") {
+        msizes.erase(std::remove_if(msizes.begin(), msizes.end(), [&](size_t s) { return s > hnsw_max; }), msizes.end());
+      }
+      for (auto& r : RunMethod(*m, d, msizes, timed, bf_seconds)) results.push_back(r);
     }
   }
   // Accuracy on the queries that brute force was timed on (a common subset).

@@ -20,9 +20,9 @@ struct IhdrParams {
   float delta_y = 0.5f;
   // Maximum x/y-cluster pairs (children) per internal node; the MDF subspace
   // has at most q − 1 dimensions. 2 ≤ q ≤ kMaxQ.
-  uint32_t q = 10;
+  uint32_t q = 6;
   // b_l: most microclusters a leaf holds; a full leaf that must create one spawns.
-  uint32_t leaf_capacity = 32;
+  uint32_t leaf_capacity = 64;
   // b_s: a leaf spawns when its samples per parameter NSPP = 2(n − n_mc)/n_mc²
   // exceeds this (and it holds at least q microclusters).
   double spawn_nspp = 2.0;

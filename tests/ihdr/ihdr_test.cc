@@ -96,7 +96,7 @@ TEST(IhdrTest, OneInstanceRecallIsExact) {
     }
   }
   std::printf("late recall of random samples: %d/%d\n", exact, n);
-  EXPECT_GE(exact, n / 5);
+  EXPECT_GE(exact, n * 95 / 100);
   auto* t = dynamic_cast<IhdrRegressor*>(r.get());
   ASSERT_NE(t, nullptr);
   EXPECT_TRUE(t->CheckInvariants().ok());
@@ -206,7 +206,7 @@ TEST(IhdrTest, TreeInvariantsAndRecallUnderSpawning) {
     if (r->Retrieve(xm).prototype == k) ++self;
   }
   std::printf("self recall on clustered data: %d/%llu\n", self, static_cast<unsigned long long>(r->prototype_count()));
-  EXPECT_GE(self, static_cast<int>(r->prototype_count() / 2));
+  EXPECT_GE(self, static_cast<int>(r->prototype_count() * 98 / 100));
 }
 
 // Item 4: reopen-after-write gives identical outputs; flipped bytes are corruption.
