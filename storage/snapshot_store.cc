@@ -127,35 +127,43 @@ bool IsZero(const char* p, size_t n) {
   return true;
 }
 
-// Sequential, buffered writer of one segment file.
+}  // namespace
+
+// Sequential, buffered writer of one segment: to a file, or (f == null) into
+// memory for SnapshotStore::Capture.
 class SegmentWriter {
  public:
-  SegmentWriter(std::unique_ptr<WritableFile> f, size_t buffer) : f_(std::move(f)), cap_(buffer) { buf_.reserve(cap_); }
+  SegmentWriter(std::unique_ptr<WritableFile> f, size_t buffer) : f_(std::move(f)), cap_(buffer) {
+    if (f_) buf_.reserve(cap_);
+  }
   Status Append(std::string_view d) {
     offset_ += d.size();
     hash_.Update(d.data(), d.size());
     buf_.append(d);
-    if (buf_.size() >= cap_) return Flush();
+    if (f_ && buf_.size() >= cap_) return Flush();
     return Status::Ok();
   }
   Status Flush() {
-    if (buf_.empty()) return Status::Ok();
+    if (!f_ || buf_.empty()) return Status::Ok();
     Status s = f_->Append(buf_);
     buf_.clear();
     return s;
   }
-  // Appends the footer (whole-file checksum), flushes, fdatasyncs, closes.
+  // Appends the footer (whole-file checksum); for a file also flushes,
+  // fdatasyncs and closes.
   Status Finish() {
     std::string footer;
     PutFixed64(&footer, hash_.Digest());
     footer.append(kFooterMagic, 8);
     offset_ += footer.size();
     buf_.append(footer);
+    if (!f_) return Status::Ok();
     SAIL_RETURN_IF_ERROR(Flush());
     SAIL_RETURN_IF_ERROR(f_->Sync());
     return f_->Close();
   }
   uint64_t offset() const { return offset_; }
+  std::string Take() { return std::move(buf_); }  // memory mode: the whole segment
 
  private:
   std::unique_ptr<WritableFile> f_;
@@ -164,6 +172,8 @@ class SegmentWriter {
   uint64_t offset_ = 0;
   Hasher hash_;
 };
+
+namespace {
 
 // Streams a whole segment file and checks its footer checksum: finds a
 // flipped byte anywhere in it, including pages no snapshot references any more.
@@ -370,9 +380,9 @@ Status SnapshotStore::ReadStoredPage(const PageEntry& e, uint32_t page_size, cha
   return Status::Ok();
 }
 
-StatusOr<SnapshotRow> SnapshotStore::Create(std::span<PagedFile* const> files_in, const SnapshotMeta& meta,
-                                            bool set_head, CreateStats* stats_out) {
-  CreateStats stats;
+Status SnapshotStore::Build(std::span<PagedFile* const> files_in, const SnapshotMeta& meta, bool set_head,
+                            SegmentWriter& w, Built* out) {
+  CreateStats& stats = out->stats;
   std::vector<PagedFile*> files(files_in.begin(), files_in.end());
   std::sort(files.begin(), files.end(), [](PagedFile* a, PagedFile* b) { return a->name() < b->name(); });
   for (size_t i = 0; i < files.size(); ++i) {
@@ -400,15 +410,13 @@ StatusOr<SnapshotRow> SnapshotStore::Create(std::span<PagedFile* const> files_in
     // snapshot) rather than refuse to snapshot at all.
   }
 
-  const uint32_t seg_id = next_segment_;
-  const std::string final_path = SegmentPath(seg_id);
-  const std::string tmp_path = final_path + ".tmp";
+  const uint32_t seg_id = out->segment;
   const int64_t now = env_->NowUnixMillis();
-  Index index;
+  Index& index = out->index;
   uint64_t logical_bytes = 0, page_count = 0;
   std::vector<std::vector<bool>> block_changed(files.size());
 
-  auto write_all = [&](SegmentWriter& w) -> Status {
+  auto write_all = [&]() -> Status {
     SAIL_RETURN_IF_ERROR(w.Append(EncodeSegmentHeader(seg_id, now)));
     uint32_t slot = 0;
     std::string page;
@@ -442,8 +450,11 @@ StatusOr<SnapshotRow> SnapshotStore::Create(std::span<PagedFile* const> files_in
         if (size != old->size) {
           for (uint64_t p = std::min(size, old->size) / ps; p < npages; ++p) todo.push_back(p);
         }
+        // Pages of a capture whose commit failed (their dirty bits were cleared).
+        if (auto c = carry_.find(pf->name()); c != carry_.end()) todo.insert(todo.end(), c->second.begin(), c->second.end());
         std::sort(todo.begin(), todo.end());
         todo.erase(std::unique(todo.begin(), todo.end()), todo.end());
+        out->examined[pf->name()] = todo;
       }
       page.resize(ps);
       const uint64_t zero_cs = ZeroChecksum(ps);
@@ -507,70 +518,155 @@ StatusOr<SnapshotRow> SnapshotStore::Create(std::span<PagedFile* const> files_in
     return Status::Ok();
   };
 
-  SnapshotRow row;
+  SnapshotRow& row = out->row;
   row.label = meta.label;
   row.kind = meta.kind;
   if (head) row.parent = head->snapshot_id;
   row.tick = meta.tick;
   row.created_ms = now;
-  row.bytes = 0;
   row.state_hash = meta.state_hash;
   row.journal_seq = meta.journal_seq;
   row.segment = seg_id;
   row.keys = meta.keys;
   row.app_meta = meta.app_meta;
-
-  // Steps 1-4 of the commit order: write, fdatasync, rename, fsync the directory.
-  Status s = [&]() -> Status {
-    SAIL_ASSIGN_OR_RETURN(std::unique_ptr<WritableFile> wf, env_->NewWritableFile(tmp_path));
-    SegmentWriter w(std::move(wf), options_.write_buffer_bytes);
-    SAIL_RETURN_IF_ERROR(write_all(w));
-    std::string manifest = EncodeManifest(index);
-    row.manifest_offset = w.offset();
-    row.manifest_length = manifest.size();
-    row.manifest_checksum = Checksum64(manifest.data(), manifest.size());
-    SAIL_RETURN_IF_ERROR(w.Append(manifest));
-    SAIL_RETURN_IF_ERROR(w.Finish());
-    row.written_bytes = w.offset();
-    SAIL_RETURN_IF_ERROR(env_->RenameFile(tmp_path, final_path));
-    return env_->SyncDir(dir_ + "/segments");
-  }();
-  if (s.ok()) {
-    row.bytes = logical_bytes;
-    row.page_count = static_cast<uint32_t>(std::min<uint64_t>(page_count, UINT32_MAX));
-    // Step 5: the catalog commit is the linearisation point.
-    auto id = catalog_->CommitSnapshot(row, row.written_bytes, set_head);
-    if (id.ok()) {
-      row.id = *id;
-    } else {
-      s = id.status();
-    }
-  }
-  if (!s.ok()) {
-    // Nothing was committed: remove the uncommitted segment (Open() sweeps it
-    // if this fails too). The segment id is not reused either way.
-    segments_.erase(seg_id);
-    if (env_->FileExists(tmp_path)) (void)env_->RemoveFile(tmp_path);
-    if (env_->FileExists(final_path)) (void)env_->RemoveFile(final_path);
-    ++next_segment_;
-    return s.WithContext("snapshot create");
-  }
-  ++next_segment_;
-  for (PagedFile* f : files) f->ClearDirty();
+  out->set_head = set_head;
+  SAIL_RETURN_IF_ERROR(write_all());
+  std::string manifest = EncodeManifest(index);
+  row.manifest_offset = w.offset();
+  row.manifest_length = manifest.size();
+  row.manifest_checksum = Checksum64(manifest.data(), manifest.size());
+  SAIL_RETURN_IF_ERROR(w.Append(manifest));
+  SAIL_RETURN_IF_ERROR(w.Finish());
+  row.written_bytes = w.offset();
+  row.bytes = logical_bytes;
+  row.page_count = static_cast<uint32_t>(std::min<uint64_t>(page_count, UINT32_MAX));
   stats.files = files.size();
   stats.segment_bytes = row.written_bytes;
-  if (stats_out != nullptr) *stats_out = stats;
-  while (index_cache_.size() >= 4) index_cache_.erase(index_cache_.begin());
-  index_cache_[row.id] = std::make_shared<const Index>(std::move(index));
-  return row;
+  return Status::Ok();
 }
 
-StatusOr<std::vector<SnapshotRow>> SnapshotStore::List() { return catalog_->ListSnapshots(false); }
-StatusOr<SnapshotRow> SnapshotStore::Get(uint64_t id) { return catalog_->GetSnapshot(id); }
-StatusOr<std::optional<Head>> SnapshotStore::GetHead() { return catalog_->GetHead(); }
-Status SnapshotStore::SetHead(const Head& head) { return catalog_->SetHead(head); }
+Status SnapshotStore::Publish(Built* b) {
+  // Steps 3-5 of the commit order (the data is already written and synced).
+  SAIL_RETURN_IF_ERROR(env_->RenameFile(b->tmp_path, b->final_path));
+  SAIL_RETURN_IF_ERROR(env_->SyncDir(dir_ + "/segments"));
+  // The catalog commit is the linearisation point.
+  SAIL_ASSIGN_OR_RETURN(b->row.id, catalog_->CommitSnapshot(b->row, b->row.written_bytes, b->set_head));
+  while (index_cache_.size() >= 4) index_cache_.erase(index_cache_.begin());
+  index_cache_[b->row.id] = std::make_shared<const Index>(std::move(b->index));
+  carry_.clear();
+  return Status::Ok();
+}
+
+void SnapshotStore::Discard(const Built& b) {
+  // Nothing was committed: remove the uncommitted segment (Open() sweeps it
+  // if this fails too). The segment id is not reused either way.
+  segments_.erase(b.segment);
+  if (env_->FileExists(b.tmp_path)) (void)env_->RemoveFile(b.tmp_path);
+  if (env_->FileExists(b.final_path)) (void)env_->RemoveFile(b.final_path);
+}
+
+void SnapshotStore::StartBuilt(Built* b) {
+  b->segment = next_segment_++;
+  b->final_path = SegmentPath(b->segment);
+  b->tmp_path = b->final_path + ".tmp";
+}
+
+StatusOr<SnapshotRow> SnapshotStore::Create(std::span<PagedFile* const> files, const SnapshotMeta& meta,
+                                            bool set_head, CreateStats* stats_out) {
+  std::lock_guard<std::recursive_mutex> lock(mu_);
+  if (pending_) return Status::FailedPrecondition("snapshot create: a captured snapshot is still being committed");
+  Built b;
+  StartBuilt(&b);
+  // Steps 1-2 of the commit order: write and fdatasync the segment.
+  Status s = [&]() -> Status {
+    SAIL_ASSIGN_OR_RETURN(std::unique_ptr<WritableFile> wf, env_->NewWritableFile(b.tmp_path));
+    SegmentWriter w(std::move(wf), options_.write_buffer_bytes);
+    return Build(files, meta, set_head, w, &b);
+  }();
+  if (s.ok()) s = Publish(&b);
+  if (!s.ok()) {
+    Discard(b);
+    return s.WithContext("snapshot create");
+  }
+  for (PagedFile* f : files) f->ClearDirty();
+  if (stats_out != nullptr) *stats_out = b.stats;
+  return b.row;
+}
+
+PendingSnapshot::~PendingSnapshot() {
+  if (!done_ && store_ != nullptr) store_->Abandon(this);
+}
+
+void SnapshotStore::Abandon(PendingSnapshot* p) {
+  std::lock_guard<std::recursive_mutex> lock(mu_);
+  for (const auto& [name, pages] : p->built_.examined) {
+    std::vector<uint64_t>& c = carry_[name];
+    c.insert(c.end(), pages.begin(), pages.end());
+  }
+  p->done_ = true;
+  pending_ = false;
+}
+
+StatusOr<std::unique_ptr<PendingSnapshot>> SnapshotStore::Capture(std::span<PagedFile* const> files,
+                                                                  const SnapshotMeta& meta, bool set_head,
+                                                                  CreateStats* stats_out) {
+  std::lock_guard<std::recursive_mutex> lock(mu_);
+  if (pending_) return Status::FailedPrecondition("snapshot capture: a captured snapshot is still being committed");
+  std::unique_ptr<PendingSnapshot> p(new PendingSnapshot(this));
+  StartBuilt(&p->built_);
+  SegmentWriter w(nullptr, 0);
+  Status s = Build(files, meta, set_head, w, &p->built_);
+  if (!s.ok()) {
+    p->done_ = true;  // nothing captured: the dirty sets are untouched
+    return s.WithContext("snapshot capture");
+  }
+  p->bytes_ = w.Take();
+  for (PagedFile* f : files) f->ClearDirty();
+  pending_ = true;
+  if (stats_out != nullptr) *stats_out = p->built_.stats;
+  return p;
+}
+
+StatusOr<SnapshotRow> SnapshotStore::Commit(std::unique_ptr<PendingSnapshot> p) {
+  if (!p || p->store_ != this || p->done_) return Status::InvalidArgument("snapshot commit: not a pending capture of this store");
+  // Steps 1-2 without the lock: the owner thread keeps ticking meanwhile.
+  Status s = [&]() -> Status {
+    SAIL_ASSIGN_OR_RETURN(std::unique_ptr<WritableFile> wf, env_->NewWritableFile(p->built_.tmp_path));
+    SAIL_RETURN_IF_ERROR(wf->Append(p->bytes_));
+    SAIL_RETURN_IF_ERROR(wf->Sync());
+    return wf->Close();
+  }();
+  std::lock_guard<std::recursive_mutex> lock(mu_);
+  if (s.ok()) s = Publish(&p->built_);
+  if (!s.ok()) {
+    Discard(p->built_);
+    Abandon(p.get());  // its pages go into the next snapshot
+    return s.WithContext("snapshot commit");
+  }
+  p->done_ = true;
+  pending_ = false;
+  return p->built_.row;
+}
+
+StatusOr<std::vector<SnapshotRow>> SnapshotStore::List() {
+  std::lock_guard<std::recursive_mutex> lock(mu_);
+  return catalog_->ListSnapshots(false);
+}
+StatusOr<SnapshotRow> SnapshotStore::Get(uint64_t id) {
+  std::lock_guard<std::recursive_mutex> lock(mu_);
+  return catalog_->GetSnapshot(id);
+}
+StatusOr<std::optional<Head>> SnapshotStore::GetHead() {
+  std::lock_guard<std::recursive_mutex> lock(mu_);
+  return catalog_->GetHead();
+}
+Status SnapshotStore::SetHead(const Head& head) {
+  std::lock_guard<std::recursive_mutex> lock(mu_);
+  return catalog_->SetHead(head);
+}
 
 StatusOr<std::vector<SnapshotFileInfo>> SnapshotStore::Files(uint64_t id) {
+  std::lock_guard<std::recursive_mutex> lock(mu_);
   SAIL_ASSIGN_OR_RETURN(std::shared_ptr<const Index> index, LoadIndex(id));
   std::vector<SnapshotFileInfo> out;
   for (const FileIndex& f : index->files) {
@@ -582,6 +678,7 @@ StatusOr<std::vector<SnapshotFileInfo>> SnapshotStore::Files(uint64_t id) {
 }
 
 StatusOr<std::string> SnapshotStore::ReadFileContent(uint64_t id, const std::string& name) {
+  std::lock_guard<std::recursive_mutex> lock(mu_);
   SAIL_ASSIGN_OR_RETURN(std::shared_ptr<const Index> index, LoadIndex(id));
   const FileIndex* f = index->Find(name);
   if (f == nullptr) return Status::NotFound("snapshot " + std::to_string(id) + " has no file " + name);
@@ -596,6 +693,7 @@ StatusOr<std::string> SnapshotStore::ReadFileContent(uint64_t id, const std::str
 }
 
 Status SnapshotStore::Restore(uint64_t id, const std::string& live_dir, uint64_t basis, RestoreStats* stats_out) {
+  std::lock_guard<std::recursive_mutex> lock(mu_);
   RestoreStats stats;
   SAIL_ASSIGN_OR_RETURN(std::shared_ptr<const Index> target, LoadIndex(id));
   std::shared_ptr<const Index> base;
@@ -715,6 +813,7 @@ Status SnapshotStore::Restore(uint64_t id, const std::string& live_dir, uint64_t
 StatusOr<SnapshotRow> SnapshotStore::Rollback(uint64_t id, std::span<PagedFile* const> files,
                                               const std::string& live_dir, const SnapshotMeta& current,
                                               RestoreStats* stats) {
+  std::lock_guard<std::recursive_mutex> lock(mu_);
   {
     auto target = LoadIndex(id);  // refuse early if the target is unreadable
     if (!target.ok()) return target.status().WithContext("rollback");
@@ -729,6 +828,7 @@ StatusOr<SnapshotRow> SnapshotStore::Rollback(uint64_t id, std::span<PagedFile* 
 }
 
 Status SnapshotStore::Verify(uint64_t id, VerifyReport* report) {
+  std::lock_guard<std::recursive_mutex> lock(mu_);
   *report = VerifyReport{};
   std::vector<SnapshotRow> rows;
   if (id != 0) {
@@ -834,6 +934,7 @@ Status SnapshotStore::Verify(uint64_t id, VerifyReport* report) {
 }
 
 Status SnapshotStore::Retain(size_t keep, GcStats* stats) {
+  std::lock_guard<std::recursive_mutex> lock(mu_);
   if (keep == 0) return Status::InvalidArgument("retain: --keep must be at least 1");
   SAIL_ASSIGN_OR_RETURN(std::vector<SnapshotRow> rows, catalog_->ListSnapshots(false));
   SAIL_ASSIGN_OR_RETURN(std::optional<Head> head, catalog_->GetHead());
@@ -852,6 +953,7 @@ Status SnapshotStore::Retain(size_t keep, GcStats* stats) {
 }
 
 Status SnapshotStore::CollectGarbage(GcStats* stats_out) {
+  std::lock_guard<std::recursive_mutex> lock(mu_);
   GcStats stats;
   SAIL_ASSIGN_OR_RETURN(std::vector<SnapshotRow> rows, catalog_->ListSnapshots(false));
   std::set<uint32_t> referenced;
@@ -897,6 +999,7 @@ Status SnapshotStore::CollectGarbage(GcStats* stats_out) {
 }
 
 Status SnapshotStore::Compact(double max_live_fraction, CompactStats* stats_out) {
+  std::lock_guard<std::recursive_mutex> lock(mu_);
   CompactStats stats;
   if (!(max_live_fraction > 0 && max_live_fraction <= 1)) {
     return Status::InvalidArgument("compact: live fraction must be in (0, 1]");

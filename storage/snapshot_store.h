@@ -25,7 +25,12 @@
 // restored from the head (Restore with basis 0 compares every page), never
 // trusted as they are.
 //
-// Thread-safety: one thread at a time. Failure: every method returns a Status;
+// Thread-safety: every method may be called from any thread; calls are
+// serialised by an internal mutex. PagedFiles are read only inside
+// Create/Capture, on the caller's thread (the files' owner). Commit does its
+// file I/O without holding the mutex, so the owner can keep ticking (and use
+// read-only calls) while a captured snapshot is written on another thread.
+// Failure: every method returns a Status;
 // a failed Create/Rollback/Retain leaves every committed snapshot and the head
 // intact, and a retry after the fault clears succeeds.
 #ifndef SAIL_STORAGE_SNAPSHOT_STORE_H_
@@ -34,6 +39,7 @@
 #include <cstdint>
 #include <map>
 #include <memory>
+#include <mutex>
 #include <optional>
 #include <span>
 #include <string>
@@ -46,6 +52,9 @@
 #include "util/status.h"
 
 namespace sail::storage {
+
+class SegmentWriter;    // snapshot_store.cc
+class PendingSnapshot;  // below
 
 inline constexpr uint32_t kSegmentVersion = 1;
 inline constexpr uint32_t kManifestVersion = 1;
@@ -141,6 +150,21 @@ class SnapshotStore {
   StatusOr<SnapshotRow> Create(std::span<PagedFile* const> files, const SnapshotMeta& meta, bool set_head = true,
                                CreateStats* stats = nullptr);
 
+  // Two-phase Create, so that a snapshot does not stop the tick loop for the
+  // fsyncs. Capture (owner thread, between ticks) copies the changed pages
+  // into memory, builds the whole segment there (CPU only, no I/O besides
+  // reading the head index), and clears the files' dirty sets: from now on
+  // they are relative to the capture. Commit (any thread) writes, syncs,
+  // renames and commits it exactly like Create. One capture may be pending at
+  // a time (Create/Capture/Rollback fail with kFailedPrecondition meanwhile).
+  // If Commit fails, or the PendingSnapshot is destroyed uncommitted, its
+  // pages are carried into the next snapshot, so nothing is missed. Memory:
+  // the segment's bytes (changed pages; the whole memory for a file absent
+  // from the head, e.g. the first snapshot).
+  StatusOr<std::unique_ptr<PendingSnapshot>> Capture(std::span<PagedFile* const> files, const SnapshotMeta& meta,
+                                                     bool set_head = true, CreateStats* stats = nullptr);
+  StatusOr<SnapshotRow> Commit(std::unique_ptr<PendingSnapshot> pending);
+
   StatusOr<std::vector<SnapshotRow>> List();  // ascending id, without blobs
   StatusOr<SnapshotRow> Get(uint64_t id);     // with blobs; kNotFound
   StatusOr<std::optional<Head>> GetHead();
@@ -221,6 +245,16 @@ class SnapshotStore {
     std::vector<FileIndex> files;  // sorted by name
     const FileIndex* Find(const std::string& name) const;
   };
+  // A segment being built by Create/Capture.
+  struct Built {
+    uint32_t segment = 0;
+    std::string tmp_path, final_path;
+    SnapshotRow row;
+    Index index;
+    bool set_head = true;
+    std::map<std::string, std::vector<uint64_t>> examined;  // pages read per file (carry-over)
+    CreateStats stats;
+  };
 
  private:
   SnapshotStore(Env* env, std::string dir, SnapshotStoreOptions options)
@@ -231,6 +265,13 @@ class SnapshotStore {
   StatusOr<std::shared_ptr<const Index>> LoadIndex(uint64_t id);
   Status ReadStoredPage(const PageEntry& e, uint32_t page_size, char* out);
   uint64_t ZeroChecksum(uint32_t page_size);
+  Status Build(std::span<PagedFile* const> files, const SnapshotMeta& meta, bool set_head, SegmentWriter& w,
+               Built* out);
+  void StartBuilt(Built* b);
+  Status Publish(Built* b);
+  void Discard(const Built& b);
+  void Abandon(PendingSnapshot* p);
+  friend class PendingSnapshot;
 
   Env* env_;
   std::string dir_;
@@ -240,6 +281,29 @@ class SnapshotStore {
   std::map<uint32_t, std::unique_ptr<RandomAccessFile>> segments_;       // open readers
   std::map<uint64_t, std::shared_ptr<const Index>> index_cache_;         // small, by snapshot id
   std::map<uint32_t, uint64_t> zero_checksums_;                          // by page size
+  std::recursive_mutex mu_;  // guards everything above and below
+  bool pending_ = false;     // a Capture awaits its Commit
+  std::map<std::string, std::vector<uint64_t>> carry_;  // pages of failed captures, by file
+};
+
+// A captured snapshot awaiting SnapshotStore::Commit. Destroying it
+// uncommitted abandons it (its pages go into the next snapshot).
+// REQUIRES: the store outlives it.
+class PendingSnapshot {
+ public:
+  ~PendingSnapshot();
+  PendingSnapshot(const PendingSnapshot&) = delete;
+  PendingSnapshot& operator=(const PendingSnapshot&) = delete;
+  uint64_t bytes() const { return bytes_.size(); }  // memory held
+  const CreateStats& stats() const { return built_.stats; }
+
+ private:
+  friend class SnapshotStore;
+  explicit PendingSnapshot(SnapshotStore* store) : store_(store) {}
+  SnapshotStore* store_;
+  bool done_ = false;
+  SnapshotStore::Built built_;
+  std::string bytes_;
 };
 
 }  // namespace sail::storage

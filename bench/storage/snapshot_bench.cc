@@ -179,15 +179,16 @@ int main(int argc, char** argv) {
                      ",\"page_size\":" + std::to_string(a.page_size) +
                      ",\"pages_per_block\":" + std::to_string(a.pages_per_block) + ",\"pattern\":\"" + a.pattern +
                      "\",\"base_ms\":" + std::to_string(base_ms) + ",\"runs\":[";
-  std::printf("\n%9s %9s %12s %12s %10s %10s %10s %10s\n", "dirty%", "pages", "written MiB", "written %", "ms p50",
-              "ms max", "cpu ms p50", "blocks");
+  std::printf("\n%9s %9s %12s %12s %10s %10s %10s %10s %10s %10s\n", "dirty%", "pages", "written MiB", "written %",
+              "ms p50", "ms max", "cpu ms p50", "blocks", "capture ms", "commit ms");
   bool first_run = true;
   SnapshotRow last_row = base;
   for (double pct : a.dirty_pct) {
     const uint64_t n = std::max<uint64_t>(1, static_cast<uint64_t>(static_cast<double>(pages) * pct / 100.0));
     std::vector<double> ms, cpu;
     CreateStats st;
-    for (int r = 0; r < a.rounds; ++r) {
+    double capture_ms = 0, commit_ms = 0;
+    for (int r = 0; r <= a.rounds; ++r) {
       uint64_t done = 0;
       while (done < n) {
         const uint64_t run = a.pattern == "clustered" ? std::min<uint64_t>(64, n - done) : 1;
@@ -201,6 +202,23 @@ int main(int argc, char** argv) {
         }
         done += run;
       }
+      if (r == a.rounds) {
+        // One more round through the two-phase API: what the tick loop waits
+        // for (Capture) and what a background thread then does (Commit).
+        SnapshotMeta m;
+        m.tick = ++tick;
+        auto c0 = std::chrono::steady_clock::now();
+        auto pending = store->Capture(ptrs, m);
+        auto c1 = std::chrono::steady_clock::now();
+        if (!pending.ok()) Die("capture", pending.status());
+        auto row = store->Commit(std::move(*pending));
+        auto c2 = std::chrono::steady_clock::now();
+        if (!row.ok()) Die("commit", row.status());
+        capture_ms = Ms(c1 - c0);
+        commit_ms = Ms(c2 - c1);
+        last_row = *row;
+        break;
+      }
       auto [row, t] = snap("dirty", &st);
       ms.push_back(t);
       cpu.push_back(last_cpu_ms);
@@ -211,14 +229,15 @@ int main(int argc, char** argv) {
     const double p50 = ms[ms.size() / 2];
     const double cpu50 = cpu[cpu.size() / 2];
     const double written_pct = 100.0 * static_cast<double>(st.segment_bytes) / static_cast<double>(per_file * files.size());
-    std::printf("%9.2f %9" PRIu64 " %12.1f %12.2f %10.1f %10.1f %10.1f %10" PRIu64 "\n", pct, st.pages_written,
-                static_cast<double>(st.segment_bytes) / (1 << 20), written_pct, p50, ms.back(), cpu50,
-                st.blocks_written);
+    std::printf("%9.2f %9" PRIu64 " %12.1f %12.2f %10.1f %10.1f %10.1f %10" PRIu64 " %10.1f %10.1f\n", pct,
+                st.pages_written, static_cast<double>(st.segment_bytes) / (1 << 20), written_pct, p50, ms.back(), cpu50,
+                st.blocks_written, capture_ms, commit_ms);
     json += std::string(first_run ? "" : ",") + "{\"dirty_pct\":" + std::to_string(pct) +
             ",\"pages_written\":" + std::to_string(st.pages_written) +
             ",\"bytes_written\":" + std::to_string(st.segment_bytes) + ",\"written_pct\":" +
             std::to_string(written_pct) + ",\"ms_p50\":" + std::to_string(p50) + ",\"ms_max\":" +
-            std::to_string(ms.back()) + ",\"cpu_ms_p50\":" + std::to_string(cpu50) + "}";
+            std::to_string(ms.back()) + ",\"cpu_ms_p50\":" + std::to_string(cpu50) +
+            ",\"capture_ms\":" + std::to_string(capture_ms) + ",\"commit_ms\":" + std::to_string(commit_ms) + "}";
     first_run = false;
   }
 

@@ -7,6 +7,7 @@
 #include <memory>
 #include <random>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "storage/paged_file.h"
@@ -194,6 +195,76 @@ TEST_F(SnapshotStoreTest, CostIsProportionalToChangedPages) {
   Snap(store.get(), 4, &dup);
   EXPECT_EQ(dup.pages_examined, 1u);
   EXPECT_EQ(dup.pages_written, 0u);
+}
+
+// Two-phase snapshot: the capture is what gets committed, even though the
+// files keep changing while Commit runs on another thread.
+TEST_F(SnapshotStoreTest, CaptureThenCommitOnAnotherThread) {
+  auto store = OpenStore();
+  ScribbleAt(live_.get(), 100, 60);
+  Snap(store.get(), 1);
+  live_->Get("r_tree.nodes")->Write(5 * 4096, "captured");
+  const Content at_capture = live_->Read();
+  SnapshotMeta m;
+  m.tick = 2;
+  CreateStats cst;
+  auto pending = store->Capture(live_->Ptrs(), m, true, &cst);
+  ASSERT_TRUE(pending.ok()) << pending.status().ToString();
+  EXPECT_EQ(cst.pages_written, 1u);
+  EXPECT_GT((*pending)->bytes(), 4096u);
+  EXPECT_EQ(store->Create(live_->Ptrs(), m).status().code(), StatusCode::kFailedPrecondition);
+  StatusOr<SnapshotRow> committed = Status::Internal("not run");
+  std::thread t([&] { committed = store->Commit(std::move(*pending)); });
+  // The owner keeps working meanwhile.
+  live_->Get("p_tree.protos")->Write(2 * 16384, "after capture");
+  auto list = store->List();
+  EXPECT_TRUE(list.ok());
+  t.join();
+  ASSERT_TRUE(committed.ok()) << committed.status().ToString();
+  EXPECT_EQ(SnapshotContent(store.get(), committed->id), at_capture);
+  auto head = store->GetHead();
+  ASSERT_TRUE(head.ok() && head->has_value());
+  EXPECT_EQ((*head)->snapshot_id, committed->id);
+  // The next snapshot holds exactly what changed after the capture.
+  CreateStats st;
+  SnapshotRow r3 = Snap(store.get(), 3, &st);
+  EXPECT_EQ(st.pages_written, 1u);
+  EXPECT_EQ(SnapshotContent(store.get(), r3.id), live_->Read());
+}
+
+// A commit that fails (or a capture that is dropped) must not lose the pages
+// whose dirty bits the capture cleared: the next snapshot carries them.
+TEST_F(SnapshotStoreTest, FailedOrAbandonedCaptureCarriesItsPages) {
+  FaultInjectionEnv env(Env::Default());
+  auto s = SnapshotStore::Open(&env, dir_.Sub("store"));
+  ASSERT_TRUE(s.ok());
+  auto store = std::move(*s);
+  ScribbleAt(live_.get(), 110, 60);
+  Snap(store.get(), 1);
+  SnapshotMeta m;
+  for (FaultOp op : {FaultOp::kCreate, FaultOp::kWrite, FaultOp::kSync, FaultOp::kRename, FaultOp::kSyncDir}) {
+    live_->Get("level2.arena")->Write(3 * 4096, Bytes(static_cast<uint64_t>(op) + 1, 50));
+    auto pending = store->Capture(live_->Ptrs(), m);
+    ASSERT_TRUE(pending.ok());
+    EXPECT_TRUE(live_->Get("level2.arena")->DirtyPages().empty());
+    env.FailNth(op, 1, EIO);
+    auto r = store->Commit(std::move(*pending));
+    env.ClearFaults();
+    EXPECT_EQ(r.status().code(), StatusCode::kIOError) << FaultOpName(op);
+    auto ok = store->Create(live_->Ptrs(), m);  // page 3 is not dirty any more, but carried
+    ASSERT_TRUE(ok.ok()) << ok.status().ToString();
+    EXPECT_EQ(SnapshotContent(store.get(), ok->id), live_->Read()) << FaultOpName(op);
+  }
+  live_->Get("r_tree.nodes")->Write(9 * 4096, "abandoned");
+  {
+    auto pending = store->Capture(live_->Ptrs(), m);
+    ASSERT_TRUE(pending.ok());
+  }  // dropped without Commit
+  auto ok = store->Create(live_->Ptrs(), m);
+  ASSERT_TRUE(ok.ok()) << ok.status().ToString();
+  EXPECT_EQ(SnapshotContent(store.get(), ok->id), live_->Read());
+  VerifyReport rep;
+  EXPECT_SAIL_OK(store->Verify(0, &rep));
 }
 
 TEST_F(SnapshotStoreTest, ZeroPagesAreNotStored) {
