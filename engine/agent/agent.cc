@@ -62,11 +62,8 @@ class AgentImpl final : public Agent {
     }
     if (in.reward < -1 || in.reward > 1) return Status::InvalidArgument("reward must be -1, 0 or +1");
 
-    // Everything is valid: the front end may advance now. A copy of its state
-    // is kept so a failing core tick (storage) leaves the agent unchanged.
-    const audio::MfccExtractor mfcc_before = mfcc_;
-    const audio::MfccNormalizer norm_before = norm_;
-    const audio::MfccFrame frame_before = last_frame_;
+    // Everything is valid: the front end advances now (see agent.h for what a
+    // storage failure after this point leaves behind).
     frames_.clear();
     mfcc_.Push(in.audio, &frames_);
     if (!frames_.empty()) {
@@ -84,13 +81,7 @@ class AgentImpl final : public Agent {
     ci.reward = in.reward;
     const uint64_t t = core_->tick();
     CoreTelemetry ct;
-    Status s = core_->Tick(ci, &ct);
-    if (!s.ok()) {
-      mfcc_ = mfcc_before;
-      norm_ = norm_before;
-      last_frame_ = frame_before;
-      return s;
-    }
+    SAIL_RETURN_IF_ERROR(core_->Tick(ci, &ct));
     if (out != nullptr) {
       *out = TickTelemetry{};
       out->tick = t;

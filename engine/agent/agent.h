@@ -6,9 +6,11 @@
 // Thread-safety: not thread-safe; one thread (the daemon's tick loop, or a test)
 // owns an Agent. All methods are deterministic: the same sequence of calls on
 // the same initial state gives bit-identical state (StateHash()).
-// Failure: Tick() returns a non-OK Status for malformed input (the state is then
-// unchanged) or when storage cannot grow (kNoSpace/kIOError: the tick is not
-// applied; the caller may retry it).
+// Failure: Tick() returns kInvalidArgument for malformed input, and the state
+// is then unchanged (bit for bit: StateHash() is equal). When a tree's storage
+// cannot grow (kNoSpace/kIOError) the front end, attention and the trees
+// learned before the failing one have advanced; the agent stays usable (the
+// next tick proceeds normally) but that tick's learning is incomplete.
 #ifndef SAIL_ENGINE_AGENT_AGENT_H_
 #define SAIL_ENGINE_AGENT_AGENT_H_
 

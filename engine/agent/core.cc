@@ -151,7 +151,7 @@ Status TwoLevelCore::Tick(const CoreInput& in, CoreTelemetry* out) {
   // 4. Level 2 on level 1's primed sensation.
   bool passed = rec1_.action != 0;
   double v2 = 0;
-  std::vector<float> l2_in;
+  std::vector<float>& l2_in = l2_in_;
   if (l2_ != nullptr) {
     l2_in = rec1_.primed_sensation.empty() ? compact1_ : rec1_.primed_sensation;
     l2_->Recall(l2_in, &rec2_);

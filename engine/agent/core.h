@@ -131,7 +131,7 @@ class TwoLevelCore {
   int last_executed_ = 0;
   int last_attention_ = 0;
   // Scratch.
-  std::vector<float> x1_, compact1_, onehot_, proposal_, frame_effectors_;
+  std::vector<float> x1_, compact1_, onehot_, proposal_, frame_effectors_, l2_in_;
   LbeRecall rec1_, rec2_;
 };
 
