@@ -136,6 +136,9 @@ class SegmentWriter {
   SegmentWriter(std::unique_ptr<WritableFile> f, size_t buffer) : f_(std::move(f)), cap_(buffer) {
     if (f_) buf_.reserve(cap_);
   }
+  // Memory mode over a recycled buffer: its pages are already faulted in,
+  // which matters on VMs where a page fault costs tens of microseconds.
+  explicit SegmentWriter(std::string recycled) : cap_(0), buf_(std::move(recycled)) { buf_.clear(); }
   Status Append(std::string_view d) {
     offset_ += d.size();
     hash_.Update(d.data(), d.size());
@@ -164,6 +167,11 @@ class SegmentWriter {
   }
   uint64_t offset() const { return offset_; }
   std::string Take() { return std::move(buf_); }  // memory mode: the whole segment
+  // Memory mode: make room for n more bytes at once (one allocation, no
+  // copying as the buffer grows).
+  void Reserve(size_t n) {
+    if (!f_) buf_.reserve(buf_.size() + n);
+  }
 
  private:
   std::unique_ptr<WritableFile> f_;
@@ -457,6 +465,7 @@ Status SnapshotStore::Build(std::span<PagedFile* const> files_in, const Snapshot
         out->examined[pf->name()] = todo;
       }
       page.resize(ps);
+      w.Reserve(todo.size() * ps);
       const uint64_t zero_cs = ZeroChecksum(ps);
       for (uint64_t p : todo) {
         if (p >= npages) break;
@@ -614,7 +623,8 @@ StatusOr<std::unique_ptr<PendingSnapshot>> SnapshotStore::Capture(std::span<Page
   if (pending_) return Status::FailedPrecondition("snapshot capture: a captured snapshot is still being committed");
   std::unique_ptr<PendingSnapshot> p(new PendingSnapshot(this));
   StartBuilt(&p->built_);
-  SegmentWriter w(nullptr, 0);
+  SegmentWriter w(std::move(spare_));
+  spare_.clear();
   Status s = Build(files, meta, set_head, w, &p->built_);
   if (!s.ok()) {
     p->done_ = true;  // nothing captured: the dirty sets are untouched
@@ -637,6 +647,7 @@ StatusOr<SnapshotRow> SnapshotStore::Commit(std::unique_ptr<PendingSnapshot> p) 
     return wf->Close();
   }();
   std::lock_guard<std::recursive_mutex> lock(mu_);
+  if (p->bytes_.capacity() > spare_.capacity()) spare_ = std::move(p->bytes_);  // reused by the next Capture
   if (s.ok()) s = Publish(&p->built_);
   if (!s.ok()) {
     Discard(p->built_);

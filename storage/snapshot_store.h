@@ -284,6 +284,7 @@ class SnapshotStore {
   std::recursive_mutex mu_;  // guards everything above and below
   bool pending_ = false;     // a Capture awaits its Commit
   std::map<std::string, std::vector<uint64_t>> carry_;  // pages of failed captures, by file
+  std::string spare_;        // the last capture's buffer, reused (already faulted in)
 };
 
 // A captured snapshot awaiting SnapshotStore::Commit. Destroying it
