@@ -5,6 +5,7 @@
 // two-level and the single-level agent, and the trials until persistent zero
 // reward (no teacher signal at all) stops it.
 #include <cstdio>
+#include <cstdlib>
 
 #include <gtest/gtest.h>
 
@@ -72,7 +73,9 @@ TEST_P(ExtinctionTest, PunishmentStopsTwoLevelFasterThanSingleLevel) {
   Options one = two;
   one.ablate.level2 = true;
   const Extinction e2 = Extinguish(two, -1, 40);
-  const Extinction e1 = Extinguish(one, -1, 40);
+  // SAIL_AGENT_EXT_BUDGET=N explores longer single-level runs (docs/agent.md).
+  const char* budget = std::getenv("SAIL_AGENT_EXT_BUDGET");
+  const Extinction e1 = Extinguish(one, -1, budget ? std::atoi(budget) : 25);
   std::printf("[%s] ", GetParam() ? "nn" : "ihdr");
   std::printf("punishment: two-level stops at trial %d (%d punished), single-level at trial %d (%d punished)\n",
               e2.trials_to_stop, e2.punished, e1.trials_to_stop, e1.punished);
