@@ -443,13 +443,15 @@ TEST(JournalTest, KillNineMidAppendLosesNothingAcknowledged) {
     for (uint64_t spin = rng() % 20000; spin > 0; --spin) asm volatile("");
     int st = child.Kill();
     ASSERT_TRUE(WIFSIGNALED(st)) << "child exited early with " << WEXITSTATUS(st);
+    // Every ack the child sent before it died counts, including unread ones.
+    while (child.ReadReport(&v)) acked = v;
     ASSERT_GE(acked, start);
     JournalTail tail;
     Status scan;
     auto recs = ReadAll(env, d.Sub("j"), &tail, &scan);
     ASSERT_TRUE(scan.ok()) << scan.ToString();
     ASSERT_GE(recs.size(), acked);
-    ASSERT_LE(recs.size(), acked + 2);  // records reported race the kill; none is lost
+    ASSERT_LE(recs.size(), acked + 1);  // at most the one durable but not yet acknowledged
     ExpectPrefix(recs, recs.size());
     total_acked = recs.size();
   }

@@ -802,6 +802,7 @@ TEST_F(SnapshotStoreTest, KillNineMidSnapshotRecoversTheLastCommittedState) {
     for (uint64_t spin = rng() % 3000000; spin > 0; --spin) asm volatile("");
     int st = child.Kill();
     ASSERT_TRUE(WIFSIGNALED(st)) << "child exited with " << WEXITSTATUS(st);
+    while (child.ReadReport(&v)) acked = v;  // acks sent but not yet read count too
     auto store = OpenStore();
     ASSERT_NE(store, nullptr);
     auto head = store->GetHead();
