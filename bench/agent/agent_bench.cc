@@ -100,7 +100,13 @@ Status Fill(const std::vector<std::pair<std::string, Regressor*>>& trees, uint64
   std::vector<float> action(static_cast<size_t>(k));
   uint64_t pattern = 0;
   int t = 0;
+  const auto start = std::chrono::steady_clock::now();
   for (uint64_t i = 0; i < n; ++i) {
+    if (i > 0 && i % 100000 == 0) {
+      const double s_el = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+      std::fprintf(stderr, "agent_bench: filled %llu/%llu per tree (%.0f s)\n", static_cast<unsigned long long>(i),
+                   static_cast<unsigned long long>(n), s_el);
+    }
     // L1: a sliding 30-frame context over a stream of noisy patterns, with
     // an action channel that is on for a third of the time.
     if (++t >= 45) {
