@@ -2,9 +2,13 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <cstring>
 #include <string>
 #include <vector>
 
+#include "storage/pread_paged_file.h"
+#include "storage/snapshot_store.h"
 #include "tests/storage/test_util.h"
 
 namespace sail::storage {
@@ -78,6 +82,85 @@ TEST(MappedPagedFileTest, PartialLastPageReadsZeroPadded) {
   ASSERT_SAIL_OK((*f)->ReadPage(1, page.data()));
   EXPECT_EQ(page.substr(0, 100), std::string(100, 'z'));
   EXPECT_EQ(page.substr(100), std::string(8092, '\0'));
+}
+
+}  // namespace
+}  // namespace sail::storage
+
+namespace sail::storage {
+namespace {
+
+// An owner with its own MAP_SHARED mapping and chunk-granular change
+// tracking (the shape of an IHDR Arena), snapshotted through PreadPagedFile.
+TEST(PreadPagedFileTest, SnapshotsAFileWrittenThroughSomeoneElsesMapping) {
+  TempDir d;
+  Env* env = Env::Default();
+  ASSERT_SAIL_OK(env->CreateDirIfMissing(d.Sub("live")));
+  const std::string path = d.Sub("live/protos.arena");
+  constexpr uint64_t kHeader = 4096, kChunk = 3 * 2160;  // 3 records of 2160 bytes per chunk
+  ASSERT_SAIL_OK(env->WriteFileAtomically(path, std::string(kHeader + 40 * kChunk, '\0')));
+  auto map = env->MapFile(path, 0, kHeader + 40 * kChunk, true);
+  ASSERT_TRUE(map.ok());
+  std::vector<bool> owner_dirty(40, false);
+  int cleared = 0;
+  auto pf = PreadPagedFile::Open(env, path, "protos.arena", 4096, [&] {
+    ++cleared;
+    std::fill(owner_dirty.begin(), owner_dirty.end(), false);
+  });
+  ASSERT_TRUE(pf.ok()) << pf.status().ToString();
+  auto write_chunk = [&](uint64_t c, char v) {
+    std::memset((*map)->data() + kHeader + c * kChunk, v, kChunk);
+    owner_dirty[c] = true;
+  };
+  auto report = [&] {
+    (*pf)->MarkDirty(0, kHeader);
+    for (uint64_t c = 0; c < owner_dirty.size(); ++c) {
+      if (owner_dirty[c]) (*pf)->MarkDirty(kHeader + c * kChunk, kChunk);
+    }
+  };
+  auto store = SnapshotStore::Open(env, d.Sub("store"));
+  ASSERT_TRUE(store.ok());
+  for (uint64_t c = 0; c < 40; ++c) write_chunk(c, static_cast<char>('a' + c % 26));
+  std::memcpy((*map)->data(), "HDR1", 4);
+  report();
+  std::vector<PagedFile*> files = {pf->get()};
+  SnapshotMeta m;
+  auto s1 = (*store)->Create(files, m);
+  ASSERT_TRUE(s1.ok()) << s1.status().ToString();
+  EXPECT_EQ(cleared, 1);
+  std::string disk;
+  ASSERT_SAIL_OK(env->ReadFileToString(path, &disk));
+  auto c1 = (*store)->ReadFileContent(s1->id, "protos.arena");
+  ASSERT_TRUE(c1.ok());
+  EXPECT_EQ(*c1, disk);
+  // Change one chunk: only the pages it overlaps (plus the header page) are examined.
+  write_chunk(17, 'Z');
+  std::memcpy((*map)->data(), "HDR2", 4);
+  report();
+  CreateStats st;
+  auto s2 = (*store)->Create(files, m, true, &st);
+  ASSERT_TRUE(s2.ok());
+  const uint64_t first = (kHeader + 17 * kChunk) / 4096, last = (kHeader + 18 * kChunk - 1) / 4096;
+  EXPECT_EQ(st.pages_examined, 1 + (last - first + 1));
+  ASSERT_SAIL_OK(env->ReadFileToString(path, &disk));
+  auto c2 = (*store)->ReadFileContent(s2->id, "protos.arena");
+  ASSERT_TRUE(c2.ok());
+  EXPECT_EQ(*c2, disk);
+  // The owner grows the file: Refresh picks up the size; new pages are captured.
+  map->reset();
+  ASSERT_SAIL_OK(env->TruncateFile(path, kHeader + 50 * kChunk));
+  ASSERT_SAIL_OK((*pf)->Refresh());
+  EXPECT_EQ((*pf)->size(), kHeader + 50 * kChunk);
+  auto s3 = (*store)->Create(files, m);
+  ASSERT_TRUE(s3.ok());
+  ASSERT_SAIL_OK(env->ReadFileToString(path, &disk));
+  EXPECT_EQ(*(*store)->ReadFileContent(s3->id, "protos.arena"), disk);
+  // Shrinking without Refresh is reported, not read as garbage.
+  ASSERT_SAIL_OK(env->TruncateFile(path, 4096));
+  (*pf)->MarkAllDirty();
+  auto bad = (*store)->Create(files, m);
+  EXPECT_EQ(bad.status().code(), StatusCode::kFailedPrecondition) << bad.status().ToString();
+  EXPECT_EQ(PreadPagedFile::Open(env, d.Sub("nope"), "nope", 4096).status().code(), StatusCode::kNotFound);
 }
 
 }  // namespace
