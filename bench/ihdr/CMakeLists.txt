@@ -6,3 +6,8 @@ add_executable(ihdr_bench ihdr_bench.cc)
 target_link_libraries(ihdr_bench PRIVATE sail_ihdr sail_audio faiss nlohmann_json::nlohmann_json CLI11::CLI11)
 target_compile_options(ihdr_bench PRIVATE -mavx2 -mfma)
 sail_warnings(ihdr_bench)
+
+# Item 2 at full size: `build/release/bench/ihdr/ihdr_irrelevant_dims --samples 20000`
+add_executable(ihdr_irrelevant_dims irrelevant_dims.cc)
+target_link_libraries(ihdr_irrelevant_dims PRIVATE sail_ihdr nlohmann_json::nlohmann_json CLI11::CLI11)
+sail_warnings(ihdr_irrelevant_dims)

@@ -118,7 +118,7 @@ StatusOr<std::unique_ptr<Arena>> Arena::Open(FileSystem* fs, const std::string& 
   SAIL_RETURN_IF_ERROR(a->MapCapacity(h->capacity));
   a->count_ = h->count;
   a->sums_.assign(chunks, 0);
-  std::memcpy(a->sums_.data(), sum.data() + 16, chunks * 8);
+  if (chunks > 0) std::memcpy(a->sums_.data(), sum.data() + 16, chunks * 8);
   for (uint64_t c = 0; c < chunks; ++c) {
     if (a->ChunkChecksum(c) != a->sums_[c]) {
       return Status::Corruption(path + ": checksum mismatch in records " +
@@ -214,7 +214,7 @@ Status Arena::Flush() {
   h->records_per_chunk = records_per_chunk_;
   h->meta_size = static_cast<uint32_t>(meta_.size());
   h->sums_checksum = Checksum64(sum.data(), sum.size());
-  std::memcpy(h->meta, meta_.data(), meta_.size());
+  if (!meta_.empty()) std::memcpy(h->meta, meta_.data(), meta_.size());
   h->header_checksum = Checksum64(h.get(), offsetof(DiskHeader, header_checksum));
   SAIL_RETURN_IF_ERROR(fs_->PWrite(fd_, 0, h.get(), sizeof(DiskHeader)));
   return fs_->Fsync(fd_);

@@ -58,7 +58,7 @@ class PrototypeStore {
     std::memcpy(r, &one, 8);
     std::memcpy(r + 8, &leaf_id, 4);
     std::memcpy(r + kHeaderBytes, xs.data(), xs.size_bytes());
-    std::memcpy(r + kHeaderBytes + xs.size_bytes(), ys.data(), ys.size_bytes());
+    if (!ys.empty()) std::memcpy(r + kHeaderBytes + xs.size_bytes(), ys.data(), ys.size_bytes());
     return static_cast<uint32_t>(id);
   }
 
