@@ -20,3 +20,6 @@ target_sources(sailctl PRIVATE
 target_link_libraries(sailctl PRIVATE sail_protocol PkgConfig::SNDFILE)
 # The protocol client as a library, for tests and benchmarks.
 sail_library(sail_client_connection SOURCES connection.cc DEPS sail_protocol sail_util)
+# The AudioTeacher (issue 7): sailctl teach.
+target_sources(sailctl PRIVATE cmd_teach.cc)
+target_link_libraries(sailctl PRIVATE sail_teacher)

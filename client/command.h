@@ -41,6 +41,7 @@ void RegisterWatchCommand(CLI::App& app, Context& ctx);
 void RegisterPlotCommand(CLI::App& app, Context& ctx);
 void RegisterArmCommand(CLI::App& app, Context& ctx);
 void RegisterSnapshotCommand(CLI::App& app, Context& ctx);
+void RegisterTeachCommand(CLI::App& app, Context& ctx);  // the AudioTeacher (client/cmd_teach.cc)
 
 }  // namespace sail::client
 

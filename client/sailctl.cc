@@ -35,6 +35,7 @@ int main(int argc, char** argv) {
   RegisterPlotCommand(app, ctx);
   RegisterArmCommand(app, ctx);
   RegisterSnapshotCommand(app, ctx);
+  RegisterTeachCommand(app, ctx);
 
   try {
     app.parse(argc, argv);

@@ -14,6 +14,7 @@ PACKAGES=(
   libhnswlib-dev libfaiss-dev         # benchmark peers
   espeak-ng sox                       # the built-in corpus (sailctl corpus synth)
   python3 python3-numpy               # the independent MFCC reference (tests)
+  jq                                  # tables of the teach experiments (bench/teach, demo)
 )
 
 missing=()

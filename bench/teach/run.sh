@@ -1,0 +1,99 @@
+#!/usr/bin/env bash
+# The paper's experiments through `sailctl teach` against a fresh stepped saild
+# each (docs/experiments.md). One command per experiment:
+#   bash bench/teach/run.sh basic|transfer20|table1-synth|table1-fsdd|unseen|ablations [OUT]
+# Env: SAIL_BIN (default build/release), SAIL_FSDD (default /work/shared/fsdd/recordings),
+#      SEEDS (transfer20, default 20), EPOCHS (table1, default 20).
+# Writes OUT/<experiment>/*.json and prints a table.
+set -euo pipefail
+cd "$(dirname "$0")/../.."
+exp=${1:?usage: run.sh basic|transfer20|table1-synth|table1-fsdd|unseen|ablations [OUT]}
+out=${2:-build/experiments}/$exp
+bin=${SAIL_BIN:-build/release}
+saild=$bin/daemon/saild
+sailctl=$bin/client/sailctl
+fsdd=${SAIL_FSDD:-/work/shared/fsdd/recordings}
+mkdir -p "$out"
+corpus_dir=${2:-build/experiments}/corpus
+
+# synth NAME ARGS...: a built-in corpus, made once.
+synth() {
+  local name=$1; shift
+  if [ ! -f "$corpus_dir/$name/utterances.tsv" ]; then
+    "$sailctl" corpus synth --out "$corpus_dir/$name" "$@" >&2
+  fi
+  echo "$corpus_dir/$name"
+}
+
+# teach RESULT.json [saild flags --] teach flags...: one run on a fresh daemon.
+teach() {
+  local result=$1; shift
+  local dflags=()
+  while [ $# -gt 0 ] && [ "$1" != "--" ]; do dflags+=("$1"); shift; done
+  shift
+  local mem; mem=$(mktemp -d)
+  "$saild" --memory "$mem/m" --clock stepped "${dflags[@]}" 2>"$mem/saild.log" &
+  local pid=$!
+  for _ in $(seq 100); do [ -S "$mem/m/saild.sock" ] && break; sleep 0.1; done
+  if ! "$sailctl" --socket "$mem/m/saild.sock" teach "$@" --json >"$result"; then
+    echo "teach failed; saild log:" >&2; tail -5 "$mem/saild.log" >&2
+  fi
+  kill -TERM "$pid"; wait "$pid" || true
+  rm -rf "$mem"
+}
+
+words=one,two,three,four,start
+basic4=one=1,two=2,three=3,four=4
+case "$exp" in
+  basic)
+    c=$(synth s1 --speakers 1 --reps 8 --words $words --seed 1)
+    teach "$out/basic.json" -- --corpus "$c" --basic $basic4 --train-reps 0,1,2 --test-reps 3,4,5,6,7 \
+      --basic-epochs 1 --silence-test 60 --plot-dir "$out/plots"
+    jq -r '"basic accuracy \(.basic.accuracy) per label \(.basic.per_label) false fires \(.basic.false_fires) rtf \(.realtime_factor)"' "$out/basic.json"
+    ;;
+  transfer20)
+    c=$(synth s1 --speakers 1 --reps 8 --words $words --seed 1)
+    n=${SEEDS:-20}; full=0
+    printf '%-5s %-8s %s\n' seed basic "C.R.1..4 per transfer epoch"
+    for s in $(seq 1 "$n"); do
+      teach "$out/seed$s.json" -- --corpus "$c" --basic $basic4 --composite start=one+two+three+four \
+        --train-reps 0,1,2 --test-reps 3,4,5,6,7 --transfer-epochs "${EPOCHS:-3}" --seed "$s" --silence-test 10
+      printf '%-5s %-8s %s\n' "$s" "$(jq .basic.accuracy "$out/seed$s.json")" \
+        "$(jq -c '[.transfer.epochs[].cr]' "$out/seed$s.json")"
+      if [ "$(jq '.transfer.epochs[-1].cr[3] >= 0.999' "$out/seed$s.json")" = true ]; then full=$((full + 1)); fi
+    done
+    echo "whole chain (C.R.4 = 1 in the last epoch) in $full of $n runs"
+    ;;
+  table1-synth)
+    c=$(synth s20 --speakers 20 --reps 5 --words one,two,start --seed 1)
+    teach "$out/table1.json" -- --corpus "$c" --basic one=1,two=2 --composite start=one+two \
+      --train-reps 0,1,2 --test-reps 3,4 --transfer-epochs "${EPOCHS:-20}" --plot-dir "$out/plots"
+    ;;
+  table1-fsdd)
+    teach "$out/table1.json" -- --corpus "$fsdd" --basic 1=1,2=2 --composite 9=1+2 \
+      --train-reps 5,6,7 --test-reps 0,1 --transfer-epochs "${EPOCHS:-20}" --plot-dir "$out/plots"
+    ;;
+  unseen)
+    c=$(synth s24 --speakers 24 --reps 5 --words one,two,start --seed 1)
+    teach "$out/unseen.json" -- --corpus "$c" --basic one=1,two=2 --composite start=one+two \
+      --test-speakers s21,s22,s23,s24 --train-reps 0,1,2 --test-reps 0,1,2,3,4 --transfer-epochs "${EPOCHS:-5}"
+    ;;
+  ablations)
+    c=$(synth s1 --speakers 1 --reps 8 --words $words --seed 1)
+    for ab in none ptree attention level2 ihdr; do
+      fl=(); [ "$ab" = none ] || fl=(--ablate "$ab")
+      teach "$out/$ab.json" "${fl[@]}" -- --corpus "$c" --basic one=1,two=2 --composite start=one+two \
+        --train-reps 0,1,2 --test-reps 3,4,5,6,7 --transfer-epochs 3 --seed 1 --silence-test 10
+    done
+    ;;
+  *) echo "run.sh: unknown experiment '$exp'" >&2; exit 2 ;;
+esac
+case "$exp" in
+  table1-*|unseen|ablations)
+    printf '%-12s %-8s %-40s %s\n' run basic "C.R. per transfer epoch" "rtf"
+    for f in "$out"/*.json; do
+      printf '%-12s %-8s %-40s %s\n' "$(basename "$f" .json)" "$(jq .basic.accuracy "$f")" \
+        "$(jq -c '[.transfer.epochs[].cr | map(. * 1000 | round / 1000)]' "$f" | cut -c1-200)" "$(jq .realtime_factor "$f")"
+    done
+    ;;
+esac

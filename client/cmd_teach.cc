@@ -1,0 +1,601 @@
+// sailctl teach: the AudioTeacher (contract "teach"; docs/experiments.md).
+// It talks to saild over the protocol only: it reads the corpus itself
+// (audio/audio_file.h), sends PCM with `say`, advances time with `silence`,
+// holds the arm with `impose`, tests under `freeze`, reads the executed
+// actions back from `telemetry`, snapshots after every epoch and draws
+// figures with `plot` and sim/teacher.h.
+//
+// Requires a daemon in stepped clock mode (time must advance only by what the
+// teacher sends; otherwise the ticks it scores would not be its trial's).
+#include <unistd.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <filesystem>
+#include <map>
+#include <memory>
+#include <set>
+#include <span>
+#include <string>
+#include <vector>
+
+#include "audio/audio_file.h"
+#include "client/daemon_command.h"
+#include "sim/teacher.h"
+
+namespace sail::client {
+namespace {
+
+constexpr int kHop = 200;
+constexpr double kRate = 11025.0;
+constexpr double kTickSeconds = kHop / kRate;
+
+struct TeachArgs {
+  std::string corpus;
+  std::string basic;
+  std::string composite;
+  std::string speakers;
+  std::string test_speakers;
+  std::string train_reps = "0,1,2";
+  std::string test_reps;
+  int basic_epochs = 1;
+  int transfer_epochs = 1;
+  double gap = 3.5;
+  int action_ticks = 20;
+  uint64_t seed = 1;
+  std::string plot_dir;
+  bool json = false;
+  bool no_progress = false;
+  bool trace = false;
+  double silence_test = 30;  // seconds of frozen silence to count false fires
+};
+
+// An error that ends the run: "teach: <what>".
+struct TeachError {
+  std::string message;
+};
+
+class Teacher {
+ public:
+  Teacher(Connection& c, const TeachArgs& a) : c_(c), a_(a) {}
+
+  int Run();
+
+ private:
+  // ---- protocol
+  nlohmann::json Call(const std::string& cmd, const nlohmann::json& args, std::string* payload = nullptr) {
+    auto r = c_.Call(cmd, args);
+    if (!r.ok()) throw TeachError{cmd + ": " + r.status().message()};
+    if (!r->ok) throw TeachError{cmd + ": " + DescribeError(r->error)};
+    if (payload) *payload = std::move(r->payload);
+    return r->result;
+  }
+  // The executed actions of ticks [first, end), from the telemetry ring.
+  void Collect(int64_t first, int64_t end, std::vector<int>* executed) {
+    if (end <= first) return;
+    const double last = static_cast<double>(end - first + 4) * kTickSeconds;
+    const auto res = Call("telemetry", {{"last", last}});
+    std::map<int64_t, int> by_tick;
+    for (const auto& row : res.at("ticks")) {
+      const int64_t t = row.at("tick").get<int64_t>();
+      if (t >= first && t < end) by_tick[t] = row.at("executed_action").get<int>();
+    }
+    if (static_cast<int64_t>(by_tick.size()) != end - first) {
+      throw TeachError{"telemetry: expected ticks " + std::to_string(first) + ".." + std::to_string(end - 1) +
+                       ", got " + std::to_string(by_tick.size()) + " of them"};
+    }
+    for (const auto& [t, a] : by_tick) executed->push_back(a);
+  }
+  // Sends audio (11025 Hz mono float); returns the ticks it ran, and appends
+  // their executed actions when `executed` is given.
+  void Say(const std::vector<float>& pcm, std::vector<int>* executed) {
+    std::string payload(pcm.size() * 4, '\0');
+    std::memcpy(payload.data(), pcm.data(), payload.size());
+    const auto r = Call2("say", {{"rate", 11025}, {"channels", 1}, {"format", "f32"}, {"frames", pcm.size()}},
+                         payload);
+    Advance(r, executed);
+  }
+  void Silence(int64_t samples, std::vector<int>* executed) {
+    if (samples <= 0) return;
+    const auto r = Call("silence", {{"seconds", static_cast<double>(samples) / kRate}});
+    Advance(r, executed);
+  }
+  void SilenceTicks(int ticks, std::vector<int>* executed) { Silence(static_cast<int64_t>(ticks) * kHop, executed); }
+  nlohmann::json Call2(const std::string& cmd, const nlohmann::json& args, const std::string& payload) {
+    auto r = c_.Call(cmd, args, payload);
+    if (!r.ok()) throw TeachError{cmd + ": " + r.status().message()};
+    if (!r->ok) throw TeachError{cmd + ": " + DescribeError(r->error)};
+    return r->result;
+  }
+  void Advance(const nlohmann::json& r, std::vector<int>* executed) {
+    const int64_t first = r.at("first_tick").get<int64_t>();
+    const int64_t tick = r.at("tick").get<int64_t>();
+    if (executed) Collect(first, tick, executed);
+    ticks_ += tick - first;
+  }
+  void Impose(int action, int ticks) { Call("impose", {{"action", action}, {"ticks", ticks}}); }
+  void Freeze(bool on) { Call(on ? "freeze" : "unfreeze", nlohmann::json::object()); }
+  void Snapshot(const std::string& label);
+  void Plot(const std::string& name, double seconds);
+
+  // ---- curriculum
+  const std::vector<float>& Audio(const sim::CorpusEntry& e);
+  const sim::CorpusEntry& Entry(const std::string& label, const std::string& speaker, int rep);
+  int Delay() {  // 0..3 ticks, seeded
+    rng_ = rng_ * 6364136223846793005ULL + 1442695040888963407ULL;
+    return static_cast<int>((rng_ >> 33) % 4);
+  }
+  void BasicEpoch(int epoch);
+  void TransferEpoch(int epoch);
+  void WaitActionEnd(int max_ticks);
+  nlohmann::json BasicTest(const std::string& plot_prefix);
+  std::vector<double> TransferTest(const std::string& plot_prefix);
+  int SilenceTest();
+  void Progress(const std::string& phase, size_t step, size_t steps, double rate, bool done = false);
+
+  Connection& c_;
+  const TeachArgs& a_;
+  std::vector<sim::CorpusEntry> corpus_;
+  std::vector<sim::BasicSkill> basic_;
+  std::vector<sim::Composite> composite_;
+  std::vector<std::string> speakers_, test_speakers_;
+  std::vector<int> train_reps_, test_reps_;
+  std::map<std::string, std::vector<float>> audio_;
+  uint64_t rng_ = 1;
+  uint64_t shuffle_state_ = 1;
+  int64_t ticks_ = 0;
+  int gap_samples_ = 0;
+  bool snapshots_unsupported_ = false;
+  std::string snapshot_note_;
+  int snapshots_made_ = 0;
+  bool tty_ = false;
+  int correct_ = 0, tried_ = 0;  // running rate of the current phase (training: agent fired right)
+  std::vector<double> basic_epoch_accuracy_;
+  std::vector<nlohmann::json> transfer_epochs_;
+  int wrong_actions_ = 0;
+  nlohmann::json trials_ = nlohmann::json::array();  // --trace: the last test's trials
+  static nlohmann::json TrialJson(const char* kind, const std::string& label, const std::string& speaker, int rep,
+                                  const std::vector<int>& ex) {
+    nlohmann::json on = nlohmann::json::array();
+    for (const auto& o : sim::Onsets(ex, 0)) on.push_back({o.index, o.action});
+    return {{"test", kind}, {"label", label}, {"speaker", speaker}, {"rep", rep}, {"onsets", on}};
+  }
+};
+
+const std::vector<float>& Teacher::Audio(const sim::CorpusEntry& e) {
+  auto it = audio_.find(e.path);
+  if (it != audio_.end()) return it->second;
+  auto buf = audio::ReadAudioFile(e.path);
+  if (!buf.ok()) throw TeachError{buf.status().ToString()};
+  return audio_.emplace(e.path, std::move(buf->samples)).first->second;
+}
+
+const sim::CorpusEntry& Teacher::Entry(const std::string& label, const std::string& speaker, int rep) {
+  const sim::CorpusEntry* e = sim::FindEntry(corpus_, label, speaker, rep);
+  if (!e) {
+    throw TeachError{"corpus " + a_.corpus + " has no file " + label + "_" + speaker + "_" + std::to_string(rep) +
+                     ".wav"};
+  }
+  return *e;
+}
+
+void Teacher::Progress(const std::string& phase, size_t step, size_t steps, double rate, bool done) {
+  if (!tty_) return;
+  const int width = 30;
+  const int fill = steps ? static_cast<int>(width * step / steps) : width;
+  std::string bar(static_cast<size_t>(fill), '#');
+  bar.resize(width, '.');
+  std::fprintf(stderr, "\r%-14s [%s] %4zu/%-4zu correct %5.1f%%  tick %lld ", phase.c_str(), bar.c_str(), step,
+               steps, 100.0 * rate, static_cast<long long>(ticks_));
+  if (done) std::fprintf(stderr, "\n");
+  std::fflush(stderr);
+}
+
+void Teacher::Snapshot(const std::string& label) {
+  if (snapshots_unsupported_) return;
+  auto r = c_.Call("snapshot.create", {{"label", label}});
+  if (!r.ok()) throw TeachError{"snapshot.create: " + r.status().message()};
+  if (!r->ok) {
+    if (r->error.code == protocol::WireCode::kUnsupported) {
+      snapshots_unsupported_ = true;
+      snapshot_note_ = DescribeError(r->error);
+      std::fprintf(stderr, "sailctl: teach: snapshots unavailable (%s); going on without them\n",
+                   snapshot_note_.c_str());
+      return;
+    }
+    throw TeachError{"snapshot.create: " + DescribeError(r->error)};
+  }
+  ++snapshots_made_;
+}
+
+void Teacher::Plot(const std::string& name, double seconds) {
+  if (a_.plot_dir.empty()) return;
+  std::string png;
+  Call("plot", {{"last", std::clamp(seconds, 0.01, 86400.0)}}, &png);
+  if (Status s = WriteFileAtomic(a_.plot_dir + "/" + name + ".png", png); !s.ok()) throw TeachError{s.ToString()};
+}
+
+// Basic training: (speaker, train rep, label) shuffled; utterance, 0-3 ticks,
+// imposed action for --action-ticks, gap.
+void Teacher::BasicEpoch(int epoch) {
+  struct Item {
+    const sim::CorpusEntry* e;
+    int action;
+  };
+  std::vector<Item> items;
+  for (const auto& s : speakers_) {
+    for (int rep : train_reps_) {
+      for (const auto& b : basic_) items.push_back({&Entry(b.label, s, rep), b.action});
+    }
+  }
+  std::vector<size_t> order(items.size());
+  for (size_t i = 0; i < order.size(); ++i) order[i] = i;
+  sim::SeededShuffle(order, shuffle_state_);
+  correct_ = tried_ = 0;
+  const std::string phase = "basic " + std::to_string(epoch) + "/" + std::to_string(a_.basic_epochs);
+  for (size_t k = 0; k < order.size(); ++k) {
+    const Item& it = items[order[k]];
+    std::vector<int> ex;
+    Say(Audio(*it.e), &ex);
+    const int d = Delay();
+    SilenceTicks(d, &ex);
+    // Training "correct": the agent's own first action before the imposition.
+    const int own = sim::FirstOnsetAction(ex, 0);
+    ++tried_;
+    if (own == it.action) ++correct_;
+    Impose(it.action, a_.action_ticks);
+    SilenceTicks(a_.action_ticks, nullptr);
+    Silence(gap_samples_, nullptr);
+    Progress(phase, k + 1, order.size(), tried_ ? static_cast<double>(correct_) / tried_ : 0);
+  }
+  Progress(phase, order.size(), order.size(), tried_ ? static_cast<double>(correct_) / tried_ : 0, true);
+}
+
+// Steps silence until the action running (or starting within max_ticks) ends.
+void Teacher::WaitActionEnd(int max_ticks) {
+  bool seen = false;
+  for (int t = 0; t < max_ticks; t += 2) {
+    std::vector<int> ex;
+    SilenceTicks(2, &ex);
+    for (int a : ex) {
+      if (a != 0) seen = true;
+      if (seen && a == 0) return;
+    }
+  }
+}
+
+void Teacher::TransferEpoch(int epoch) {
+  struct Item {
+    const sim::Composite* c;
+    std::string speaker;
+    int rep;
+  };
+  std::vector<Item> items;
+  for (const auto& s : speakers_) {
+    for (int rep : train_reps_) {
+      for (const auto& c : composite_) items.push_back({&c, s, rep});
+    }
+  }
+  std::vector<size_t> order(items.size());
+  for (size_t i = 0; i < order.size(); ++i) order[i] = i;
+  sim::SeededShuffle(order, shuffle_state_);
+  correct_ = tried_ = 0;
+  const std::string phase = "transfer " + std::to_string(epoch) + "/" + std::to_string(a_.transfer_epochs);
+  const int wait = static_cast<int>(std::lround(a_.gap / kTickSeconds));
+  for (size_t k = 0; k < order.size(); ++k) {
+    const Item& it = items[order[k]];
+    std::vector<int> ex;
+    Say(Audio(Entry(it.c->label, it.speaker, it.rep)), &ex);
+    // No imposed action: each hint as soon as the previous action ends.
+    for (const auto& h : it.c->hints) {
+      Say(Audio(Entry(h, it.speaker, it.rep)), nullptr);
+      WaitActionEnd(wait);
+    }
+    ++tried_;
+    if (sim::FirstOnsetAction(ex, 0) == it.c->chain.front()) ++correct_;
+    Silence(gap_samples_, nullptr);
+    Progress(phase, k + 1, order.size(), static_cast<double>(correct_) / tried_);
+  }
+  Progress(phase, order.size(), order.size(), tried_ ? static_cast<double>(correct_) / tried_ : 0, true);
+}
+
+std::vector<std::string> Concat(const std::vector<std::string>& a, const std::vector<std::string>& b) {
+  std::vector<std::string> out = a;
+  out.insert(out.end(), b.begin(), b.end());
+  return out;
+}
+
+nlohmann::json Teacher::BasicTest(const std::string& plot_prefix) {
+  Freeze(true);
+  trials_ = nlohmann::json::array();
+  const auto speakers = test_speakers_.empty() ? speakers_ : test_speakers_;
+  std::map<std::string, std::pair<int, int>> per;  // label -> (correct, tried)
+  int correct = 0, tried = 0, wrong = 0, correct_after = 0;
+  std::set<std::string> plotted;
+  for (const auto& s : speakers) {
+    for (int rep : test_reps_) {
+      for (const auto& b : basic_) {
+        std::vector<int> ex;
+        Say(Audio(Entry(b.label, s, rep)), &ex);
+        const size_t utterance_ticks = ex.size();
+        Silence(gap_samples_, &ex);
+        const int got = sim::FirstOnsetAction(ex, 0);
+        // Diagnostic: the first action starting in the last utterance tick or
+        // later (what the agent answered, ignoring fires during the word).
+        if (utterance_ticks > 0) {
+          const std::span<const int> tail(ex.data() + utterance_ticks - 1, ex.size() - utterance_ticks + 1);
+          if (sim::FirstOnsetAction(tail, utterance_ticks >= 2 ? ex[utterance_ticks - 2] : 0) == b.action) {
+            ++correct_after;
+          }
+        }
+        trials_.push_back(TrialJson("basic", b.label, s, rep, ex));
+        auto& [c, n] = per[b.label];
+        ++n;
+        ++tried;
+        if (got == b.action) {
+          ++c;
+          ++correct;
+        } else if (got != 0) {
+          ++wrong;
+        }
+        if (!plot_prefix.empty() && plotted.insert(b.label).second) {
+          Plot(plot_prefix + "-" + b.label, static_cast<double>(ex.size()) * kTickSeconds + 0.5);
+        }
+        Progress("basic test", static_cast<size_t>(tried), speakers.size() * test_reps_.size() * basic_.size(),
+                 static_cast<double>(correct) / tried);
+      }
+    }
+  }
+  Progress("basic test", static_cast<size_t>(tried), static_cast<size_t>(tried),
+           tried ? static_cast<double>(correct) / tried : 0, true);
+  Freeze(false);
+  nlohmann::json per_label = nlohmann::json::object();
+  for (const auto& [l, cn] : per) per_label[l] = cn.second ? static_cast<double>(cn.first) / cn.second : 0.0;
+  wrong_actions_ = wrong;
+  return {{"accuracy", tried ? static_cast<double>(correct) / tried : 0.0},
+          {"per_label", per_label},
+          {"trials", tried},
+          {"wrong_actions", wrong},
+          {"accuracy_after_utterance", tried ? static_cast<double>(correct_after) / tried : 0.0}};
+}
+
+std::vector<double> Teacher::TransferTest(const std::string& plot_prefix) {
+  Freeze(true);
+  if (!composite_.empty()) {
+    // Keep the basic test's trials only until the first transfer test.
+    nlohmann::json kept = nlohmann::json::array();
+    for (auto& t : trials_) {
+      if (t["test"] == "basic") kept.push_back(t);
+    }
+    trials_ = kept;
+  }
+  const auto speakers = test_speakers_.empty() ? speakers_ : test_speakers_;
+  size_t longest = 0;
+  for (const auto& c : composite_) longest = std::max(longest, c.chain.size());
+  std::vector<int> holds(longest, 0);
+  int tried = 0;
+  bool plotted = false;
+  const size_t total = speakers.size() * test_reps_.size() * composite_.size();
+  for (const auto& s : speakers) {
+    for (int rep : test_reps_) {
+      for (const auto& c : composite_) {
+        std::vector<int> ex;
+        Say(Audio(Entry(c.label, s, rep)), &ex);
+        Silence(gap_samples_, &ex);
+        const int prefix = sim::ChainPrefix(sim::ActionSequence(ex, 0), c.chain);
+        trials_.push_back(TrialJson("transfer", c.label, s, rep, ex));
+        for (int i = 0; i < prefix; ++i) ++holds[static_cast<size_t>(i)];
+        ++tried;
+        if (!plot_prefix.empty() && !plotted) {
+          Plot(plot_prefix, static_cast<double>(ex.size()) * kTickSeconds + 0.5);
+          plotted = true;
+        }
+        Progress("transfer test", static_cast<size_t>(tried), total,
+                 holds.empty() ? 0 : static_cast<double>(holds.back()) / tried);
+      }
+    }
+  }
+  Progress("transfer test", total, total, tried && !holds.empty() ? static_cast<double>(holds.back()) / tried : 0,
+           true);
+  Freeze(false);
+  std::vector<double> cr;
+  for (int h : holds) cr.push_back(tried ? static_cast<double>(h) / tried : 0.0);
+  return cr;
+}
+
+// Frozen silence: every action onset in it is a false fire.
+int Teacher::SilenceTest() {
+  if (a_.silence_test <= 0) return 0;
+  Freeze(true);
+  std::vector<int> ex;
+  const int64_t total = static_cast<int64_t>(std::lround(a_.silence_test * kRate));
+  // Chunks of 10 s keep each telemetry reply small.
+  for (int64_t done = 0; done < total;) {
+    const int64_t n = std::min<int64_t>(total - done, static_cast<int64_t>(10 * kRate));
+    Silence(n, &ex);
+    done += n;
+  }
+  Freeze(false);
+  return static_cast<int>(sim::Onsets(ex, 0).size());
+}
+
+int Teacher::Run() {
+  tty_ = !a_.no_progress && isatty(STDERR_FILENO);
+  rng_ = a_.seed * 0x9E3779B97F4A7C15ULL + 1;
+  shuffle_state_ = a_.seed;
+  if (c_.greeting().clock != "stepped") {
+    throw TeachError{"the daemon runs the " + c_.greeting().clock +
+                     " clock; teach needs `saild --clock stepped` (time must advance only by the teacher's audio)"};
+  }
+  auto corpus = sim::ScanCorpus(a_.corpus);
+  if (!corpus.ok()) throw TeachError{corpus.status().message()};
+  corpus_ = std::move(*corpus);
+  auto basic = sim::ParseBasicSpec(a_.basic, c_.greeting().effectors);
+  if (!basic.ok()) throw TeachError{basic.status().message()};
+  basic_ = std::move(*basic);
+  if (!a_.composite.empty()) {
+    auto comp = sim::ParseCompositeSpec(a_.composite, basic_);
+    if (!comp.ok()) throw TeachError{comp.status().message()};
+    composite_ = std::move(*comp);
+  }
+  auto tr = sim::ParseIntList(a_.train_reps);
+  if (!tr.ok() || tr->empty()) throw TeachError{"--train-reps: " + (tr.ok() ? "empty" : tr.status().message())};
+  train_reps_ = *tr;
+  test_speakers_ = sim::ParseStringList(a_.test_speakers);
+  speakers_ = sim::ParseStringList(a_.speakers);
+  std::set<std::string> all_speakers;
+  std::set<int> all_reps;
+  for (const auto& e : corpus_) {
+    all_speakers.insert(e.speaker);
+    all_reps.insert(e.rep);
+  }
+  if (speakers_.empty()) {
+    for (const auto& s : all_speakers) {
+      if (std::find(test_speakers_.begin(), test_speakers_.end(), s) == test_speakers_.end()) speakers_.push_back(s);
+    }
+  }
+  if (speakers_.empty()) throw TeachError{"no training speaker (all are --test-speakers?)"};
+  if (a_.test_reps.empty()) {
+    for (int r : all_reps) {
+      if (std::find(train_reps_.begin(), train_reps_.end(), r) == train_reps_.end()) test_reps_.push_back(r);
+    }
+  } else {
+    auto te = sim::ParseIntList(a_.test_reps);
+    if (!te.ok()) throw TeachError{"--test-reps: " + te.status().message()};
+    test_reps_ = *te;
+  }
+  if (test_reps_.empty()) throw TeachError{"no test repetition: give --test-reps (the corpus has no rep beyond --train-reps)"};
+  // Check every file the curriculum needs before the first tick.
+  for (const auto& s : Concat(speakers_, test_speakers_)) {
+    std::vector<int> reps = train_reps_;
+    reps.insert(reps.end(), test_reps_.begin(), test_reps_.end());
+    for (int rep : reps) {
+      for (const auto& b : basic_) Entry(b.label, s, rep);
+      for (const auto& c : composite_) Entry(c.label, s, rep);
+    }
+  }
+  gap_samples_ = static_cast<int>(std::lround(a_.gap * kRate));
+  if (!a_.plot_dir.empty()) {
+    std::error_code ec;
+    std::filesystem::create_directories(a_.plot_dir, ec);
+    if (ec) throw TeachError{"--plot-dir " + a_.plot_dir + ": " + ec.message()};
+  }
+
+  const auto t0 = std::chrono::steady_clock::now();
+  nlohmann::json basic_result;
+  nlohmann::json basic_epochs = nlohmann::json::array();
+  for (int e = 1; e <= a_.basic_epochs; ++e) {
+    BasicEpoch(e);
+    const bool last = e == a_.basic_epochs;
+    basic_result = BasicTest(last ? "basic-test" : "");
+    basic_epochs.push_back({{"epoch", e}, {"accuracy", basic_result["accuracy"]}});
+    Snapshot("basic-" + std::to_string(e));
+  }
+  if (a_.basic_epochs == 0) basic_result = BasicTest("basic-test");
+  const int silence_fires = SilenceTest();
+  basic_result["false_fires"] = silence_fires + basic_result["wrong_actions"].get<int>();
+  basic_result["silence_fires"] = silence_fires;
+  basic_result["silence_seconds"] = a_.silence_test;
+  basic_result["epochs"] = basic_epochs;
+
+  nlohmann::json out;
+  out["basic"] = basic_result;
+  std::vector<sim::RateSeries> series;
+  if (!composite_.empty()) {
+    nlohmann::json epochs = nlohmann::json::array();
+    for (int e = 1; e <= a_.transfer_epochs; ++e) {
+      TransferEpoch(e);
+      const auto cr = TransferTest(e == a_.transfer_epochs ? "transfer-test" : "");
+      epochs.push_back({{"epoch", e}, {"cr", cr}});
+      if (series.size() < cr.size()) {
+        for (size_t i = series.size(); i < cr.size(); ++i) series.push_back({"C.R." + std::to_string(i + 1), {}});
+      }
+      for (size_t i = 0; i < cr.size(); ++i) series[i].rates.push_back(cr[i]);
+      Snapshot("transfer-" + std::to_string(e));
+    }
+    out["transfer"] = {{"epochs", epochs}};
+  }
+  const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  out["ticks"] = ticks_;
+  out["wall_seconds"] = wall;
+  out["realtime_factor"] = wall > 0 ? static_cast<double>(ticks_) * kTickSeconds / wall : 0.0;
+  out["snapshots"] = snapshots_unsupported_ ? nlohmann::json(snapshot_note_) : nlohmann::json(snapshots_made_);
+  out["speakers"] = speakers_;
+  if (!test_speakers_.empty()) out["test_speakers"] = test_speakers_;
+  out["seed"] = a_.seed;
+  if (a_.trace) out["trials"] = trials_;
+
+  if (!a_.plot_dir.empty()) {
+    std::vector<double> b;
+    for (const auto& e : basic_epochs) b.push_back(e["accuracy"].get<double>());
+    std::vector<sim::RateSeries> all = {{"basic accuracy", b}};
+    all.insert(all.end(), series.begin(), series.end());
+    auto png = sim::DrawRatesPng("correct rate per epoch (basic epochs, then transfer epochs)", all, 900, 500);
+    if (!png.ok()) throw TeachError{png.status().ToString()};
+    if (Status s = WriteFileAtomic(a_.plot_dir + "/rates.png", *png); !s.ok()) throw TeachError{s.ToString()};
+  }
+
+  if (a_.json) return PrintJson(out);
+  std::printf("basic accuracy %.3f (%d trials), false fires %d (%d in %.0f s of silence)\n",
+              basic_result["accuracy"].get<double>(), basic_result["trials"].get<int>(),
+              basic_result["false_fires"].get<int>(), silence_fires, a_.silence_test);
+  for (const auto& [l, v] : basic_result["per_label"].items()) std::printf("  %-8s %.3f\n", l.c_str(), v.get<double>());
+  if (out.contains("transfer")) {
+    for (const auto& e : out["transfer"]["epochs"]) {
+      std::printf("transfer epoch %3d  C.R.", e["epoch"].get<int>());
+      for (const auto& v : e["cr"]) std::printf(" %.3f", v.get<double>());
+      std::printf("\n");
+    }
+  }
+  std::printf("%lld ticks in %.1f s: %.1fx real time\n", static_cast<long long>(ticks_), wall,
+              out["realtime_factor"].get<double>());
+  return kExitOk;
+}
+
+}  // namespace
+
+void RegisterTeachCommand(CLI::App& app, Context& ctx) {
+  auto a = std::make_shared<TeachArgs>();
+  CLI::App* cmd = app.add_subcommand("teach", "the AudioTeacher: teach basic skills and task transfer from a corpus");
+  cmd->add_option("--corpus", a->corpus, "corpus directory of LABEL_SPEAKER_REP audio files")->required();
+  cmd->add_option("--basic", a->basic, "basic skills LABEL=ACTION,... (e.g. one=1,two=2)")->required();
+  cmd->add_option("--composite", a->composite, "composite commands LABEL=LABEL+LABEL+... (e.g. start=one+two)");
+  cmd->add_option("--speakers", a->speakers, "training speakers (default: all but --test-speakers)");
+  cmd->add_option("--test-speakers", a->test_speakers, "speakers heard only in tests (default: none)");
+  cmd->add_option("--train-reps", a->train_reps, "repetitions to train on (default 0,1,2)");
+  cmd->add_option("--test-reps", a->test_reps, "repetitions to test on (default: all others)");
+  cmd->add_option("--basic-epochs", a->basic_epochs, "basic epochs (default 1)")->check(CLI::Range(0, 1000));
+  cmd->add_option("--transfer-epochs", a->transfer_epochs, "transfer epochs (default 1; only with --composite)")->check(CLI::Range(0, 1000));
+  cmd->add_option("--gap", a->gap, "seconds of silence after each trial (default 3.5)")->check(CLI::Range(0.5, 60.0));
+  cmd->add_option("--action-ticks", a->action_ticks, "ticks an imposed action is held (default 20)")
+      ->check(CLI::Range(1, 10000));
+  cmd->add_option("--seed", a->seed, "seed of the trial order and delays (default 1)");
+  cmd->add_option("--silence-test", a->silence_test,
+                  "seconds of frozen silence in which any action is a false fire (default 30)")
+      ->check(CLI::Range(0.0, 3600.0));
+  cmd->add_option("--plot-dir", a->plot_dir, "write PNG figures here (test timelines, rates per epoch)");
+  cmd->add_flag("--no-progress", a->no_progress, "no progress bar on stderr");
+  cmd->add_flag("--trace", a->trace,
+                "JSON gets \"trials\": each trial of the last basic and transfer tests with its action onsets "
+                "[tick offset, action]");
+  cmd->add_flag("--json", a->json, "print the result as one JSON object");
+  cmd->callback([&ctx, a] {
+    ctx.exit_code = WithConnection(ctx, "teach", [&](Connection& c) {
+      Teacher t(c, *a);
+      try {
+        return t.Run();
+      } catch (const TeachError& e) {
+        std::string m = e.message;
+        for (char& ch : m) {
+          if (ch == '\n') ch = ' ';
+        }
+        return Fail("teach: " + m);
+      }
+    });
+  });
+}
+
+}  // namespace sail::client

@@ -1,0 +1,115 @@
+// sim/teacher.h: corpus index, curriculum spec, seeded order, scoring.
+#include "sim/teacher.h"
+
+#include <gtest/gtest.h>
+
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+
+namespace sail::sim {
+namespace {
+
+TEST(TeacherSpecTest, ParsesBasicAndComposite) {
+  auto b = ParseBasicSpec("one=1,two=2,three=3", 4);
+  ASSERT_TRUE(b.ok()) << b.status().ToString();
+  ASSERT_EQ(b->size(), 3u);
+  EXPECT_EQ((*b)[1].label, "two");
+  EXPECT_EQ((*b)[1].action, 2);
+  auto c = ParseCompositeSpec("start=one+two+three", *b);
+  ASSERT_TRUE(c.ok()) << c.status().ToString();
+  ASSERT_EQ(c->size(), 1u);
+  EXPECT_EQ((*c)[0].chain, (std::vector<int>{1, 2, 3}));
+  EXPECT_EQ((*c)[0].hints, (std::vector<std::string>{"one", "two", "three"}));
+}
+
+TEST(TeacherSpecTest, RejectsBadSpecs) {
+  EXPECT_FALSE(ParseBasicSpec("", 4).ok());
+  EXPECT_FALSE(ParseBasicSpec("one", 4).ok());
+  EXPECT_FALSE(ParseBasicSpec("one=5", 4).ok());
+  EXPECT_FALSE(ParseBasicSpec("one=0", 4).ok());
+  EXPECT_FALSE(ParseBasicSpec("one=x", 4).ok());
+  EXPECT_FALSE(ParseBasicSpec("one=1,one=2", 4).ok());
+  auto b = ParseBasicSpec("1=1,2=2", 4);
+  ASSERT_TRUE(b.ok());
+  EXPECT_FALSE(ParseCompositeSpec("9=1+3", *b).ok());   // 3 is not basic
+  EXPECT_FALSE(ParseCompositeSpec("9=", *b).ok());
+  EXPECT_FALSE(ParseCompositeSpec("1=1+2", *b).ok());   // composite is a basic label
+  EXPECT_FALSE(ParseIntList("1,-2").ok());
+  EXPECT_FALSE(ParseIntList("1,,2").ok());
+  EXPECT_EQ(*ParseIntList("5,6,7"), (std::vector<int>{5, 6, 7}));
+  EXPECT_TRUE(ParseIntList("")->empty());
+}
+
+TEST(TeacherScoringTest, OnsetsIgnoreARunningAction) {
+  const std::vector<int> ex = {2, 2, 0, 0, 1, 1, 0, 3};
+  const auto on = Onsets(ex, 2);  // action 2 was running before the window
+  ASSERT_EQ(on.size(), 2u);
+  EXPECT_EQ(on[0].action, 1);
+  EXPECT_EQ(on[0].index, 4u);
+  EXPECT_EQ(FirstOnsetAction(ex, 2), 1);
+  EXPECT_EQ(FirstOnsetAction(ex, 0), 2);
+  EXPECT_EQ(FirstOnsetAction(std::vector<int>{0, 0, 0}, 0), 0);
+}
+
+TEST(TeacherScoringTest, ChainPrefixCountsActionsInOrder) {
+  const std::vector<int> chain = {1, 2, 3, 4};
+  // Repeats and pauses collapse: 1 1 _ 1 2 2 3 -> 1 2 3.
+  const auto seq = ActionSequence(std::vector<int>{0, 1, 1, 0, 1, 2, 2, 0, 3, 0}, 0);
+  EXPECT_EQ(seq, (std::vector<int>{1, 2, 3}));
+  EXPECT_EQ(ChainPrefix(seq, chain), 3);
+  EXPECT_EQ(ChainPrefix(std::vector<int>{2, 1}, chain), 0);     // wrong start
+  EXPECT_EQ(ChainPrefix(std::vector<int>{1, 3, 2}, chain), 1);  // a wrong action in between
+  EXPECT_EQ(ChainPrefix(std::vector<int>{1, 2, 3, 4, 1}, chain), 4);
+  EXPECT_EQ(ChainPrefix(std::vector<int>{}, chain), 0);
+}
+
+TEST(TeacherOrderTest, SeededShuffleIsAPermutationAndReproducible) {
+  std::vector<size_t> a(50), b(50);
+  for (size_t i = 0; i < 50; ++i) a[i] = b[i] = i;
+  uint64_t sa = 7, sb = 7;
+  SeededShuffle(a, sa);
+  SeededShuffle(b, sb);
+  EXPECT_EQ(a, b);
+  EXPECT_EQ(sa, sb);
+  std::vector<size_t> sorted = a;
+  std::sort(sorted.begin(), sorted.end());
+  for (size_t i = 0; i < 50; ++i) EXPECT_EQ(sorted[i], i);
+  std::vector<size_t> c(50);
+  for (size_t i = 0; i < 50; ++i) c[i] = i;
+  uint64_t sc = 8;
+  SeededShuffle(c, sc);
+  EXPECT_NE(a, c);
+}
+
+TEST(TeacherCorpusTest, ScansLabelSpeakerRepFiles) {
+  namespace fs = std::filesystem;
+  const fs::path dir = fs::temp_directory_path() / ("sail_teacher_test_" + std::to_string(::getpid()));
+  fs::create_directories(dir);
+  for (const char* n : {"one_s01_0.wav", "one_s01_1.wav", "two_s02_0.WAV", "README.txt", "bad_name.wav",
+                        "x_y_z.wav"}) {
+    std::ofstream(dir / n) << "x";
+  }
+  auto c = ScanCorpus(dir.string());
+  ASSERT_TRUE(c.ok()) << c.status().ToString();
+  ASSERT_EQ(c->size(), 3u);
+  EXPECT_EQ((*c)[0].label, "one");
+  EXPECT_EQ((*c)[1].rep, 1);
+  EXPECT_EQ((*c)[2].speaker, "s02");
+  EXPECT_NE(FindEntry(*c, "two", "s02", 0), nullptr);
+  EXPECT_EQ(FindEntry(*c, "two", "s02", 1), nullptr);
+  fs::remove_all(dir);
+  EXPECT_EQ(ScanCorpus(dir.string()).status().code(), StatusCode::kNotFound);
+}
+
+TEST(TeacherPlotTest, DrawsARatesChart) {
+  std::vector<RateSeries> s = {{"C.R.1", {0.2, 0.8, 1.0}}, {"C.R.2", {0.0, 0.5}}};
+  auto png = DrawRatesPng("t", s, 640, 400);
+  ASSERT_TRUE(png.ok()) << png.status().ToString();
+  ASSERT_GT(png->size(), 8u);
+  EXPECT_EQ(png->substr(1, 3), "PNG");
+  EXPECT_FALSE(DrawRatesPng("t", s, 10, 10).ok());
+}
+
+}  // namespace
+}  // namespace sail::sim
