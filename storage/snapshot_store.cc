@@ -597,7 +597,12 @@ StatusOr<SnapshotRow> SnapshotStore::Create(std::span<PagedFile* const> files, c
     Discard(b);
     return s.WithContext("snapshot create");
   }
-  for (PagedFile* f : files) f->ClearDirty();
+  // Dirty sets are relative to the head: only a snapshot that becomes the
+  // head may reset them (else the next snapshot, whose parent is still the
+  // old head, would miss the pages this one captured).
+  if (set_head) {
+    for (PagedFile* f : files) f->ClearDirty();
+  }
   if (stats_out != nullptr) *stats_out = b.stats;
   return b.row;
 }
@@ -631,7 +636,9 @@ StatusOr<std::unique_ptr<PendingSnapshot>> SnapshotStore::Capture(std::span<Page
     return s.WithContext("snapshot capture");
   }
   p->bytes_ = w.Take();
-  for (PagedFile* f : files) f->ClearDirty();
+  if (set_head) {
+    for (PagedFile* f : files) f->ClearDirty();  // see Create
+  }
   pending_ = true;
   if (stats_out != nullptr) *stats_out = p->built_.stats;
   return p;
