@@ -144,17 +144,18 @@ class SnapshotStore {
   // Captures the current content of files (the whole set: a file of the head
   // snapshot not in `files` is not part of the new one) as a new snapshot
   // whose parent is the head; if set_head, it becomes the head with
-  // head.journal_seq = meta.journal_seq. On success calls ClearDirty() on
-  // every file. REQUIRES: distinct valid names; each file's dirty set honours
-  // the PagedFile contract relative to the head.
+  // head.journal_seq = meta.journal_seq. On success with set_head, calls
+  // ClearDirty() on every file (without set_head the dirty sets stay relative
+  // to the unchanged head). REQUIRES: distinct valid names; each file's dirty
+  // set honours the PagedFile contract relative to the head.
   StatusOr<SnapshotRow> Create(std::span<PagedFile* const> files, const SnapshotMeta& meta, bool set_head = true,
                                CreateStats* stats = nullptr);
 
   // Two-phase Create, so that a snapshot does not stop the tick loop for the
   // fsyncs. Capture (owner thread, between ticks) copies the changed pages
   // into memory, builds the whole segment there (CPU only, no I/O besides
-  // reading the head index), and clears the files' dirty sets: from now on
-  // they are relative to the capture. Commit (any thread) writes, syncs,
+  // reading the head index), and (if set_head) clears the files' dirty sets:
+  // from now on they are relative to the capture. Commit (any thread) writes, syncs,
   // renames and commits it exactly like Create. One capture may be pending at
   // a time (Create/Capture/Rollback fail with kFailedPrecondition meanwhile).
   // If Commit fails, or the PendingSnapshot is destroyed uncommitted, its

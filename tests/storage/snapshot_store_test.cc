@@ -356,6 +356,29 @@ TEST_F(SnapshotStoreTest, FileSetChangesAndRestoreRemovesStrangers) {
   EXPECT_EQ(live_->Read(), c2);
 }
 
+// A snapshot that does not become the head must leave the dirty sets alone:
+// the next snapshot's parent is still the old head, and it has to contain the
+// pages changed since then.
+TEST_F(SnapshotStoreTest, SnapshotNotMadeHeadKeepsDirtySets) {
+  auto store = OpenStore();
+  ScribbleAt(live_.get(), 25, 30);
+  Snap(store.get(), 1);
+  ScribbleAt(live_.get(), 26, 30);
+  const Content c2 = live_->Read();
+  SnapshotMeta side;
+  side.label = "side";
+  auto b = store->Create(live_->Ptrs(), side, /*set_head=*/false);
+  ASSERT_TRUE(b.ok()) << b.status().ToString();
+  EXPECT_EQ(SnapshotContent(store.get(), b->id), c2);
+  auto p = store->Capture(live_->Ptrs(), side, /*set_head=*/false);
+  ASSERT_TRUE(p.ok()) << p.status().ToString();
+  auto pc = store->Commit(std::move(*p));
+  ASSERT_TRUE(pc.ok()) << pc.status().ToString();
+  EXPECT_EQ(SnapshotContent(store.get(), pc->id), c2);
+  SnapshotRow s3 = Snap(store.get(), 3);  // parent: snapshot 1; nothing written since the side ones
+  EXPECT_EQ(SnapshotContent(store.get(), s3.id), c2);
+}
+
 // Crash recovery: live files hold arbitrary damage (as after kill -9 with
 // unsnapshotted mmap writes); Restore with no basis compares every page.
 TEST_F(SnapshotStoreTest, RestoreWithoutBasisRepairsArbitraryLiveDamage) {
