@@ -840,8 +840,21 @@ StatusOr<SnapshotRow> SnapshotStore::Rollback(uint64_t id, std::span<PagedFile* 
   pre.kind = "pre-rollback";
   if (pre.label.empty()) pre.label = "before rollback to " + std::to_string(id);
   SAIL_ASSIGN_OR_RETURN(SnapshotRow undo, Create(files, pre, /*set_head=*/true));
-  SAIL_RETURN_IF_ERROR(Restore(id, live_dir, undo.id, stats).WithContext("rollback"));
-  SAIL_RETURN_IF_ERROR(catalog_->SetHead(Head{id, current.journal_seq}).WithContext("rollback"));
+  // From here the head is `undo` and the files' dirty sets are empty. If the
+  // restore or the head change fails, put the live files back to `undo` so
+  // that they equal the head again (a partly restored directory would make
+  // the next snapshot, built from empty dirty sets, silently wrong). basis 0:
+  // compare every page, whatever the failed restore left.
+  Status s = Restore(id, live_dir, undo.id, stats);
+  if (s.ok()) s = catalog_->SetHead(Head{id, current.journal_seq});
+  if (!s.ok()) {
+    Status back = Restore(undo.id, live_dir, /*basis=*/0);
+    if (!back.ok()) {
+      return s.WithContext("rollback (and putting the live files back to snapshot " + std::to_string(undo.id) +
+                           " failed too: " + back.ToString() + "; restart to recover them)");
+    }
+    return s.WithContext("rollback (live files left at snapshot " + std::to_string(undo.id) + ", the head)");
+  }
   return undo;
 }
 

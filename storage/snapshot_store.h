@@ -189,7 +189,9 @@ class SnapshotStore {
   // makes id the head with journal_seq = current.journal_seq. Returns the
   // pre-rollback snapshot: rolling back to it undoes the rollback. A crash at
   // any point leaves the head at the old state or at id, both consistent
-  // after recovery. REQUIRES: files live in live_dir; the caller reopens them.
+  // after recovery. If (2) or (3) fails, the live files are restored back to
+  // the pre-rollback snapshot (the head then) before the error is returned.
+  // REQUIRES: files live in live_dir; the caller reopens them.
   StatusOr<SnapshotRow> Rollback(uint64_t id, std::span<PagedFile* const> files, const std::string& live_dir,
                                  const SnapshotMeta& current, RestoreStats* stats = nullptr);
 

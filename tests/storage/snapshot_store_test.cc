@@ -739,10 +739,17 @@ TEST_F(SnapshotStoreTest, FaultsDuringRollbackAndGcKeepStateConsistent) {
     ScribbleAt(live_.get(), 71 + n, 20);
     SnapshotMeta cur;
     cur.tick = 100 + static_cast<int64_t>(n);
+    const Content before = live_->Read();
     env.FailNth(FaultOp::kWrite, n, n % 2 ? EIO : ENOSPC);
     auto r = (*store)->Rollback(s1.id, live_->Ptrs(), live_->dir(), cur);
     env.ClearFaults();
     live_->Close();
+    // A failed rollback leaves the live files as they were (whether the
+    // pre-rollback snapshot was taken or not): a half-done restore is undone
+    // by Rollback itself, not left for a restart.
+    if (!r.ok()) {
+      EXPECT_TRUE(live_->Read() == before) << "fault at write " << n << ": " << r.status().ToString();
+    }
     auto head = (*store)->GetHead();
     ASSERT_TRUE(head.ok() && head->has_value());
     ASSERT_SAIL_OK((*store)->Restore((*head)->snapshot_id, live_->dir(), 0));
