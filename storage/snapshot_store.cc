@@ -723,6 +723,9 @@ Status SnapshotStore::Restore(uint64_t id, const std::string& live_dir, uint64_t
   SAIL_ASSIGN_OR_RETURN(std::vector<std::string> names, env_->GetChildren(live_dir));
   for (const std::string& n : names) {
     if (target->Find(n) != nullptr) continue;
+    // Only regular files are the store's business: a subdirectory (which
+    // unlink cannot remove anyway) is left alone.
+    if (env_->GetChildren(live_dir + "/" + n).ok()) continue;
     SAIL_RETURN_IF_ERROR(env_->RemoveFile(live_dir + "/" + n).WithContext("restore"));
     ++stats.files_removed;
     dir_changed = true;

@@ -175,7 +175,8 @@ class SnapshotStore {
   StatusOr<std::string> ReadFileContent(uint64_t id, const std::string& name);
 
   // Makes the regular files in live_dir exactly the files of snapshot id
-  // (creating, resizing and rewriting pages; removing files not in it).
+  // (creating, resizing and rewriting pages; removing files not in it;
+  // subdirectories are left alone).
   // basis: a snapshot the live files are known to equal (only pages that
   // differ between the two are written), or 0 = unknown: every live page is
   // read and compared with the snapshot's checksum (crash recovery). Every

@@ -348,8 +348,12 @@ TEST_F(SnapshotStoreTest, FileSetChangesAndRestoreRemovesStrangers) {
   live_->Close();
   // A stranger in the live directory is removed by a restore.
   ASSERT_SAIL_OK(Env::Default()->WriteFileAtomically(live_->dir() + "/junk", "junk"));
+  // A subdirectory is not the store's: left alone, and no reason to fail.
+  ASSERT_SAIL_OK(Env::Default()->CreateDirIfMissing(live_->dir() + "/subdir"));
   RestoreStats rs;
   ASSERT_SAIL_OK(store->Restore(s1.id, live_->dir(), s2.id, &rs));
+  EXPECT_TRUE(Env::Default()->FileExists(live_->dir() + "/subdir"));
+  ASSERT_SAIL_OK(Env::Default()->RemoveDir(live_->dir() + "/subdir"));
   EXPECT_EQ(live_->Read(), c1);
   EXPECT_EQ(rs.files_removed, 2u);  // extra.bin and junk
   ASSERT_SAIL_OK(store->Restore(s2.id, live_->dir(), s1.id));
