@@ -566,12 +566,24 @@ Status SnapshotStore::Publish(Built* b) {
   return Status::Ok();
 }
 
-void SnapshotStore::Discard(const Built& b) {
-  // Nothing was committed: remove the uncommitted segment (Open() sweeps it
-  // if this fails too). The segment id is not reused either way.
-  segments_.erase(b.segment);
-  if (env_->FileExists(b.tmp_path)) (void)env_->RemoveFile(b.tmp_path);
-  if (env_->FileExists(b.final_path)) (void)env_->RemoveFile(b.final_path);
+void SnapshotStore::Discard(const Built& b) { DiscardSegment(b.segment, b.tmp_path, b.final_path); }
+
+void SnapshotStore::DiscardSegment(uint32_t id, const std::string& tmp_path, const std::string& final_path) {
+  // The segment id is not reused either way. The .tmp file was never
+  // published. The final file may be referenced after all if the catalog
+  // COMMIT failed ambiguously (SQLite can report an I/O error for a
+  // transaction that did reach the WAL): delete it only when the catalog
+  // positively does not know the segment; otherwise Open() sweeps it if it
+  // really is an orphan.
+  segments_.erase(id);
+  if (env_->FileExists(tmp_path)) (void)env_->RemoveFile(tmp_path);
+  if (!env_->FileExists(final_path)) return;
+  auto known = catalog_->ListSegments();
+  if (!known.ok()) return;
+  for (const SegmentRow& r : *known) {
+    if (r.id == id) return;
+  }
+  (void)env_->RemoveFile(final_path);
 }
 
 void SnapshotStore::StartBuilt(Built* b) {
@@ -1157,9 +1169,7 @@ Status SnapshotStore::Compact(double max_live_fraction, CompactStats* stats_out)
   }();
   index_cache_.clear();
   if (!s.ok()) {
-    segments_.erase(seg_id);
-    if (env_->FileExists(tmp_path)) (void)env_->RemoveFile(tmp_path);
-    if (env_->FileExists(final_path)) (void)env_->RemoveFile(final_path);
+    DiscardSegment(seg_id, tmp_path, final_path);
     return s.WithContext("compact");
   }
   stats.segments_compacted = victims.size();

@@ -274,6 +274,7 @@ class SnapshotStore {
   void StartBuilt(Built* b);
   Status Publish(Built* b);
   void Discard(const Built& b);
+  void DiscardSegment(uint32_t id, const std::string& tmp_path, const std::string& final_path);
   void Abandon(PendingSnapshot* p);
   friend class PendingSnapshot;
 
