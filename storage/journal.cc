@@ -143,7 +143,10 @@ Status ScanSegment(const std::string& path, std::string_view data, uint64_t name
     if (p != Parse::kOk) {
       std::string where = path + ": damaged record at offset " + std::to_string(pos);
       if (!is_last) return Status::Corruption(where + " in a sealed segment");
-      if (p == Parse::kBad && ValidRecordAfter(data, pos + 1, expect, expect + 1)) {
+      // Also for kTruncated: a flipped bit in a record's length field makes it
+      // look as if it ran past the end, and must not silently drop the
+      // acknowledged records behind it. A real torn tail has none after it.
+      if (ValidRecordAfter(data, pos + 1, expect, expect + 1)) {
         return Status::Corruption(where + " followed by valid records (not a torn tail)");
       }
       out->kind = p == Parse::kTruncated ? JournalTail::Kind::kTruncated : JournalTail::Kind::kBadChecksum;

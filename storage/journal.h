@@ -17,7 +17,7 @@
 //   key bytes, payload bytes
 //
 // Recovery: a damaged record at the end of the last segment (truncated, or a
-// bad checksum with nothing valid after it) is a torn tail: Open() reports it
+// bad checksum, with nothing valid after it) is a torn tail: Open() reports it
 // in JournalTail and truncates it. Damage anywhere else (a sealed segment, or a
 // bad record followed by a valid one) is kCorruption: acknowledged data would
 // be lost, so the journal refuses to open.

@@ -220,10 +220,12 @@ TEST(JournalTest, DamageFollowedByValidRecordsIsCorruption) {
   const std::string seg = OnlySegment(env, d.Sub("j"));
   std::string full;
   ASSERT_SAIL_OK(env->ReadFileToString(seg, &full));
-  // Flip one byte in every position of record 2 in turn: always refused.
+  // Flip one bit in every byte of record 2 in turn: always refused. (Every
+  // byte: the payload_len field, at +16..+19, once made the record look
+  // truncated and the valid records after it were dropped as a "torn tail".)
   const size_t r1 = kJournalHeaderBytes + kJournalRecordHeaderBytes + Key(1).size() + Payload(1).size();
   const size_t r2len = kJournalRecordHeaderBytes + Key(2).size() + Payload(2).size();
-  for (size_t off = r1; off < r1 + r2len; off += 5) {
+  for (size_t off = r1; off < r1 + r2len; ++off) {
     std::string bad = full;
     bad[off] ^= 0x01;
     ASSERT_SAIL_OK(env->WriteFileAtomically(seg, bad));
