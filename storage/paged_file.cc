@@ -46,17 +46,19 @@ Status MappedPagedFile::Map() {
 }
 
 Status MappedPagedFile::Resize(uint64_t new_size) {
-  const uint64_t old_size = size_;
-  region_.reset();
+  // Truncate with the old mapping still in place (nothing touches it until
+  // the remap), so a failed truncate leaves the object exactly as it was.
   SAIL_RETURN_IF_ERROR(env_->TruncateFile(path_, new_size));
+  const uint64_t old_size = size_;
   size_ = new_size;
-  SAIL_RETURN_IF_ERROR(Map());
   const uint64_t pages = (size_ + page_size_ - 1) / page_size_;
+  dirty_.resize((pages + 63) / 64, 0);
   uint64_t first = std::min(old_size, new_size) / page_size_;  // the partial page (if any) and beyond
   for (uint64_t p = first; p < pages; ++p) dirty_[p / 64] |= uint64_t{1} << (p % 64);
   // Bits of pages that no longer exist are cleared so DirtyPages stays in range.
   for (uint64_t p = pages; p < dirty_.size() * 64; ++p) dirty_[p / 64] &= ~(uint64_t{1} << (p % 64));
-  return Status::Ok();
+  // If the remap fails, data() is null and ReadPage fails until a Resize succeeds.
+  return Map();
 }
 
 void MappedPagedFile::MarkDirty(uint64_t offset, uint64_t length) {
@@ -90,6 +92,7 @@ std::vector<uint64_t> MappedPagedFile::DirtyPages() const {
 Status MappedPagedFile::ReadPage(uint64_t index, char* out) const {
   const uint64_t off = index * page_size_;
   if (off >= size_) return Status::OutOfRange(name_ + ": page " + std::to_string(index) + " past end of file");
+  if (!region_) return Status::FailedPrecondition(name_ + ": not mapped (a Resize failed)");
   const uint64_t n = std::min<uint64_t>(page_size_, size_ - off);
   std::memcpy(out, region_->data() + off, n);
   if (n < page_size_) std::memset(out + n, 0, page_size_ - n);

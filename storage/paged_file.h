@@ -65,7 +65,9 @@ class MappedPagedFile final : public PagedFile {
   ~MappedPagedFile() override;
 
   // Grows (zero-filled) or shrinks the file and remaps it; pages at or past
-  // the old end, and a partial last page, become dirty. data() may move.
+  // the old end, and a partial last page, become dirty. data() may move. If
+  // the truncate fails nothing changes; if the remap fails, data() is null
+  // (and ReadPage fails) until a later Resize succeeds.
   Status Resize(uint64_t new_size);
   char* data() { return region_ ? region_->data() : nullptr; }
   const char* data() const { return region_ ? region_->data() : nullptr; }

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <cerrno>
 #include <cstring>
 #include <string>
 #include <vector>
@@ -70,6 +71,33 @@ TEST(MappedPagedFileTest, DirtyTrackingAndResize) {
   std::string p0(4096, '\0');
   ASSERT_SAIL_OK((*g)->ReadPage(0, p0.data()));
   EXPECT_EQ(p0[4095], 'a');
+}
+
+// A failed truncate leaves the file mapped and usable (it used to unmap first
+// and leave data() null: the next Write or ReadPage dereferenced it).
+TEST(MappedPagedFileTest, FailedResizeKeepsTheFileUsable) {
+  TempDir d;
+  FaultInjectionEnv env(Env::Default());
+  auto f = MappedPagedFile::Open(&env, d.path(), "f", 4096);
+  ASSERT_TRUE(f.ok()) << f.status().ToString();
+  ASSERT_SAIL_OK((*f)->Resize(2 * 4096));
+  (*f)->Write(10, "before");
+  (*f)->ClearDirty();
+  env.SetError(FaultOp::kTruncate, EIO);
+  EXPECT_EQ((*f)->Resize(8 * 4096).code(), StatusCode::kIOError);
+  EXPECT_EQ((*f)->Resize(4096).code(), StatusCode::kIOError);
+  env.ClearFaults();
+  EXPECT_EQ((*f)->size(), 2u * 4096);
+  ASSERT_NE((*f)->data(), nullptr);
+  EXPECT_TRUE((*f)->DirtyPages().empty());
+  (*f)->Write(4096 + 1, "after");
+  std::string page(4096, '\0');
+  ASSERT_SAIL_OK((*f)->ReadPage(0, page.data()));
+  EXPECT_EQ(page.substr(10, 6), "before");
+  ASSERT_SAIL_OK((*f)->ReadPage(1, page.data()));
+  EXPECT_EQ(page.substr(1, 5), "after");
+  ASSERT_SAIL_OK((*f)->Resize(3 * 4096));
+  EXPECT_EQ((*f)->DirtyPages(), (std::vector<uint64_t>{1, 2}));
 }
 
 TEST(MappedPagedFileTest, PartialLastPageReadsZeroPadded) {
