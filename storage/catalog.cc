@@ -58,11 +58,19 @@ class Reset {
   sqlite3_stmt* s_;
 };
 
+// sqlite3_column_text is null for a NULL value (a damaged row) or when out
+// of memory; constructing a std::string from null is undefined.
+std::string Text(sqlite3_stmt* st, int col) {
+  const unsigned char* p = sqlite3_column_text(st, col);
+  return p == nullptr ? std::string() : std::string(reinterpret_cast<const char*>(p),
+                                                    static_cast<size_t>(sqlite3_column_bytes(st, col)));
+}
+
 SnapshotRow ReadRow(sqlite3_stmt* st, bool with_blobs) {
   SnapshotRow r;
   r.id = U(sqlite3_column_int64(st, 0));
-  r.label = reinterpret_cast<const char*>(sqlite3_column_text(st, 1));
-  r.kind = reinterpret_cast<const char*>(sqlite3_column_text(st, 2));
+  r.label = Text(st, 1);
+  r.kind = Text(st, 2);
   if (sqlite3_column_type(st, 3) != SQLITE_NULL) r.parent = U(sqlite3_column_int64(st, 3));
   r.tick = sqlite3_column_int64(st, 4);
   r.created_ms = sqlite3_column_int64(st, 5);

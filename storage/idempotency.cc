@@ -1,5 +1,6 @@
 #include "storage/idempotency.h"
 
+#include <algorithm>
 #include <cassert>
 #include <utility>
 #include <vector>
@@ -61,7 +62,9 @@ Status IdempotencyStore::Decode(std::string_view data) {
     return Status::Unsupported("idempotency keys: format version " + std::to_string(version));
   }
   std::vector<std::pair<std::string, InputAck>> entries;
-  entries.reserve(count);
+  // count comes from the input: never reserve more than the bytes can hold
+  // (an entry takes at least 18), or a damaged count would throw bad_alloc.
+  entries.reserve(std::min<size_t>(count, d.remaining() / 18));
   for (uint32_t i = 0; i < count; ++i) {
     uint16_t klen = 0;
     std::string_view key;
