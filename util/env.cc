@@ -559,29 +559,26 @@ FaultInjectionEnv::FileState& FaultInjectionEnv::StateFor(const std::string& pat
   return files_.emplace(path, std::move(st)).first->second;
 }
 
-void FaultInjectionEnv::NoteWrite(const std::string& path, uint64_t offset, uint64_t len) {
-  std::lock_guard<std::mutex> l(mu_);
+void FaultInjectionEnv::SaveForUndo(const std::string& path, uint64_t begin, uint64_t end) {
   FileState& st = StateFor(path);
-  if (offset >= st.synced_size || len == 0) return;  // beyond the synced size: cut by truncation
-  const uint64_t end = std::min(offset + len, st.synced_size);
-  std::string old(end - offset, '\0');
+  end = std::min(end, st.synced_size);  // bytes past the synced size are cut by truncation
+  if (begin >= end) return;
+  std::string old(end - begin, '\0');
   auto f = target()->NewRandomAccessFile(path);
   size_t got = 0;
-  if (f.ok()) (void)(*f)->Read(offset, old.size(), old.data(), &got);
+  if (f.ok()) (void)(*f)->Read(begin, old.size(), old.data(), &got);
   old.resize(got);
-  st.undo.emplace_back(offset, std::move(old));
+  st.undo.emplace_back(begin, std::move(old));
+}
+
+void FaultInjectionEnv::NoteWrite(const std::string& path, uint64_t offset, uint64_t len) {
+  std::lock_guard<std::mutex> l(mu_);
+  SaveForUndo(path, offset, offset + len);
 }
 
 void FaultInjectionEnv::NoteTruncate(const std::string& path, uint64_t new_size) {
   std::lock_guard<std::mutex> l(mu_);
-  FileState& st = StateFor(path);
-  if (new_size >= st.synced_size) return;
-  std::string old(st.synced_size - new_size, '\0');
-  auto f = target()->NewRandomAccessFile(path);
-  size_t got = 0;
-  if (f.ok()) (void)(*f)->Read(new_size, old.size(), old.data(), &got);
-  old.resize(got);
-  st.undo.emplace_back(new_size, std::move(old));
+  SaveForUndo(path, new_size, UINT64_MAX);
 }
 
 void FaultInjectionEnv::NoteSynced(const std::string& path) {
@@ -647,7 +644,10 @@ Status FaultInjectionEnv::RenameFile(const std::string& s, const std::string& d)
     }
   }
   (void)StateFor(s);
-  SAIL_RETURN_IF_ERROR(target()->RenameFile(s, d));
+  if (Status rs = target()->RenameFile(s, d); !rs.ok()) {
+    if (!r.backup.empty()) (void)target()->RemoveFile(r.backup);
+    return rs;
+  }
   FileState moved = std::move(files_[s]);
   files_.erase(s);
   files_[d] = std::move(moved);

@@ -274,7 +274,7 @@ class FaultInjectionEnv : public EnvWrapper {
   // (SIZE_MAX = none).
   Status MaybeFail(FaultOp op, const std::string& path, size_t* torn_keep = nullptr);
   // Records that [offset, offset+len) of path is about to be overwritten (the
-  // env saves the old bytes the first time since the last sync).
+  // env saves the old bytes below the synced size; undone newest first).
   void NoteWrite(const std::string& path, uint64_t offset, uint64_t len);
   void NoteTruncate(const std::string& path, uint64_t new_size);
   void NoteSynced(const std::string& path);
@@ -296,6 +296,9 @@ class FaultInjectionEnv : public EnvWrapper {
     int err = 0;
   };
   FileState& StateFor(const std::string& path);  // REQUIRES: mu_ held
+  // Saves the bytes of [begin, min(end, synced size)) of path for
+  // DropUnsyncedData to put back. REQUIRES: mu_ held.
+  void SaveForUndo(const std::string& path, uint64_t begin, uint64_t end);
   static std::string DirOf(const std::string& path);
 
   mutable std::mutex mu_;
