@@ -45,15 +45,21 @@ int RunFeatures(const FeaturesArgs& a) {
       std::printf("\n");
     }
   } else {
+    // Contract: one row per frame, 13 columns. The summary and the column
+    // names are '#' comment lines (numpy.loadtxt, awk and gnuplot skip them);
+    // frame t starts at t * 200 / 11025 s.
     std::printf("# %s: %d Hz, %d ch, %lld frames in -> %zu samples at 11025 Hz, %zu MFCC frames\n",
                 a.file.c_str(), buf->source_rate, buf->source_channels,
                 static_cast<long long>(buf->source_frames), buf->samples.size(), frames.size());
-    std::printf("%5s %7s", "frame", "t_s");
-    for (int i = 0; i < audio::MfccExtractor::kCoeffs; ++i) std::printf(" %8s", ("c" + std::to_string(i)).c_str());
+    std::printf("#");
+    for (int i = 0; i < audio::MfccExtractor::kCoeffs; ++i) {
+      std::printf(i == 0 ? "%8s" : " %9s", ("c" + std::to_string(i)).c_str());
+    }
     std::printf("\n");
-    for (size_t t = 0; t < frames.size(); ++t) {
-      std::printf("%5zu %7.3f", t, static_cast<double>(t * audio::MfccExtractor::kHop) / audio::kSampleRate);
-      for (const float v : frames[t]) std::printf(" %8.3f", static_cast<double>(v));
+    for (const auto& fr : frames) {
+      for (int i = 0; i < audio::MfccExtractor::kCoeffs; ++i) {
+        std::printf(i == 0 ? "%9.4f" : " %9.4f", static_cast<double>(fr[i]));
+      }
       std::printf("\n");
     }
   }

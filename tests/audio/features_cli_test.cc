@@ -56,6 +56,20 @@ TEST_F(FeaturesCliTest, CsvHasThirteenColumnsOneRowPerFrame) {
   ASSERT_EQ(t.exit_code, 0);
   EXPECT_NE(t.out.find("c12"), std::string::npos);
   EXPECT_EQ(CountLines(t.out), rows + 2);  // summary line + header + rows
+  // Without --csv too: every non-comment row is exactly 13 numbers (contract).
+  std::istringstream tin(t.out);
+  int table_rows = 0;
+  while (std::getline(tin, line)) {
+    if (!line.empty() && line[0] == '#') continue;
+    std::istringstream fields(line);
+    double v = 0;
+    int n = 0;
+    while (fields >> v) ++n;
+    EXPECT_TRUE(fields.eof()) << line;
+    EXPECT_EQ(n, 13) << line;
+    ++table_rows;
+  }
+  EXPECT_EQ(table_rows, rows);
 }
 
 TEST_F(FeaturesCliTest, MissingFile) {
