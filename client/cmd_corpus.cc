@@ -68,10 +68,14 @@ int RunSummary(const SummaryArgs& a) {
   std::error_code ec;
   if (!fs::is_directory(a.dir, ec)) return Fail("corpus summary: " + a.dir + ": not a directory");
   std::vector<std::string> names;
-  for (const auto& e : fs::directory_iterator(a.dir, ec)) {
-    if (!e.is_regular_file()) continue;
-    const std::string n = e.path().filename().string();
-    const std::string ext = e.path().extension().string();
+  // The error_code forms throughout: a range-for's ++ and is_regular_file()
+  // without one throw filesystem_error (a crash here) on an I/O error.
+  fs::directory_iterator it(a.dir, ec);
+  for (; !ec && it != fs::directory_iterator(); it.increment(ec)) {
+    std::error_code fec;
+    if (!it->is_regular_file(fec)) continue;
+    const std::string n = it->path().filename().string();
+    const std::string ext = it->path().extension().string();
     if (ext == ".tsv" || ext == ".txt" || ext == ".tmp") continue;
     if (audio::ParseCorpusFileName(n)) names.push_back(n);
   }
