@@ -214,7 +214,9 @@ std::vector<std::pair<int, int>> RepetitionJitter(const SpeakerSpec& s, int reps
       const double f = rng.Uniform(1.0 - kSpeedJitter, 1.0 + kSpeedJitter);
       const int speed = std::clamp(static_cast<int>(std::lround(s.base_speed * f)), 80, 450);
       ps = {pitch, speed};
-      // The jitter box holds 17 x ~33 pairs; past that, repeats are allowed.
+      // The jitter box holds 17 pitches x 27..37 speeds >= 459 pairs, so
+      // kMaxCorpusReps (400) always finds fresh ones; the cap only bounds the
+      // loop for callers asking for more.
       if (!seen.count(ps) || attempt > 1000) break;
     }
     seen.insert(ps);
@@ -271,7 +273,9 @@ StatusOr<std::vector<float>> SynthesizeWord(const std::string& word, const Voice
 
 StatusOr<std::vector<CorpusUtterance>> SynthesizeCorpus(const CorpusOptions& o) {
   if (o.out_dir.empty()) return Status::InvalidArgument("no output directory");
-  if (o.reps < 1 || o.reps > 500) return Status::InvalidArgument("reps must be in 1..500");
+  if (o.reps < 1 || o.reps > kMaxCorpusReps) {
+    return Status::InvalidArgument("reps must be in 1.." + std::to_string(kMaxCorpusReps));
+  }
   std::vector<std::string> words = o.words.empty() ? DefaultCorpusWords() : o.words;
   std::set<std::string> distinct;
   for (const auto& w : words) {

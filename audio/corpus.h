@@ -58,6 +58,9 @@ struct CorpusUtterance {
 };
 
 inline constexpr int kKeepSilenceMs = 50;
+// At most this many repetitions per (speaker, word): the smallest jitter box
+// (base speed 135) holds 17 x 27 = 459 distinct (pitch, speed) pairs.
+inline constexpr int kMaxCorpusReps = 400;
 
 // one two three four start upper lower left right ten
 std::vector<std::string> DefaultCorpusWords();
@@ -70,7 +73,8 @@ int MaxSpeakers();
 StatusOr<std::vector<SpeakerSpec>> MakeSpeakers(int n, uint64_t seed);
 
 // The (pitch, speed) of repetitions 0..reps-1 of one speaker for one word:
-// distinct pairs, each within the documented jitter of the base.
+// distinct pairs (for reps <= kMaxCorpusReps), each within the documented
+// jitter of the base.
 std::vector<std::pair<int, int>> RepetitionJitter(const SpeakerSpec& s, int reps, uint64_t seed,
                                                   const std::string& word);
 

@@ -167,7 +167,8 @@ void RegisterCorpusCommand(CLI::App& app, Context& ctx) {
   synth->add_option("--out", s->out, "output directory (created if absent)")->required();
   synth->add_option("--speakers", s->speakers, "number of synthetic speakers")
       ->check(CLI::Range(1, audio::MaxSpeakers()));
-  synth->add_option("--reps", s->reps, "repetitions per word and speaker")->check(CLI::Range(1, 500));
+  synth->add_option("--reps", s->reps, "repetitions per word and speaker")
+      ->check(CLI::Range(1, audio::kMaxCorpusReps));
   synth->add_option("--words", s->words,
                     "comma-separated words (default: one,two,three,four,start,upper,lower,left,right,ten)");
   synth->add_option("--seed", s->seed, "seed of the speakers' pitch/speed and the jitter");
