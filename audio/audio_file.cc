@@ -16,6 +16,7 @@ namespace sail::audio {
 namespace {
 
 constexpr int64_t kReadChunkFrames = 4096;
+constexpr int64_t kMaxReadFrames = 1 << 16;  // per Read() call
 
 uint32_t Le32(const unsigned char* p) {
   return static_cast<uint32_t>(p[0]) | static_cast<uint32_t>(p[1]) << 8 |
@@ -102,7 +103,9 @@ Status AudioFileReader::Read(int64_t max_frames, std::vector<float>* out, bool* 
     *eof = true;
     return Status::Ok();
   }
-  max_frames = std::max<int64_t>(1, max_frames);
+  // Clamp: the chunk buffer is max_frames * channels floats, and a caller's
+  // "read everything" (INT64_MAX) must not become a huge allocation.
+  max_frames = std::clamp<int64_t>(max_frames, 1, kMaxReadFrames);
   SNDFILE* sf = static_cast<SNDFILE*>(file_);
   chunk_.resize(static_cast<size_t>(max_frames) * channels_);
   const sf_count_t got = sf_readf_float(sf, chunk_.data(), max_frames);

@@ -4,7 +4,8 @@
 //
 // Errors (one Status, message names the file; docs/audio.md lists them):
 //   missing file                  -> kNotFound
-//   zero-length file / not a file -> kInvalidArgument ("empty file (0 bytes)")
+//   zero-length file              -> kInvalidArgument ("empty file (0 bytes)")
+//   not a regular file            -> kInvalidArgument ("not a regular file")
 //   not audio                     -> kCorruption ("not a readable audio file (...)")
 //   truncated WAV                 -> kCorruption ("truncated WAV: ...")
 //   zero frames                   -> kInvalidArgument ("no audio frames")
@@ -49,7 +50,7 @@ class AudioFileReader {
   AudioFileReader(const AudioFileReader&) = delete;
   AudioFileReader& operator=(const AudioFileReader&) = delete;
 
-  // Reads up to max_frames source frames (>= 1), appends the converted samples
+  // Reads up to max_frames source frames (clamped to 1..65536), appends the converted samples
   // to *out and sets *eof once the file is exhausted and the resampler flushed.
   // On error the reader is unusable (further calls return the same error).
   Status Read(int64_t max_frames, std::vector<float>* out, bool* eof);

@@ -4,6 +4,7 @@
 #include <sndfile.h>
 
 #include <cmath>
+#include <cstdint>
 #include <cstring>
 #include <random>
 
@@ -87,6 +88,14 @@ TEST(AudioFileTest, ChunkedReaderEqualsWholeFileBitForBit) {
     ASSERT_EQ(out.size(), whole->samples.size());
     ASSERT_EQ(std::memcmp(out.data(), whole->samples.data(), out.size() * sizeof(float)), 0) << seed;
   }
+  // "Read everything" in one call is clamped, not a multi-exabyte buffer.
+  auto r = AudioFileReader::Open(d.File("n.wav"));
+  ASSERT_TRUE(r.ok());
+  std::vector<float> out;
+  bool eof = false;
+  while (!eof) ASSERT_TRUE((*r)->Read(INT64_MAX, &out, &eof).ok());
+  ASSERT_EQ(out.size(), whole->samples.size());
+  EXPECT_EQ(std::memcmp(out.data(), whole->samples.data(), out.size() * sizeof(float)), 0);
 }
 
 TEST(AudioFileTest, WriteWav16RoundTrips) {
