@@ -419,6 +419,7 @@ int main(int argc, char** argv) {
         msizes.erase(std::remove_if(msizes.begin(), msizes.end(), [&](size_t s) { return s > hnsw_max; }), msizes.end());
       }
       for (auto& r : RunMethod(*m, d, msizes, timed, bf_seconds)) results.push_back(r);
+      std::ofstream(json_path + ".partial") << results.dump(2) << "\n";  // survives an interrupted run
     }
   }
   // Accuracy on the queries that brute force was timed on (a common subset).
