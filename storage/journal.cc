@@ -311,7 +311,10 @@ StatusOr<uint64_t> Journal::WriteRecords(std::span<const Entry> entries) {
     std::unique_ptr<WritableFile> old = std::move(active_);
     Status s = StartSegment(next_seq_);
     if (!s.ok()) {
-      active_ = std::move(old);  // keep appending to the old segment; retry the roll next time
+      // Keep the old segment active; this input is refused (not written) and
+      // the next Append retries the roll (NewWritableFile truncates any
+      // half-made file of the same name).
+      active_ = std::move(old);
       return s.WithContext("journal: starting a new segment");
     }
   }
