@@ -470,8 +470,9 @@ int Teacher::Run() {
   if (test_reps_.empty()) throw TeachError{"no test repetition: give --test-reps (the corpus has no rep beyond --train-reps)"};
   // Check every file the curriculum needs before the first tick.
   for (const auto& s : Concat(speakers_, test_speakers_)) {
-    std::vector<int> reps = train_reps_;
-    reps.insert(reps.end(), test_reps_.begin(), test_reps_.end());
+    const bool test_only = std::find(test_speakers_.begin(), test_speakers_.end(), s) != test_speakers_.end();
+    std::vector<int> reps = test_only ? std::vector<int>{} : train_reps_;
+    if (test_only || test_speakers_.empty()) reps.insert(reps.end(), test_reps_.begin(), test_reps_.end());
     for (int rep : reps) {
       for (const auto& b : basic_) Entry(b.label, s, rep);
       for (const auto& c : composite_) Entry(c.label, s, rep);
@@ -533,7 +534,7 @@ int Teacher::Run() {
     for (const auto& e : basic_epochs) b.push_back(e["accuracy"].get<double>());
     std::vector<sim::RateSeries> all = {{"basic accuracy", b}};
     all.insert(all.end(), series.begin(), series.end());
-    auto png = sim::DrawRatesPng("correct rate per epoch (basic epochs, then transfer epochs)", all, 900, 500);
+    auto png = sim::DrawRatesPng("correct rate per epoch: basic accuracy per basic epoch, C.R.i per transfer epoch", all, 900, 500);
     if (!png.ok()) throw TeachError{png.status().ToString()};
     if (Status s = WriteFileAtomic(a_.plot_dir + "/rates.png", *png); !s.ok()) throw TeachError{s.ToString()};
   }

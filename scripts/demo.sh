@@ -27,7 +27,7 @@ for _ in $(seq 100); do [ -S "$mem/saild.sock" ] && break; sleep 0.1; done
 kill -TERM "$saild_pid"; wait "$saild_pid" || true; trap - EXIT
 echo
 echo "== results (docs/experiments.md explains each figure)"
-jq -r '"basic skills: accuracy \(.basic.accuracy)  false fires \(.basic.false_fires)  (per label \(.basic.per_label|tostring))"' "$out/teach.json"
+jq -r '"basic skills: accuracy \(.basic.accuracy * 100 | round / 100)  false fires \(.basic.false_fires)  per label \(.basic.per_label | map_values(. * 100 | round / 100) | tostring)"' "$out/teach.json"
 printf '%-16s %s\n' "transfer epoch" "C.R.1  C.R.2  C.R.3  C.R.4"
 jq -r '.transfer.epochs[] | "\(.epoch)\t\(.cr|map(. * 100 | round / 100 | tostring)|join("   "))"' "$out/teach.json" |
   while IFS=$'\t' read -r e cr; do printf '%-16s %s\n' "$e" "$cr"; done
