@@ -86,12 +86,19 @@ TEST_P(ExtinctionTest, PunishmentStopsTwoLevelFasterThanSingleLevel) {
       << "single-level needed " << e1.punished << " punishments, two-level " << e2.punished;
 }
 
-// IHDR only: the brute force needs ~50 s for the 80 zero-reward trials
-// (it stopped at trial 76 there too; docs/agent.md).
+// IHDR only: the brute force needs ~50 s for 80 zero-reward trials (it stopped
+// at trial 76; docs/agent.md). Zero reward stops the behaviour at trial 56-87
+// over seeds 1-5 and IHDR q = 6 / 10 (docs/agent.md), so the budget is 150:
+// the earlier 80 had been set from one run (76) and failed when the IHDR
+// default q went from 10 to 6 (87).
+// SAIL_AGENT_SEED=N runs the streams with another seed and SAIL_AGENT_ZERO_BUDGET=N
+// changes the zero-reward budget (the measurements in docs/agent.md).
 TEST(ExtinctionZeroRewardTest, PersistentZeroRewardExtinguishesMoreSlowly) {
   Options two;
+  if (const char* seed = std::getenv("SAIL_AGENT_SEED")) two.seed = std::strtoull(seed, nullptr, 10);
+  const char* zero_budget = std::getenv("SAIL_AGENT_ZERO_BUDGET");
   const Extinction punished = Extinguish(two, -1, 40);
-  const Extinction zero = Extinguish(two, 0, 80);
+  const Extinction zero = Extinguish(two, 0, zero_budget ? std::atoi(zero_budget) : 150);
   std::printf("[ihdr] two-level: punishment stops at trial %d, zero reward at trial %d (acted %d times)\n",
               punished.trials_to_stop, zero.trials_to_stop, zero.acted);
   ASSERT_GT(zero.trials_to_stop, 0) << "zero reward never extinguished the behaviour";

@@ -68,6 +68,9 @@ class Harness {
     c.params = o.params;
     if (const char* k = std::getenv("SAIL_AGENT_INTERNAL")) c.params.value.internal_weight = std::atof(k);
     if (const char* k = std::getenv("SAIL_AGENT_THETA")) c.params.value.theta = std::atof(k);
+    if (const char* k = std::getenv("SAIL_AGENT_IHDR_Q")) {
+      c.params.trees.l1.q = c.params.trees.l2.q = static_cast<uint32_t>(std::atoi(k));
+    }
     if (const char* k = std::getenv("SAIL_AGENT_EPS")) c.params.value.epsilon = std::atof(k);
     if (const char* k = std::getenv("SAIL_AGENT_BEAM")) c.params.trees.l1.beam = c.params.trees.l2.beam = static_cast<uint32_t>(std::atoi(k));
     if (const char* k = std::getenv("SAIL_AGENT_LEAF")) c.params.trees.l1.leaf_capacity = c.params.trees.l2.leaf_capacity = static_cast<uint32_t>(std::atoi(k));
