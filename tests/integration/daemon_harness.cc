@@ -57,6 +57,9 @@ std::string ReadAll(int fd) {
 Daemon::Daemon(const std::string& clock, std::vector<std::string> extra) : dir_(MakeTempDir()) {
   std::vector<std::string> args = {SaildPath(), "--memory", memory(), "--clock", clock};
   args.insert(args.end(), extra.begin(), extra.end());
+  // Exploration knob: SAIL_SAILD_ABLATE=ihdr (for example) starts every test
+  // daemon with --ablate ihdr, to compare the learning with the brute force.
+  if (const char* a = std::getenv("SAIL_SAILD_ABLATE")) args.insert(args.end(), {"--ablate", a});
   const std::string log_path = dir_ + "/saild.log";
   std::vector<char*> argv;
   for (auto& a : args) argv.push_back(a.data());
