@@ -49,6 +49,18 @@ bool Server::TokenMatches(std::string_view presented) const noexcept {
 
 Status Server::Listen() {
   namespace fs = std::filesystem;
+  // Every option is checked before anything listens: a daemon that will refuse
+  // to start must never be reachable, not even for a moment.
+  asio::ip::address tcp_addr;
+  if (options_.tcp_port) {
+    if (options_.token.empty()) return Status::InvalidArgument("--tcp needs a non-empty --token-file");
+    boost::system::error_code addr_ec;
+    tcp_addr = asio::ip::make_address(options_.tcp_host, addr_ec);
+    if (addr_ec || !tcp_addr.is_loopback()) {
+      return Status::InvalidArgument("--tcp must be a loopback address (127.0.0.1 or ::1), got " +
+                                     options_.tcp_host);
+    }
+  }
   const fs::path path(options_.socket_path);
   if (path.empty()) return Status::InvalidArgument("no socket path");
   if (options_.socket_path.size() >= sizeof(sockaddr_un{}.sun_path)) {
@@ -93,14 +105,8 @@ Status Server::Listen() {
   AcceptUnix();
 
   if (options_.tcp_port) {
-    if (options_.token.empty()) return Status::InvalidArgument("--tcp needs a non-empty --token-file");
-    const auto addr = asio::ip::make_address(options_.tcp_host, ec);
-    if (ec || !addr.is_loopback()) {
-      return Status::InvalidArgument("--tcp must be a loopback address (127.0.0.1 or ::1), got " +
-                                     options_.tcp_host);
-    }
     tcp_.emplace(io_);
-    const asio::ip::tcp::endpoint ep(addr, *options_.tcp_port);
+    const asio::ip::tcp::endpoint ep(tcp_addr, *options_.tcp_port);
     tcp_->open(ep.protocol(), ec);
     if (!ec) tcp_->set_option(asio::socket_base::reuse_address(true), ec);
     if (!ec) tcp_->bind(ep, ec);
