@@ -20,13 +20,6 @@
 namespace sail::client {
 namespace {
 
-std::string OneLine(std::string s) {
-  for (char& c : s) {
-    if (c == '\n' || c == '\r') c = ' ';
-  }
-  return s;
-}
-
 struct SynthArgs {
   std::string out;
   int speakers = 10;
@@ -48,7 +41,7 @@ int RunSynth(const SynthArgs& a) {
     if (o.words.empty()) return Fail("corpus synth: --words is empty");
   }
   auto list = audio::SynthesizeCorpus(o);
-  if (!list.ok()) return Fail("corpus synth: " + OneLine(list.status().ToString()));
+  if (!list.ok()) return Fail("corpus synth: " + list.status().ToString());
   int64_t samples = 0;
   for (const auto& u : *list) samples += u.samples;
   std::printf("corpus synth: %zu files (%d speakers x %d reps x %zu words), %.1f s of audio in %s\n",
@@ -93,7 +86,7 @@ int RunSummary(const SummaryArgs& a) {
   for (const auto& n : names) {
     const auto cn = *audio::ParseCorpusFileName(n);
     auto buf = audio::ReadAudioFile(a.dir + "/" + n);
-    if (!buf.ok()) return Fail("corpus summary: " + OneLine(buf.status().ToString()));
+    if (!buf.ok()) return Fail("corpus summary: " + buf.status().ToString());
     const auto frames = audio::ComputeMfcc(buf->samples);
     const double dur = static_cast<double>(buf->samples.size()) / audio::kSampleRate;
     for (const auto& f : frames) {

@@ -17,16 +17,9 @@ struct FeaturesArgs {
   std::string dump_samples;
 };
 
-std::string OneLine(std::string s) {
-  for (char& c : s) {
-    if (c == '\n' || c == '\r') c = ' ';
-  }
-  return s;
-}
-
 int RunFeatures(const FeaturesArgs& a) {
   auto buf = audio::ReadAudioFile(a.file);
-  if (!buf.ok()) return Fail("features: " + OneLine(buf.status().ToString()));
+  if (!buf.ok()) return Fail("features: " + buf.status().ToString());
   if (!a.dump_samples.empty()) {
     // float32 little-endian, mono, 11025 Hz: the exact input of the MFCC stage.
     std::FILE* f = std::fopen(a.dump_samples.c_str(), "wb");

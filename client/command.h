@@ -25,7 +25,8 @@ struct Context {
   int exit_code = kExitOk;
 };
 
-// Prints "sailctl: <message>" on stderr and returns kExitError.
+// Prints "sailctl: <message>" as one line on stderr (newlines in message are
+// flattened) and returns kExitError.
 int Fail(const std::string& message);
 
 void RegisterFeaturesCommand(CLI::App& app, Context& ctx);

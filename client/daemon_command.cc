@@ -4,27 +4,18 @@
 
 namespace sail::client {
 
-namespace {
-std::string OneLine(std::string s) {
-  for (char& c : s) {
-    if (c == '\n' || c == '\r') c = ' ';
-  }
-  return s;
-}
-}  // namespace
-
 int WithConnection(const Context& ctx, std::string_view name, const std::function<int(Connection&)>& fn) {
   auto addr = ResolveAddress(ctx.socket);
   if (!addr.ok()) return Fail(std::string(name) + ": " + addr.status().message());
   auto conn = Connection::Open(*addr);
-  if (!conn.ok()) return Fail(std::string(name) + ": " + OneLine(conn.status().message()));
+  if (!conn.ok()) return Fail(std::string(name) + ": " + conn.status().message());
   return fn(**conn);
 }
 
 int CallAndReport(Connection& c, std::string_view name, std::string_view cmd, const nlohmann::json& args,
                   const std::function<int(const protocol::Reply&)>& on_ok, std::string_view payload) {
   auto r = c.Call(cmd, args, payload);
-  if (!r.ok()) return Fail(std::string(name) + ": " + OneLine(r.status().message()));
+  if (!r.ok()) return Fail(std::string(name) + ": " + r.status().message());
   if (!r->ok) return Fail(std::string(name) + ": " + DescribeError(r->error));
   return on_ok(*r);
 }

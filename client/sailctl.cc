@@ -8,7 +8,13 @@
 namespace sail::client {
 
 int Fail(const std::string& message) {
-  std::fprintf(stderr, "sailctl: %s\n", message.c_str());
+  // The contract's "one line on stderr": a message from a lower layer may carry
+  // newlines (libsndfile, the daemon's error text), so they are flattened here.
+  std::string line = message;
+  for (char& c : line) {
+    if (c == '\n' || c == '\r') c = ' ';
+  }
+  std::fprintf(stderr, "sailctl: %s\n", line.c_str());
   return kExitError;
 }
 
