@@ -188,6 +188,15 @@ void IhdrRegressor::Project(uint32_t node, const float* x, double* xp) const {
   }
 }
 
+uint32_t IhdrRegressor::BestChild(uint32_t node, const double* xp, double* scores) const {
+  Scores(node, xp, scores);
+  const uint32_t nc = NodeNc(CNODE(node));
+  uint32_t c = 0;
+  for (uint32_t i = 1; i < nc; ++i)
+    if (scores[i] < scores[c]) c = i;
+  return c;
+}
+
 void IhdrRegressor::Scores(uint32_t node, const double* xp, double* scores) const {
   const std::byte* r = CNODE(node);
   const uint32_t nc = NodeNc(r), dim = NodeDim(r);
@@ -502,11 +511,7 @@ Status IhdrRegressor::InsertExisting(uint32_t id, uint32_t ref, uint32_t parent_
     }
     const uint32_t node = Index(ref);
     Project(node, x, xp);
-    Scores(node, xp, sc);
-    const uint32_t nc = NodeNc(CNODE(node));
-    uint32_t c = 0;
-    for (uint32_t i = 1; i < nc; ++i)
-      if (sc[i] < sc[c]) c = i;
+    const uint32_t c = BestChild(node, xp, sc);
     parent_node = node;
     slot = c;
     ref = U32(CNODE(node) + L.child)[c];
@@ -810,11 +815,7 @@ StatusOr<LearnResult> IhdrRegressor::Learn(std::span<const float> x, std::span<c
     // Route by the node's (possibly re-fitted) SDNLL, exactly as Retrieve will;
     // a new pair usually, but not always, wins for the sample that made it.
     Project(node, x.data(), xp);
-    Scores(node, xp, sc);
-    const uint32_t nc = NodeNc(CNODE(node));
-    uint32_t c = 0;
-    for (uint32_t i = 1; i < nc; ++i)
-      if (sc[i] < sc[c]) c = i;
+    const uint32_t c = BestChild(node, xp, sc);
     parent = node;
     slot = c;
     ref = U32(CNODE(node) + L.child)[c];

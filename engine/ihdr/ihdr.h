@@ -104,6 +104,9 @@ class IhdrRegressor final : public Regressor {
   void Search(const float* x, SearchResult& out);
   // SDNLL of every cluster of internal node `node` for the projection xp.
   void Scores(uint32_t node, const double* xp, double* scores) const;
+  // The slot of the cluster with the smallest SDNLL (the learning route);
+  // scores is scratch of q doubles.
+  uint32_t BestChild(uint32_t node, const double* xp, double* scores) const;
   void Project(uint32_t node, const float* x, double* xp) const;
   void RefreshMdf(uint32_t node);
   // Updates the pair of x's virtual label; returns the new pair's slot when a
