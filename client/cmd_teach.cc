@@ -44,6 +44,7 @@ struct TeachArgs {
   int basic_epochs = 1;
   int transfer_epochs = 1;
   double gap = 3.5;
+  double hint_pause = 0.3;  // silence between a composite command and its first hint
   int action_ticks = 20;
   uint64_t seed = 1;
   std::string plot_dir;
@@ -289,6 +290,11 @@ void Teacher::TransferEpoch(int epoch) {
     const Item& it = items[order[k]];
     std::vector<int> ex;
     Say(Audio(Entry(it.c->label, it.speaker, it.rep)), &ex);
+    // The paper keeps consecutive commands "well separated" (its footnote
+    // 2): a hint spoken with no pause after the command is, in the 30-frame
+    // context, a different sound from the word the agent learned, and it
+    // elicits nothing (docs/experiments.md "The teacher").
+    SilenceTicks(static_cast<int>(std::lround(a_.hint_pause / kTickSeconds)), &ex);
     // No imposed action: each hint as soon as the previous action ends.
     for (const auto& h : it.c->hints) {
       Say(Audio(Entry(h, it.speaker, it.rep)), nullptr);
@@ -570,6 +576,9 @@ void RegisterTeachCommand(CLI::App& app, Context& ctx) {
   cmd->add_option("--test-reps", a->test_reps, "repetitions to test on (default: all others)");
   cmd->add_option("--basic-epochs", a->basic_epochs, "basic epochs (default 1)")->check(CLI::Range(0, 1000));
   cmd->add_option("--transfer-epochs", a->transfer_epochs, "transfer epochs (default 1; only with --composite)")->check(CLI::Range(0, 1000));
+  cmd->add_option("--hint-pause", a->hint_pause,
+                  "seconds of silence between a composite command and its first hint (default 0.3)")
+      ->check(CLI::Range(0.0, 10.0));
   cmd->add_option("--gap", a->gap, "seconds of silence after each trial (default 3.5)")->check(CLI::Range(0.5, 60.0));
   cmd->add_option("--action-ticks", a->action_ticks, "ticks an imposed action is held (default 20)")
       ->check(CLI::Range(1, 10000));

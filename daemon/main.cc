@@ -3,6 +3,7 @@
 //   saild --memory DIR [--socket PATH] [--clock realtime|stepped] [--effectors K]
 //         [--ablate ptree|attention|level2|ihdr]... [--tcp 127.0.0.1:PORT --token-file F]
 //         [--idle-timeout SECONDS] [--watch-buffer BYTES] [--telemetry-seconds S]
+//         [--param NAME=VALUE]...
 //
 // Threads: main = the I/O thread (io_context: sockets, sessions, signals,
 // watchdog); the tick thread (TickLoop: the Agent and the arm); one background
@@ -70,6 +71,7 @@ int main(int argc, char** argv) {
   std::string memory, socket_path, clock = "realtime", tcp, token_file, log_level = "info";
   int effectors = 4;
   std::vector<std::string> ablate;
+  std::vector<std::string> agent_params;
   double idle_timeout = 300, telemetry_seconds = 600;
   size_t watch_buffer = 256 * 1024;
   int rt_priority = 10;
@@ -77,6 +79,8 @@ int main(int argc, char** argv) {
   app.add_option("--socket", socket_path, "Unix socket path (default DIR/saild.sock)");
   app.add_option("--clock", clock, "realtime | stepped")->check(CLI::IsMember({"realtime", "stepped"}));
   app.add_option("--effectors", effectors, "K external effectors")->check(CLI::Range(1, protocol::kMaxEffectors));
+  app.add_option("--param", agent_params,
+                 "agent parameter NAME=VALUE, e.g. value.theta=0.1 (repeatable; names in docs/agent.md)");
   app.add_option("--ablate", ablate, "ptree | attention | level2 | ihdr (repeatable)")
       ->check(CLI::IsMember({"ptree", "attention", "level2", "ihdr"}));
   app.add_option("--tcp", tcp, "also listen on loopback TCP, 127.0.0.1:PORT (needs --token-file)");
@@ -148,6 +152,13 @@ int main(int argc, char** argv) {
     if (a == "attention") acfg.ablate.attention = true;
     if (a == "level2") acfg.ablate.level2 = true;
     if (a == "ihdr") acfg.ablate.ihdr = true;
+  }
+  for (const auto& p : agent_params) {
+    const auto eq = p.find('=');
+    if (eq == std::string::npos) return Die("--param wants NAME=VALUE, got '" + p + "'");
+    if (Status s = engine::SetParam(&acfg.params, p.substr(0, eq), p.substr(eq + 1)); !s.ok()) {
+      return Die("--param: " + s.ToString());
+    }
   }
   auto agent = engine::Agent::Open(acfg);
   if (!agent.ok()) return Die("cannot open the agent in " + memory + ": " + agent.status().ToString());

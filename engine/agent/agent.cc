@@ -36,6 +36,7 @@ class AgentImpl final : public Agent {
     audio::MfccNormalizer n;
     n.Apply(f);
     last_frame_ = f;
+    silence_ = f;
   }
 
   Status Tick(const TickInput& in, TickTelemetry* out) override {
@@ -72,7 +73,12 @@ class AgentImpl final : public Agent {
     }
     std::array<float, 13> scaled{};
     for (size_t i = 0; i < scaled.size(); ++i) {
-      scaled[i] = static_cast<float>(last_frame_[i] * config_.params.context.mfcc_scale);
+      // Relative to digital silence: silence is the zero vector, as the
+      // zeroed (unattended) channel is, and any sound is a rise in magnitude
+      // that intermodal attention sees at its first frame (docs/agent.md
+      // "Speech"). The normaliser alone maps silence to c0 = -40, so a
+      // word's onset *lowered* the magnitude and attention missed it.
+      scaled[i] = static_cast<float>((last_frame_[i] - silence_[i]) * config_.params.context.mfcc_scale);
     }
     CoreInput ci;
     ci.audio = scaled;
@@ -101,6 +107,10 @@ class AgentImpl final : public Agent {
       out->frozen = core_->frozen();
       out->proposed_action = ct.proposed_action;
       out->winner_tree = ct.winner_tree;
+      out->r_value = ct.r_value;
+      out->p_value = ct.p_value;
+      out->r_strength = ct.r_strength;
+      out->p_strength = ct.p_strength;
     }
     return Status::Ok();
   }
@@ -132,6 +142,7 @@ class AgentImpl final : public Agent {
   AgentConfig config_;
   std::unique_ptr<TwoLevelCore> core_;
   audio::MfccExtractor mfcc_;
+  audio::MfccFrame silence_{};  // the normalised MFCC of digital silence
   audio::MfccNormalizer norm_;
   audio::MfccFrame last_frame_{};
   std::vector<audio::MfccFrame> frames_;

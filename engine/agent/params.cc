@@ -1,7 +1,10 @@
 #include "engine/agent/params.h"
 
+#include <cerrno>
 #include <cmath>
+#include <cstdlib>
 #include <string>
+#include <variant>
 
 namespace sail::engine {
 
@@ -49,6 +52,85 @@ Status ValidateParams(const AgentParams& p) {
     if (!(g >= 0 && std::isfinite(g))) return bad("context gains");
   }
   return Status::Ok();
+}
+
+namespace {
+
+using FieldPtr = std::variant<double*, float*, int*, uint32_t*>;
+
+// The one list of settable fields; names follow the struct members.
+std::vector<std::pair<std::string, FieldPtr>> Fields(AgentParams& p) {
+  std::vector<std::pair<std::string, FieldPtr>> f;
+  for (auto [pre, q] : {std::pair{"puq1.", &p.puq1}, std::pair{"puq2.", &p.puq2}}) {
+    f.emplace_back(std::string(pre) + "length", &q->length);
+    f.emplace_back(std::string(pre) + "gamma", &q->gamma);
+    f.emplace_back(std::string(pre) + "mu", &q->mu);
+    f.emplace_back(std::string(pre) + "n_cap", &q->n_cap);
+  }
+  f.emplace_back("primed.capacity", &p.primed.capacity);
+  f.emplace_back("primed.sensation_blocks", &p.primed.sensation_blocks);
+  f.emplace_back("primed.action_match", &p.primed.action_match);
+  f.emplace_back("primed.sensation_floor", &p.primed.sensation_floor);
+  f.emplace_back("value.epsilon", &p.value.epsilon);
+  f.emplace_back("value.theta", &p.value.theta);
+  f.emplace_back("value.action_min", &p.value.action_min);
+  f.emplace_back("value.gate", &p.value.gate);
+  f.emplace_back("value.credit_weight", &p.value.credit_weight);
+  f.emplace_back("value.internal_weight", &p.value.internal_weight);
+  f.emplace_back("value.r_action_floor", &p.value.r_action_floor);
+  f.emplace_back("attention.beta", &p.attention.beta);
+  f.emplace_back("attention.beta_mean", &p.attention.beta_mean);
+  f.emplace_back("attention.audio_scale", &p.attention.audio_scale);
+  f.emplace_back("attention.action_scale", &p.attention.action_scale);
+  f.emplace_back("context.audio_gain", &p.context.audio_gain);
+  f.emplace_back("context.reward_gain", &p.context.reward_gain);
+  f.emplace_back("context.action_gain", &p.context.action_gain);
+  f.emplace_back("context.attention_gain", &p.context.attention_gain);
+  f.emplace_back("context.mfcc_scale", &p.context.mfcc_scale);
+  for (auto [pre, t] : {std::pair{"trees.l1.", &p.trees.l1}, std::pair{"trees.l2.", &p.trees.l2}}) {
+    f.emplace_back(std::string(pre) + "delta_x", &t->delta_x);
+    f.emplace_back(std::string(pre) + "delta_y", &t->delta_y);
+    f.emplace_back(std::string(pre) + "q", &t->q);
+    f.emplace_back(std::string(pre) + "leaf_capacity", &t->leaf_capacity);
+    f.emplace_back(std::string(pre) + "spawn_nspp", &t->spawn_nspp);
+    f.emplace_back(std::string(pre) + "beam", &t->beam);
+  }
+  return f;
+}
+
+}  // namespace
+
+Status SetParam(AgentParams* p, const std::string& name, const std::string& value) {
+  for (auto& [n, field] : Fields(*p)) {
+    if (n != name) continue;
+    const char* b = value.c_str();
+    char* e = nullptr;
+    errno = 0;
+    const bool integral = !std::holds_alternative<double*>(field) && !std::holds_alternative<float*>(field);
+    const double d = integral ? 0.0 : std::strtod(b, &e);
+    const long long i = integral ? std::strtoll(b, &e, 10) : 0;
+    if (value.empty() || e == nullptr || *e != '\0' || errno != 0) {
+      return Status::InvalidArgument("agent parameter " + name + ": '" + value + "' is not a number of its type");
+    }
+    if (auto* pd = std::get_if<double*>(&field)) **pd = d;
+    else if (auto* pf = std::get_if<float*>(&field)) **pf = static_cast<float>(d);
+    else if (auto* pi = std::get_if<int*>(&field)) {
+      if (i < -1000000000LL || i > 1000000000LL) return Status::InvalidArgument("agent parameter " + name + " out of range");
+      **pi = static_cast<int>(i);
+    } else {
+      if (i < 0 || i > 1000000000LL) return Status::InvalidArgument("agent parameter " + name + " out of range");
+      *std::get<uint32_t*>(field) = static_cast<uint32_t>(i);
+    }
+    return Status::Ok();
+  }
+  return Status::InvalidArgument("unknown agent parameter '" + name + "'");
+}
+
+std::vector<std::string> ParamNames() {
+  AgentParams p;
+  std::vector<std::string> names;
+  for (auto& [n, f] : Fields(p)) names.push_back(n);
+  return names;
 }
 
 namespace {

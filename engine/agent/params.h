@@ -8,6 +8,8 @@
 #define SAIL_ENGINE_AGENT_PARAMS_H_
 
 #include <cstdint>
+#include <string>
+#include <vector>
 
 #include "engine/ihdr/params.h"
 #include "util/hash.h"
@@ -37,8 +39,8 @@ struct PrimedParams {
 
 // Value system: confidence index (15) c = v / (d + ε) and the action selector.
 struct ValueParams {
-  double epsilon = 1e-3;   // ε, context units
-  double theta = 0.05;     // θ: an action fires iff the best c > θ
+  double epsilon = 2.0;    // ε, context units (docs/agent.md "Speech": why not "a small number")
+  double theta = 0.12;     // θ: an action fires iff the best c > θ
   double action_min = 0.3; // the winning entry's largest action component must reach this
   double gate = -0.05;     // level 2 passes level 1's action iff v(p2) > gate
   // Reward credit (Fig. 15): weight with which a reward overwrites the value of
@@ -94,6 +96,14 @@ AgentParams DefaultAgentParams();
 
 // kInvalidArgument naming the first bad field.
 Status ValidateParams(const AgentParams& p);
+
+// Sets one parameter by its dotted name, e.g. "value.theta", "puq1.mu",
+// "trees.l1.delta_x" (ParamNames() lists them all), from its decimal text.
+// kInvalidArgument for an unknown name or text that is not a number of the
+// field's type; the range is checked by ValidateParams, not here.
+Status SetParam(AgentParams* p, const std::string& name, const std::string& value);
+// Every name SetParam accepts, in a fixed order.
+std::vector<std::string> ParamNames();
 
 // Feeds every parameter into h (part of the learned state's identity).
 void HashParams(const AgentParams& p, Hasher& h);

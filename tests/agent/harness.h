@@ -48,10 +48,22 @@ struct Pattern {
   }
 };
 
+// The synthetic streams' units differ from speech's: a fresh noisy variant of
+// a pattern lies d ~ 3.6 context units from what was learned (speech: ~1.5),
+// and a near-silent context is not a trap here. The value system of these
+// tests is the paper's literal form, c = v / (d + ε) with ε "a small number"
+// (docs/agent.md "Speech" says why the speech defaults differ).
+inline AgentParams SyntheticStreamParams() {
+  AgentParams p = DefaultAgentParams();
+  p.value.epsilon = 1e-3;
+  p.value.theta = 0.05;
+  return p;
+}
+
 struct Options {
   int effectors = 3;
   Ablations ablate;
-  AgentParams params = DefaultAgentParams();
+  AgentParams params = SyntheticStreamParams();
   double pattern_noise = 0.15;
   double silence_noise = 0.02;
   uint64_t seed = 1;
@@ -74,6 +86,18 @@ class Harness {
     if (const char* k = std::getenv("SAIL_AGENT_EPS")) c.params.value.epsilon = std::atof(k);
     if (const char* k = std::getenv("SAIL_AGENT_BEAM")) c.params.trees.l1.beam = c.params.trees.l2.beam = static_cast<uint32_t>(std::atoi(k));
     if (const char* k = std::getenv("SAIL_AGENT_LEAF")) c.params.trees.l1.leaf_capacity = c.params.trees.l2.leaf_capacity = static_cast<uint32_t>(std::atoi(k));
+    // SAIL_AGENT_PARAMS="value.theta=0.1,puq1.mu=3": any SetParam name (exploration only).
+    if (const char* k = std::getenv("SAIL_AGENT_PARAMS")) {
+      std::string all = k;
+      for (size_t b = 0; b < all.size();) {
+        size_t e = all.find(',', b);
+        if (e == std::string::npos) e = all.size();
+        const std::string kv = all.substr(b, e - b);
+        const size_t eq = kv.find('=');
+        if (eq != std::string::npos) (void)SetParam(&c.params, kv.substr(0, eq), kv.substr(eq + 1));
+        b = e + 1;
+      }
+    }
     auto core = TwoLevelCore::Create(c, MakeTreeFactory(""));
     status_ = core.status();
     if (core.ok()) core_ = std::move(core).value();

@@ -60,6 +60,16 @@ Daemon::Daemon(const std::string& clock, std::vector<std::string> extra) : dir_(
   // Exploration knob: SAIL_SAILD_ABLATE=ihdr (for example) starts every test
   // daemon with --ablate ihdr, to compare the learning with the brute force.
   if (const char* a = std::getenv("SAIL_SAILD_ABLATE")) args.insert(args.end(), {"--ablate", a});
+  // SAIL_SAILD_PARAMS="value.theta=0.1,value.epsilon=2": one --param per entry.
+  if (const char* p = std::getenv("SAIL_SAILD_PARAMS")) {
+    const std::string all = p;
+    for (size_t b = 0; b < all.size();) {
+      size_t e = all.find(',', b);
+      if (e == std::string::npos) e = all.size();
+      if (e > b) args.insert(args.end(), {"--param", all.substr(b, e - b)});
+      b = e + 1;
+    }
+  }
   const std::string log_path = dir_ + "/saild.log";
   std::vector<char*> argv;
   for (auto& a : args) argv.push_back(a.data());

@@ -1,0 +1,276 @@
+// speech_probe: the basic-skill curriculum of `sailctl teach` run in process on
+// engine::Agent (no daemon), with every tick's telemetry written as CSV. It is
+// the analysis tool behind docs/agent.md "Speech": it shows when, in a test
+// utterance, each tree proposes and what attention sees, which the daemon's
+// correct rates alone cannot.
+//
+//   speech_probe --corpus DIR --basic one=1,two=2 --train-reps 0,1,2 --test-reps 3,4,5
+//                [--speakers a,b] [--epochs 1] [--csv ticks.csv] [--param name=value ...]
+//
+// Curriculum (as client/cmd_teach.cc): train: utterance, 0-3 ticks (seeded),
+// the action imposed for --action-ticks, then --gap seconds of silence; test
+// (frozen): utterance then --gap of silence, scored by the first onset; then
+// --silence-test seconds of frozen silence, every onset a false fire.
+#include <algorithm>
+#include <cstdio>
+#include <fstream>
+#include <map>
+#include <random>
+#include <string>
+#include <vector>
+
+#include <CLI/CLI.hpp>
+
+#include "audio/audio_file.h"
+#include "engine/agent/agent.h"
+#include "engine/agent/params.h"
+#include "sim/teacher.h"
+
+namespace {
+
+using sail::engine::kHopSamples;
+using sail::engine::kSampleRate;
+
+struct Probe {
+  std::unique_ptr<sail::engine::Agent> agent;
+  std::ofstream csv;
+  std::string phase;
+  std::string label;
+  int trial = 0;
+  std::vector<int> executed;
+
+  void Tick(const float* samples, int imposed) {
+    sail::engine::TickInput in;
+    in.audio = std::span<const float>(samples, kHopSamples);
+    in.imposed_action = imposed;
+    sail::engine::TickTelemetry t;
+    sail::Status s = agent->Tick(in, &t);
+    if (!s.ok()) {
+      std::fprintf(stderr, "speech_probe: tick: %s\n", s.ToString().c_str());
+      std::exit(1);
+    }
+    executed.push_back(t.executed_action);
+    if (csv.is_open()) {
+      csv << t.tick << ',' << phase << ',' << label << ',' << trial << ',' << t.energy << ',' << t.imposed_action
+          << ',' << t.executed_action << ',' << t.proposed_action << ',' << t.winner_tree << ',' << t.r_action << ','
+          << t.r_confidence << ',' << t.p_action << ',' << t.p_confidence << ',' << t.l2_value << ','
+          << (t.gated ? 1 : 0) << ',' << t.attention << ',' << t.eligibility_audio << ',' << t.eligibility_action
+          << ',' << t.r_value << ',' << t.r_strength << ',' << t.p_value << ',' << t.p_strength << '\n';
+    }
+  }
+  void Say(const std::vector<float>& pcm) {
+    std::vector<float> hop(kHopSamples, 0.0f);
+    for (size_t i = 0; i < pcm.size(); i += kHopSamples) {
+      std::fill(hop.begin(), hop.end(), 0.0f);
+      for (size_t j = 0; j < static_cast<size_t>(kHopSamples) && i + j < pcm.size(); ++j) hop[j] = pcm[i + j];
+      Tick(hop.data(), 0);
+    }
+  }
+  void Silence(int ticks, int imposed = 0) {
+    std::vector<float> hop(kHopSamples, 0.0f);
+    for (int i = 0; i < ticks; ++i) Tick(hop.data(), imposed);
+  }
+};
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"speech_probe: the basic-skill curriculum in process, per-tick CSV"};
+  std::string composite_spec;
+  int transfer_epochs = 0;
+  double hint_pause = 0;
+  std::string corpus_dir, basic_spec, train_list = "0,1,2", test_list = "3,4,5", speakers_list, csv_path;
+  std::vector<std::string> params, ablate;
+  int epochs = 1, action_ticks = 20;
+  double gap = 3.5, silence_test = 30;
+  uint64_t seed = 1;
+  app.add_option("--corpus", corpus_dir)->required();
+  app.add_option("--basic", basic_spec)->required();
+  app.add_option("--composite", composite_spec);
+  app.add_option("--transfer-epochs", transfer_epochs);
+  app.add_option("--hint-pause", hint_pause, "seconds of silence between the composite command and its first hint");
+  app.add_option("--train-reps", train_list);
+  app.add_option("--test-reps", test_list);
+  app.add_option("--speakers", speakers_list);
+  app.add_option("--epochs", epochs);
+  app.add_option("--action-ticks", action_ticks);
+  app.add_option("--gap", gap);
+  app.add_option("--silence-test", silence_test);
+  app.add_option("--seed", seed);
+  app.add_option("--csv", csv_path);
+  app.add_option("--param", params, "agent parameter NAME=VALUE (engine/agent/params.h names)");
+  app.add_option("--ablate", ablate);
+  CLI11_PARSE(app, argc, argv);
+
+  auto die = [](const sail::Status& s) {
+    std::fprintf(stderr, "speech_probe: %s\n", s.ToString().c_str());
+    std::exit(1);
+  };
+  auto corpus = sail::sim::ScanCorpus(corpus_dir);
+  if (!corpus.ok()) die(corpus.status());
+  auto basic = sail::sim::ParseBasicSpec(basic_spec, 4);
+  if (!basic.ok()) die(basic.status());
+  auto train = sail::sim::ParseIntList(train_list);
+  auto test = sail::sim::ParseIntList(test_list);
+  if (!train.ok()) die(train.status());
+  if (!test.ok()) die(test.status());
+  std::vector<std::string> speakers = sail::sim::ParseStringList(speakers_list);
+  if (speakers.empty()) {
+    for (const auto& e : corpus.value()) {
+      if (std::find(speakers.begin(), speakers.end(), e.speaker) == speakers.end()) speakers.push_back(e.speaker);
+    }
+  }
+
+  sail::engine::AgentConfig cfg;
+  for (const auto& a : ablate) {
+    if (a == "ptree") cfg.ablate.ptree = true;
+    else if (a == "attention") cfg.ablate.attention = true;
+    else if (a == "level2") cfg.ablate.level2 = true;
+    else if (a == "ihdr") cfg.ablate.ihdr = true;
+    else die(sail::Status::InvalidArgument("unknown ablation " + a));
+  }
+  for (const auto& p : params) {
+    const auto eq = p.find('=');
+    if (eq == std::string::npos) die(sail::Status::InvalidArgument("--param wants NAME=VALUE"));
+    if (auto s = sail::engine::SetParam(&cfg.params, p.substr(0, eq), p.substr(eq + 1)); !s.ok()) die(s);
+  }
+  auto agent = sail::engine::Agent::Open(cfg);
+  if (!agent.ok()) die(agent.status());
+  Probe probe;
+  probe.agent = std::move(agent).value();
+  if (!csv_path.empty()) {
+    probe.csv.open(csv_path);
+    probe.csv << "tick,phase,label,trial,energy,imposed,executed,proposed,winner,r_action,r_conf,p_action,p_conf,"
+                 "l2_value,gated,attention,elig_audio,elig_action,r_value,r_strength,p_value,p_strength\n";
+  }
+  std::map<std::string, std::vector<float>> cache;
+  auto audio = [&](const std::string& label, const std::string& spk, int rep) -> const std::vector<float>& {
+    const auto* e = sail::sim::FindEntry(corpus.value(), label, spk, rep);
+    if (e == nullptr) die(sail::Status::NotFound("no corpus file for " + label + "_" + spk + "_" + std::to_string(rep)));
+    auto it = cache.find(e->path);
+    if (it != cache.end()) return it->second;
+    auto buf = sail::audio::ReadAudioFile(e->path);
+    if (!buf.ok()) die(buf.status());
+    return cache.emplace(e->path, std::move(buf.value().samples)).first->second;
+  };
+  const int gap_ticks = static_cast<int>(gap * kSampleRate / kHopSamples);
+  uint64_t rng = seed;
+  std::mt19937_64 delay_rng(seed);
+  for (int ep = 1; ep <= epochs; ++ep) {
+    struct Item {
+      std::string label, spk;
+      int rep, action;
+    };
+    std::vector<Item> items;
+    for (const auto& s : speakers)
+      for (int rep : train.value())
+        for (const auto& b : basic.value()) items.push_back({b.label, s, rep, b.action});
+    std::vector<size_t> order(items.size());
+    for (size_t i = 0; i < order.size(); ++i) order[i] = i;
+    sail::sim::SeededShuffle(order, rng);
+    probe.phase = "train";
+    for (size_t k : order) {
+      const Item& it = items[k];
+      probe.label = it.label;
+      ++probe.trial;
+      probe.Say(audio(it.label, it.spk, it.rep));
+      probe.Silence(static_cast<int>(delay_rng() % 4));
+      probe.Silence(action_ticks, it.action);
+      probe.Silence(gap_ticks);
+    }
+  }
+  probe.agent->SetFrozen(true);
+  probe.phase = "test";
+  int correct = 0, tried = 0, wrong = 0;
+  std::printf("label speaker rep | first onset (action@tick offset)\n");
+  for (const auto& s : speakers) {
+    for (int rep : test.value()) {
+      for (const auto& b : basic.value()) {
+        probe.label = b.label;
+        ++probe.trial;
+        probe.executed.clear();
+        const auto& pcm = audio(b.label, s, rep);
+        probe.Say(pcm);
+        probe.Silence(gap_ticks);
+        const auto onsets = sail::sim::Onsets(probe.executed, 0);
+        const int got = onsets.empty() ? 0 : onsets.front().action;
+        ++tried;
+        if (got == b.action) ++correct;
+        else if (got != 0) ++wrong;
+        std::printf("%s %s %d | word %zu ticks |", b.label.c_str(), s.c_str(), rep,
+                    (pcm.size() + kHopSamples - 1) / kHopSamples);
+        for (size_t i = 0; i < onsets.size() && i < 6; ++i) std::printf(" %d@%zu", onsets[i].action, onsets[i].index);
+        std::printf("\n");
+      }
+    }
+  }
+  std::vector<sail::sim::Composite> composite;
+  if (!composite_spec.empty()) {
+    auto c = sail::sim::ParseCompositeSpec(composite_spec, basic.value());
+    if (!c.ok()) die(c.status());
+    composite = c.value();
+  }
+  for (int ep = 1; ep <= transfer_epochs && !composite.empty(); ++ep) {
+    probe.agent->SetFrozen(false);
+    probe.phase = "transfer";
+    std::vector<std::pair<std::string, int>> items;
+    for (const auto& s : speakers)
+      for (int rep : train.value()) items.emplace_back(s, rep);
+    std::vector<size_t> order(items.size() * composite.size());
+    for (size_t i = 0; i < order.size(); ++i) order[i] = i;
+    sail::sim::SeededShuffle(order, rng);
+    for (size_t k : order) {
+      const auto& c = composite[k % composite.size()];
+      const auto& [s, rep] = items[k / composite.size()];
+      probe.label = c.label;
+      ++probe.trial;
+      probe.Say(audio(c.label, s, rep));
+      probe.Silence(static_cast<int>(hint_pause * kSampleRate / kHopSamples));
+      for (const auto& h : c.hints) {
+        probe.Say(audio(h, s, rep));
+        // The next hint as soon as the running action ends (cmd_teach's WaitActionEnd).
+        bool seen = false;
+        for (int t = 0; t < gap_ticks; ++t) {
+          probe.executed.clear();
+          probe.Silence(1);
+          if (probe.executed.back() != 0) seen = true;
+          if (seen && probe.executed.back() == 0) break;
+        }
+      }
+      probe.Silence(gap_ticks);
+    }
+    probe.agent->SetFrozen(true);
+    probe.phase = "transfer-test";
+    std::vector<int> holds(4, 0);
+    int n = 0;
+    std::printf("transfer epoch %d:", ep);
+    for (const auto& s : speakers) {
+      for (int rep : test.value()) {
+        for (const auto& c : composite) {
+          probe.label = c.label;
+          ++probe.trial;
+          probe.executed.clear();
+          probe.Say(audio(c.label, s, rep));
+          probe.Silence(gap_ticks);
+          const auto seq = sail::sim::ActionSequence(probe.executed, 0);
+          const int prefix = sail::sim::ChainPrefix(seq, c.chain);
+          for (int i = 0; i < prefix && i < 4; ++i) ++holds[static_cast<size_t>(i)];
+          ++n;
+          std::printf(" [");
+          for (int a : seq) std::printf("%d", a);
+          std::printf("]");
+        }
+      }
+    }
+    std::printf(" C.R. %.2f %.2f %.2f %.2f\n", 1.0 * holds[0] / n, 1.0 * holds[1] / n, 1.0 * holds[2] / n,
+                1.0 * holds[3] / n);
+  }
+  probe.phase = "silence";
+  probe.label = "";
+  probe.executed.clear();
+  probe.Silence(static_cast<int>(silence_test * kSampleRate / kHopSamples));
+  const size_t fires = sail::sim::Onsets(probe.executed, 0).size();
+  std::printf("accuracy %.3f (%d/%d), wrong %d, silence fires %zu in %.0f s\n",
+              tried ? static_cast<double>(correct) / tried : 0.0, correct, tried, wrong, fires, silence_test);
+  return 0;
+}
