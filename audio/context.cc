@@ -64,6 +64,20 @@ void ContextWindow::Reset() noexcept {
   pushed_ = 0;
 }
 
+void ContextWindow::SaveState(StateWriter& w) const {
+  w.PutU64(pushed_);
+  w.PutF32s(buf_);
+}
+
+bool ContextWindow::LoadState(StateReader& r) {
+  uint64_t pushed = 0;
+  std::vector<float> buf(buf_.size());
+  if (!r.GetU64(&pushed) || !r.GetF32s(buf)) return false;
+  pushed_ = pushed;
+  buf_ = std::move(buf);
+  return true;
+}
+
 void ContextWindow::HashState(Hasher& h) const {
   h.UpdateString("context.v1");
   h.UpdateI64(layout_.effectors);

@@ -19,6 +19,7 @@
 
 #include "audio/mfcc.h"
 #include "util/hash.h"
+#include "util/state_codec.h"
 
 namespace sail::audio {
 
@@ -84,6 +85,10 @@ class ContextWindow {
 
   // Feeds the layout, the count and the vector into h.
   void HashState(Hasher& h) const;
+  // The count and the vector as bytes, and back. LoadState returns false
+  // (unchanged) on short bytes or a vector of another dimension.
+  void SaveState(StateWriter& w) const;
+  bool LoadState(StateReader& r);
 
  private:
   ContextLayout layout_;

@@ -135,6 +135,25 @@ void MfccExtractor::HashState(Hasher& h) const {
   for (int n = 0; n < kFrameSize; ++n) h.UpdateF64(ring_[(samples_ + n) % kFrameSize]);
 }
 
+void MfccExtractor::SaveState(StateWriter& w) const {
+  w.PutF64(prev_x_);
+  w.PutF64s(ring_);
+  w.PutU64(samples_);
+  w.PutU64(frames_);
+}
+
+bool MfccExtractor::LoadState(StateReader& r) {
+  double prev = 0;
+  std::array<double, kFrameSize> ring{};
+  uint64_t samples = 0, frames = 0;
+  if (!r.GetF64(&prev) || !r.GetF64s(ring) || !r.GetU64(&samples) || !r.GetU64(&frames)) return false;
+  prev_x_ = prev;
+  ring_ = ring;
+  samples_ = samples;
+  frames_ = frames;
+  return true;
+}
+
 std::vector<MfccFrame> ComputeMfcc(std::span<const float> samples) {
   MfccExtractor ex;
   std::vector<MfccFrame> out;

@@ -21,6 +21,7 @@
 #include <vector>
 
 #include "util/hash.h"
+#include "util/state_codec.h"
 
 namespace sail::audio {
 
@@ -64,6 +65,10 @@ class MfccExtractor {
   // Feeds the streaming state (previous sample, ring of the last 256
   // pre-emphasised samples in stream order, counters) into h.
   void HashState(Hasher& h) const;
+  // The streaming state (previous sample, ring, counters) as bytes, and back.
+  // LoadState returns false (state unchanged) if the bytes are short/damaged.
+  void SaveState(StateWriter& w) const;
+  bool LoadState(StateReader& r);
 
   // The filter bank weight of filter m (0-based, 0..25) on bin k (0..128).
   double FilterWeight(int m, int k) const noexcept { return filters_[m][k]; }

@@ -57,6 +57,20 @@ void MfccNormalizer::Apply(MfccFrame& f) noexcept {
   }
 }
 
+void MfccNormalizer::SaveState(StateWriter& w) const {
+  w.PutF64(level_);
+  w.PutU64(frames_);
+}
+
+bool MfccNormalizer::LoadState(StateReader& r) {
+  double level = 0;
+  uint64_t frames = 0;
+  if (!r.GetF64(&level) || !r.GetU64(&frames)) return false;
+  level_ = level;
+  frames_ = frames;
+  return true;
+}
+
 void MfccNormalizer::HashState(Hasher& h) const {
   h.UpdateString("mfccnorm.v1");
   h.UpdateF64(params_.attack);

@@ -32,6 +32,7 @@
 
 #include "audio/mfcc.h"
 #include "util/hash.h"
+#include "util/state_codec.h"
 
 namespace sail::audio {
 
@@ -83,6 +84,10 @@ class MfccNormalizer {
 
   // Feeds the level and the frame count (and the parameters) into h.
   void HashState(Hasher& h) const;
+  // The level and frame count as bytes, and back (the parameters come from
+  // the configuration). LoadState returns false (unchanged) on short bytes.
+  void SaveState(StateWriter& w) const;
+  bool LoadState(StateReader& r);
 
  private:
   NormalizerParams params_;

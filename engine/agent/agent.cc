@@ -8,6 +8,8 @@
 #include "audio/normalizer.h"
 #include "engine/agent/core.h"
 #include "engine/ihdr/open_regressor.h"
+#include "util/hash.h"
+#include "util/state_codec.h"
 
 namespace sail::engine {
 
@@ -23,6 +25,17 @@ RegressorFactory MakeTreeFactory(const std::string& memory_dir) {
 }
 
 namespace {
+
+// The SaveState blob (docs/storage.md §9a), little-endian:
+//   "SAILAGS1" | u32 version | u32 effectors | u8 ablation bits |
+//   u64 StateHash at save | u64 body length | body | u64 Checksum64(all before)
+constexpr std::string_view kStateMagic = "SAILAGS1";
+constexpr uint32_t kStateVersion = 1;
+constexpr size_t kStateHeaderBytes = 8 + 4 + 4 + 1 + 8 + 8;
+
+uint8_t AblationBits(const Ablations& a) {
+  return static_cast<uint8_t>((a.ptree ? 1 : 0) | (a.attention ? 2 : 0) | (a.level2 ? 4 : 0) | (a.ihdr ? 8 : 0));
+}
 
 class AgentImpl final : public Agent {
  public:
@@ -128,7 +141,88 @@ class AgentImpl final : public Agent {
   }
   Status Flush() override { return core_->Flush(); }
 
+  std::string SaveState() const override {
+    StateWriter body;
+    SaveBody(body);
+    StateWriter w;
+    std::string out(kStateMagic);
+    w.PutU32(kStateVersion);
+    w.PutU32(static_cast<uint32_t>(core_->effectors()));
+    out += w.data();
+    out.push_back(static_cast<char>(AblationBits(config_.ablate)));
+    StateWriter tail;
+    tail.PutU64(StateHash());
+    tail.PutBytes(body.data());
+    out += tail.data();
+    StateWriter sum;
+    sum.PutU64(Checksum64(out.data(), out.size()));
+    out += sum.data();
+    return out;
+  }
+
+  Status LoadState(std::string_view blob) override {
+    if (blob.size() < kStateHeaderBytes + 8 || blob.substr(0, kStateMagic.size()) != kStateMagic) {
+      return Status::Corruption("agent state: not a SAILAGS1 blob (" + std::to_string(blob.size()) + " bytes)");
+    }
+    StateReader sr(blob.substr(blob.size() - 8));
+    uint64_t sum = 0;
+    sr.GetU64(&sum);
+    if (sum != Checksum64(blob.data(), blob.size() - 8)) return Status::Corruption("agent state: checksum mismatch");
+    StateReader r(blob.substr(kStateMagic.size(), blob.size() - 8 - kStateMagic.size()));
+    uint32_t version = 0, effectors = 0;
+    r.GetU32(&version);
+    r.GetU32(&effectors);
+    if (version != kStateVersion) {
+      return Status::InvalidArgument("agent state: version " + std::to_string(version) + " (this build reads " +
+                                     std::to_string(kStateVersion) + ")");
+    }
+    // One raw byte: the ablation bits.
+    const auto ablate = static_cast<uint8_t>(blob[kStateMagic.size() + 8]);
+    StateReader rest(blob.substr(kStateMagic.size() + 9, blob.size() - 8 - kStateMagic.size() - 9));
+    if (static_cast<int>(effectors) != core_->effectors() || ablate != AblationBits(config_.ablate)) {
+      return Status::InvalidArgument("agent state: saved by an agent with K = " + std::to_string(effectors) +
+                                     " and ablation bits " + std::to_string(ablate) + ", this one has K = " +
+                                     std::to_string(core_->effectors()) + " and " +
+                                     std::to_string(AblationBits(config_.ablate)));
+    }
+    uint64_t saved_hash = 0;
+    std::string body;
+    if (!rest.GetU64(&saved_hash) || !rest.GetBytes(&body) || rest.remaining() != 0) {
+      return Status::Corruption("agent state: bad length fields");
+    }
+    // Loading is not atomic component by component, so keep the current
+    // state and put it back on any failure: the caller sees all or nothing.
+    StateWriter backup;
+    SaveBody(backup);
+    Status st = LoadBody(body);
+    if (st.ok() && StateHash() != saved_hash) {
+      st = Status::FailedPrecondition("agent state: state_hash after loading is " + HexU64(StateHash()) +
+                                      ", saved " + HexU64(saved_hash) +
+                                      " (the trees are not the ones this state was saved with)");
+    }
+    if (!st.ok()) {
+      const Status undo = LoadBody(backup.data());
+      if (!undo.ok()) return Status::Internal("agent state: cannot restore the previous state: " + undo.ToString());
+    }
+    return st;
+  }
+
  private:
+  void SaveBody(StateWriter& body) const {
+    core_->SaveState(body);
+    mfcc_.SaveState(body);
+    norm_.SaveState(body);
+    body.PutF32s(last_frame_);
+  }
+  Status LoadBody(std::string_view body) {
+    StateReader r(body);
+    if (!core_->LoadState(r) || !mfcc_.LoadState(r) || !norm_.LoadState(r) || !r.GetF32s(last_frame_) ||
+        !r.ok() || r.remaining() != 0) {
+      return Status::Corruption("agent state: the body is damaged or of another layout");
+    }
+    return Status::Ok();
+  }
+
   AgentConfig config_;
   std::unique_ptr<TwoLevelCore> core_;
   audio::MfccExtractor mfcc_;

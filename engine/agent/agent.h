@@ -18,6 +18,7 @@
 #include <memory>
 #include <span>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "engine/agent/params.h"
@@ -110,6 +111,23 @@ class Agent {
   };
   virtual std::vector<Tree> Trees() const = 0;
   virtual Status Flush() = 0;
+
+  // Everything of the agent's state that is NOT in the trees' files, as a
+  // versioned, checksummed blob (format "SAILAGS1" v1, docs/storage.md §9a):
+  // tick, frozen, both PUQs and the deferred primed writes, attention, the
+  // context window, last action and attention, the MFCC extractor's
+  // streaming state, the normaliser and the last MFCC frame; plus the
+  // StateHash() at the time of saving. Together with a copy of the trees'
+  // files taken at the same moment (after Flush()), it is the whole state.
+  virtual std::string SaveState() const = 0;
+  // Loads a blob made by SaveState() into this agent, whose trees must be
+  // the ones it was saved with (same files' content): afterwards StateHash()
+  // equals the saved StateHash() and the agent behaves bit-identically.
+  // Failure (and then the state is unchanged, bit for bit): kCorruption for
+  // damaged/truncated bytes, kInvalidArgument for a blob of another version
+  // or agent shape (effectors, ablations), kFailedPrecondition when the
+  // resulting StateHash() differs from the saved one (other trees).
+  virtual Status LoadState(std::string_view blob) = 0;
 };
 
 }  // namespace sail::engine

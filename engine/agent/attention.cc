@@ -33,6 +33,34 @@ IntermodalAttention::Winner IntermodalAttention::Update(double audio_magnitude,
   return winner_;
 }
 
+void IntermodalAttention::SaveState(StateWriter& w) const {
+  for (const Track* t : {&audio_, &action_}) {
+    w.PutF64(t->mean);
+    w.PutF64(t->var);
+    w.PutBool(t->started);
+  }
+  w.PutF64(e_audio_);
+  w.PutF64(e_action_);
+  w.PutI64(winner_);
+}
+
+bool IntermodalAttention::LoadState(StateReader& r) {
+  Track tracks[2];
+  for (Track& t : tracks) {
+    if (!r.GetF64(&t.mean) || !r.GetF64(&t.var) || !r.GetBool(&t.started)) return false;
+  }
+  double ea = 0, ex = 0;
+  int64_t w = 0;
+  if (!r.GetF64(&ea) || !r.GetF64(&ex) || !r.GetI64(&w)) return false;
+  if (w != kAudition && w != kAction) return r.Fail();
+  audio_ = tracks[0];
+  action_ = tracks[1];
+  e_audio_ = ea;
+  e_action_ = ex;
+  winner_ = static_cast<Winner>(w);
+  return true;
+}
+
 void IntermodalAttention::HashState(Hasher& h) const {
   h.UpdateString("attention.v1");
   for (const Track* t : {&audio_, &action_}) {

@@ -18,6 +18,7 @@
 
 #include "engine/agent/params.h"
 #include "util/hash.h"
+#include "util/state_codec.h"
 
 namespace sail::engine {
 
@@ -35,6 +36,10 @@ class IntermodalAttention {
   Winner winner() const noexcept { return winner_; }
 
   void HashState(Hasher& h) const;
+  // The two tracks, eligibilities and winner as bytes, and back. LoadState
+  // returns false (unchanged) on short or damaged bytes.
+  void SaveState(StateWriter& w) const;
+  bool LoadState(StateReader& r);
 
  private:
   struct Track {

@@ -239,6 +239,37 @@ uint64_t TwoLevelCore::LearnedHash() const {
   return h.Digest();
 }
 
+void TwoLevelCore::SaveState(StateWriter& w) const {
+  attention_.SaveState(w);
+  window_.SaveState(w);
+  w.PutI64(last_executed_);
+  w.PutI64(last_attention_);
+  w.PutBool(frozen_);
+  w.PutU64(tick_);
+  l1_->SaveState(w);
+  w.PutBool(l2_ != nullptr);
+  if (l2_) l2_->SaveState(w);
+}
+
+bool TwoLevelCore::LoadState(StateReader& r) {
+  if (!attention_.LoadState(r) || !window_.LoadState(r)) return false;
+  int64_t last_executed = 0, last_attention = 0;
+  bool frozen = false, has_l2 = false;
+  uint64_t tick = 0;
+  if (!r.GetI64(&last_executed) || !r.GetI64(&last_attention) || !r.GetBool(&frozen) || !r.GetU64(&tick)) {
+    return false;
+  }
+  if (last_executed < 0 || last_executed > k_ || last_attention < 0 || last_attention > 1) return r.Fail();
+  if (!l1_->LoadState(r) || !r.GetBool(&has_l2)) return false;
+  if (has_l2 != (l2_ != nullptr)) return r.Fail();
+  if (l2_ && !l2_->LoadState(r)) return false;
+  last_executed_ = static_cast<int>(last_executed);
+  last_attention_ = static_cast<int>(last_attention);
+  frozen_ = frozen;
+  tick_ = tick;
+  return true;
+}
+
 void TwoLevelCore::HashState(Hasher& h) const {
   h.UpdateU64(LearnedHash());
   attention_.HashState(h);

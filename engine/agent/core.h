@@ -104,6 +104,11 @@ class TwoLevelCore {
   // Feeds everything (learned + behavioural: attention, context window, last
   // action, tick) into h.
   void HashState(Hasher& h) const;
+  // Everything not in the trees' files (attention, context window, PUQs,
+  // deferred writes, last action/attention, frozen, tick) as bytes, and back.
+  // LoadState returns false on short/damaged bytes, possibly partly loaded.
+  void SaveState(StateWriter& w) const;
+  bool LoadState(StateReader& r);
 
   std::vector<std::pair<std::string, Regressor*>> Trees();
   const audio::ContextLayout& layout() const noexcept { return window_.layout(); }

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
 
 namespace sail::engine {
 
@@ -197,6 +198,30 @@ Status Lbe::Learn(const LbeLearnInput& in) {
 void Lbe::ResetChains() {
   puq_.Clear();
   pending_r_ = pending_p_ = r_action_start_ = Ref{};
+}
+
+void Lbe::SaveState(StateWriter& w) const {
+  puq_.SaveState(w);
+  for (const Ref* r : {&pending_r_, &pending_p_, &r_action_start_}) {
+    w.PutU32(r->prototype);
+    w.PutI64(r->slot);
+    w.PutU32(r->stamp);
+  }
+}
+
+bool Lbe::LoadState(StateReader& r) {
+  Ref refs[3];
+  if (!puq_.LoadState(r)) return false;
+  for (Ref& ref : refs) {
+    int64_t slot = 0;
+    if (!r.GetU32(&ref.prototype) || !r.GetI64(&slot) || !r.GetU32(&ref.stamp)) return false;
+    if (slot < INT32_MIN || slot > INT32_MAX) return r.Fail();
+    ref.slot = static_cast<int32_t>(slot);
+  }
+  pending_r_ = refs[0];
+  pending_p_ = refs[1];
+  r_action_start_ = refs[2];
+  return true;
 }
 
 void Lbe::HashState(Hasher& h) const {

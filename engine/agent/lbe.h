@@ -25,6 +25,7 @@
 #include "engine/agent/puq.h"
 #include "engine/regressor.h"
 #include "util/hash.h"
+#include "util/state_codec.h"
 #include "util/status.h"
 
 namespace sail::engine {
@@ -89,6 +90,12 @@ class Lbe {
   Regressor* ptree() noexcept { return ptree_.get(); }
   const Puq& puq() const noexcept { return puq_; }
   void HashState(Hasher& h) const;
+  // Everything of this LBE that is not in its trees (the PUQ, the deferred
+  // writes, the action-start reference) as bytes, and back. LoadState
+  // returns false on short/damaged bytes (the LBE may then be partly loaded;
+  // Agent::LoadState restores the whole agent in that case).
+  void SaveState(StateWriter& w) const;
+  bool LoadState(StateReader& r);
 
  private:
   struct Ref {

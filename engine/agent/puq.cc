@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cassert>
+#include <cstdint>
 
 namespace sail::engine {
 
@@ -38,6 +39,40 @@ void Puq::HashState(Hasher& h) const {
     h.Update(&it.reward, sizeof it.reward);
     h.UpdateU64(it.action_start ? 1 : 0);
   }
+}
+
+void Puq::SaveState(StateWriter& w) const {
+  w.PutU64(static_cast<uint64_t>(size_));
+  for (int i = 0; i < size_; ++i) {
+    const PuqItem& it = at(i);
+    w.PutU32(it.prototype);
+    w.PutI64(it.slot);
+    w.PutU32(it.stamp);
+    w.PutF32(it.reward);
+    w.PutBool(it.action_start);
+  }
+}
+
+bool Puq::LoadState(StateReader& r) {
+  uint64_t n = 0;
+  if (!r.GetU64(&n)) return false;
+  if (n > ring_.size()) return r.Fail();
+  std::vector<PuqItem> items(static_cast<size_t>(n));
+  for (PuqItem& it : items) {
+    int64_t slot = 0;
+    if (!r.GetU32(&it.prototype) || !r.GetI64(&slot) || !r.GetU32(&it.stamp) || !r.GetF32(&it.reward) ||
+        !r.GetBool(&it.action_start)) {
+      return false;
+    }
+    if (slot < INT32_MIN || slot > INT32_MAX) return r.Fail();
+    it.slot = static_cast<int32_t>(slot);
+  }
+  // Stored from ring index 0: the order of the items, not their ring
+  // position, is what behaviour (and HashState) depends on.
+  head_ = 0;
+  size_ = static_cast<int>(n);
+  for (size_t i = 0; i < items.size(); ++i) ring_[i] = items[i];
+  return true;
 }
 
 void PuqBlend(std::span<float> dst, std::span<const float> src, double gamma, double w) noexcept {

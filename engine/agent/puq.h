@@ -21,6 +21,7 @@
 
 #include "engine/agent/params.h"
 #include "util/hash.h"
+#include "util/state_codec.h"
 
 namespace sail::engine {
 
@@ -52,6 +53,10 @@ class Puq {
   int CreditActionStart(float r) noexcept;
 
   void HashState(Hasher& h) const;
+  // The queued items (oldest first) as bytes, and back. LoadState returns
+  // false (unchanged) on short bytes or more items than length().
+  void SaveState(StateWriter& w) const;
+  bool LoadState(StateReader& r);
 
  private:
   std::vector<PuqItem> ring_;

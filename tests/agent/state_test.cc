@@ -1,0 +1,219 @@
+// Agent::SaveState / LoadState (engine/agent/agent.h): the state that is not
+// in the trees' files, saved and loaded so that a restored agent continues
+// bit-identically (docs/storage.md §9a).
+#include <cmath>
+#include <filesystem>
+#include <random>
+#include <string>
+#include <vector>
+
+#include <gtest/gtest.h>
+
+#include "engine/agent/agent.h"
+
+namespace sail::engine {
+namespace {
+
+namespace fs = std::filesystem;
+
+// One hop of a seeded tone (freq > 0) or of faint noise (freq == 0).
+std::vector<float> Hop(double freq, uint64_t t, std::mt19937_64& g) {
+  std::normal_distribution<double> n(0.0, 1.0);
+  std::vector<float> h(kHopSamples);
+  for (int i = 0; i < kHopSamples; ++i) {
+    const double s = static_cast<double>(t * kHopSamples + static_cast<uint64_t>(i)) / kSampleRate;
+    const double v = freq > 0 ? 0.3 * std::sin(2 * M_PI * freq * s) : 0.0;
+    h[static_cast<size_t>(i)] = static_cast<float>(v + 0.002 * n(g));
+  }
+  return h;
+}
+
+// A scripted teaching session from tick `from` to `to`: tones, imposed
+// actions, rewards, and a frozen stretch, all a function of the tick index.
+void RunScript(Agent& a, uint64_t from, uint64_t to, std::vector<TickTelemetry>* log) {
+  for (uint64_t t = from; t < to; ++t) {
+    std::mt19937_64 g(1000 + t);
+    const uint64_t phase = t % 120;
+    const double freq = phase < 25 ? ((t / 120) % 2 == 0 ? 440.0 : 900.0) : 0.0;
+    TickInput in;
+    std::vector<float> hop = Hop(freq, t, g);
+    in.audio = hop;
+    in.imposed_action = (phase >= 25 && phase < 40 && (t / 120) % 3 != 2) ? static_cast<int>(1 + (t / 120) % 2) : 0;
+    in.reward = phase == 50 ? 1 : (phase == 90 && (t / 120) % 4 == 3 ? -1 : 0);
+    if (t % 500 == 300) a.SetFrozen(true);
+    if (t % 500 == 420) a.SetFrozen(false);
+    TickTelemetry tel;
+    const Status st = a.Tick(in, &tel);
+    ASSERT_TRUE(st.ok()) << st.ToString();
+    if (log != nullptr) log->push_back(tel);
+  }
+}
+
+AgentConfig Config(const fs::path& dir) {
+  AgentConfig c;
+  c.effectors = 3;
+  c.memory_dir = dir.string();
+  return c;
+}
+
+fs::path Fresh(const std::string& name) {
+  const fs::path d = fs::path(::testing::TempDir()) / name;
+  fs::remove_all(d);
+  return d;
+}
+
+void ExpectSameTelemetry(const std::vector<TickTelemetry>& a, const std::vector<TickTelemetry>& b) {
+  ASSERT_EQ(a.size(), b.size());
+  for (size_t i = 0; i < a.size(); ++i) {
+    EXPECT_EQ(a[i].tick, b[i].tick);
+    EXPECT_EQ(a[i].executed_action, b[i].executed_action) << "tick " << a[i].tick;
+    EXPECT_EQ(a[i].r_confidence, b[i].r_confidence) << "tick " << a[i].tick;
+    EXPECT_EQ(a[i].p_confidence, b[i].p_confidence) << "tick " << a[i].tick;
+    EXPECT_EQ(a[i].attention, b[i].attention) << "tick " << a[i].tick;
+    EXPECT_EQ(a[i].eligibility_audio, b[i].eligibility_audio) << "tick " << a[i].tick;
+  }
+}
+
+// Run N ticks, save (trees' files + blob), restore into a fresh agent over a
+// copy of the files, continue both M ticks: equal hashes and telemetry.
+TEST(AgentStateTest, SaveRestoreContinueIsBitIdentical) {
+  const fs::path da = Fresh("sail_agent_state_a"), db = Fresh("sail_agent_state_b");
+  auto a = Agent::Open(Config(da));
+  ASSERT_TRUE(a.ok()) << a.status().ToString();
+  Agent& A = *a.value();
+  // Save points 0, 401, 838 (frozen: 300..420 mod 500) and 1569.
+  for (const uint64_t delta : {0u, 1u, 37u, 331u}) {
+    const uint64_t n = A.tick() + delta;
+    SCOPED_TRACE("save at tick " + std::to_string(n));
+    RunScript(A, A.tick(), n, nullptr);
+    ASSERT_EQ(A.tick(), n);
+    if (n == 838) {
+      ASSERT_TRUE(A.frozen());
+    }
+    ASSERT_TRUE(A.Flush().ok());
+    const std::string blob = A.SaveState();
+    fs::remove_all(db);
+    fs::copy(da, db, fs::copy_options::recursive);
+
+    auto b = Agent::Open(Config(db));
+    ASSERT_TRUE(b.ok()) << b.status().ToString();
+    Agent& B = *b.value();
+    if (n > 40) {
+      // The trees alone do not make the state: without the blob it differs.
+      EXPECT_NE(B.StateHash(), A.StateHash());
+    }
+    const Status ls = B.LoadState(blob);
+    ASSERT_TRUE(ls.ok()) << ls.ToString();
+    EXPECT_EQ(B.StateHash(), A.StateHash());
+    EXPECT_EQ(B.LearnedStateHash(), A.LearnedStateHash());
+    EXPECT_EQ(B.tick(), A.tick());
+    EXPECT_EQ(B.frozen(), A.frozen());
+    EXPECT_EQ(B.SaveState(), blob);
+
+    // Continue both; keep A's continuation only for this comparison by running
+    // A itself forward (the next save point starts from there).
+    const uint64_t m = n + 400;
+    std::vector<TickTelemetry> la, lb;
+    RunScript(A, n, m, &la);
+    RunScript(B, n, m, &lb);
+    EXPECT_EQ(B.StateHash(), A.StateHash());
+    EXPECT_EQ(B.LearnedStateHash(), A.LearnedStateHash());
+    ExpectSameTelemetry(la, lb);
+  }
+  fs::remove_all(da);
+  fs::remove_all(db);
+}
+
+// A blob loaded over other trees is refused, and nothing changes.
+TEST(AgentStateTest, OtherTreesAreRefusedAndNothingChanges) {
+  AgentConfig c;
+  c.effectors = 3;
+  auto a = Agent::Open(c);
+  auto b = Agent::Open(c);
+  ASSERT_TRUE(a.ok() && b.ok());
+  RunScript(*a.value(), 0, 300, nullptr);
+  RunScript(*b.value(), 0, 10, nullptr);
+  const uint64_t before = b.value()->StateHash();
+  const std::string before_blob = b.value()->SaveState();
+  const Status st = b.value()->LoadState(a.value()->SaveState());
+  EXPECT_EQ(st.code(), StatusCode::kFailedPrecondition) << st.ToString();
+  EXPECT_EQ(b.value()->StateHash(), before);
+  EXPECT_EQ(b.value()->SaveState(), before_blob);
+}
+
+// While frozen the trees do not change, so a blob saved at the start of a
+// frozen stretch rewinds the agent exactly (the same agent, same trees).
+TEST(AgentStateTest, RewindWhileFrozen) {
+  AgentConfig c;
+  c.effectors = 3;
+  auto a = Agent::Open(c);
+  ASSERT_TRUE(a.ok());
+  Agent& A = *a.value();
+  RunScript(A, 0, 240, nullptr);
+  A.SetFrozen(true);
+  const std::string blob = A.SaveState();
+  const uint64_t h = A.StateHash();
+  std::vector<TickTelemetry> first, second;
+  for (uint64_t t = 240; t < 300; ++t) {
+    std::mt19937_64 g(t);
+    std::vector<float> hop = Hop(440, t, g);
+    TickInput in;
+    in.audio = hop;
+    TickTelemetry tel;
+    ASSERT_TRUE(A.Tick(in, &tel).ok());
+    first.push_back(tel);
+  }
+  ASSERT_NE(A.StateHash(), h);
+  ASSERT_TRUE(A.LoadState(blob).ok());
+  EXPECT_EQ(A.StateHash(), h);
+  EXPECT_EQ(A.tick(), 240u);
+  for (uint64_t t = 240; t < 300; ++t) {
+    std::mt19937_64 g(t);
+    std::vector<float> hop = Hop(440, t, g);
+    TickInput in;
+    in.audio = hop;
+    TickTelemetry tel;
+    ASSERT_TRUE(A.Tick(in, &tel).ok());
+    second.push_back(tel);
+  }
+  ExpectSameTelemetry(first, second);
+}
+
+// Every flipped byte and every truncation is refused with the state unchanged;
+// a blob of another agent shape is kInvalidArgument.
+TEST(AgentStateTest, DamagedOrForeignBlobsAreRefused) {
+  AgentConfig c;
+  c.effectors = 3;
+  auto a = Agent::Open(c);
+  ASSERT_TRUE(a.ok());
+  Agent& A = *a.value();
+  RunScript(A, 0, 200, nullptr);
+  const std::string blob = A.SaveState();
+  const uint64_t h = A.StateHash();
+  ASSERT_TRUE(A.LoadState(blob).ok());
+  for (size_t i = 0; i < blob.size(); ++i) {
+    std::string bad = blob;
+    bad[i] = static_cast<char>(bad[i] ^ 0x10);
+    const Status st = A.LoadState(bad);
+    ASSERT_FALSE(st.ok()) << "flip at byte " << i;
+    ASSERT_EQ(A.StateHash(), h);
+  }
+  for (size_t len = 0; len < blob.size(); len += 7) {
+    const Status st = A.LoadState(std::string_view(blob).substr(0, len));
+    ASSERT_EQ(st.code(), StatusCode::kCorruption) << "length " << len;
+    ASSERT_EQ(A.StateHash(), h);
+  }
+  AgentConfig k4;
+  k4.effectors = 4;
+  auto other = Agent::Open(k4);
+  ASSERT_TRUE(other.ok());
+  EXPECT_EQ(other.value()->LoadState(blob).code(), StatusCode::kInvalidArgument);
+  AgentConfig abl = c;
+  abl.ablate.attention = true;
+  auto third = Agent::Open(abl);
+  ASSERT_TRUE(third.ok());
+  EXPECT_EQ(third.value()->LoadState(blob).code(), StatusCode::kInvalidArgument);
+}
+
+}  // namespace
+}  // namespace sail::engine
