@@ -1,9 +1,12 @@
 # daemon/: saild — the server (sessions, handlers), the tick loop, the clocks.
 set(_sail_daemon_deps sail_protocol sail_sim sail_audio sail_util spdlog::spdlog Boost::headers Threads::Threads
     nlohmann_json::nlohmann_json)
+# The journal payload codec is its own small library so that its test does not
+# need the server (Asio) objects.
+sail_library(sail_input_codec SOURCES input_codec.cc DEPS sail_util nlohmann_json::nlohmann_json)
 sail_library(sail_daemon
   SOURCES tick_loop.cc telemetry_ring.cc idempotency.cc session.cc server.cc handlers.cc notify.cc
-  DEPS ${_sail_daemon_deps})
+  DEPS sail_input_codec ${_sail_daemon_deps})
 # GCC 12 reports -Wnull-dereference inside inlined Boost.Asio internals
 # (scheduler.ipp) and libstdc++ construct helpers; not our code, so off here.
 target_compile_options(sail_daemon PRIVATE -Wno-null-dereference)
