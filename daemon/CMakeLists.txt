@@ -1,5 +1,5 @@
 # daemon/: saild — the server (sessions, handlers), the tick loop, the clocks.
-set(_sail_daemon_deps sail_protocol sail_sim sail_audio sail_util spdlog::spdlog Boost::headers Threads::Threads
+set(_sail_daemon_deps sail_storage sail_protocol sail_sim sail_audio sail_util spdlog::spdlog Boost::headers Threads::Threads
     nlohmann_json::nlohmann_json)
 # The journal payload codec is its own small library so that its test does not
 # need the server (Asio) objects.

@@ -14,6 +14,7 @@
 #include <unistd.h>
 
 #include <cerrno>
+#include <chrono>
 #include <csignal>
 #include <cstdio>
 #include <cstring>
@@ -36,6 +37,8 @@
 #include "daemon/tick_loop.h"
 #include "engine/agent/agent.h"
 #include "protocol/commands.h"
+#include "storage/journal.h"
+#include "util/env.h"
 
 namespace {
 
@@ -140,9 +143,34 @@ int main(int argc, char** argv) {
     sopt.token = *token;
   }
 
+  // The input journal (docs/storage.md §9b). Until snapshots give a later
+  // checkpoint, the only checkpoint is the empty state: the trees in
+  // DIR/live are rebuilt at every start by replaying the whole journal, so a
+  // crash at any moment (kill -9 mid-tick, mid-write) recovers exactly the
+  // acknowledged inputs.
+  Env* env = Env::Default();
+  const std::string journal_dir = (fs::path(memory) / "journal").string();
+  const std::string live_dir = (fs::path(memory) / "live").string();
+  storage::JournalTail tail;
+  auto journal = storage::Journal::Open(env, journal_dir, {}, &tail);
+  if (!journal.ok()) return Die("cannot open the input journal " + journal_dir + ": " + journal.status().ToString());
+  if (tail.kind != storage::JournalTail::Kind::kClean) {
+    spdlog::warn("journal: cut a {} tail of {} bytes after seq {} in {}", storage::JournalTailKindName(tail.kind),
+                 tail.dropped_bytes, tail.last_seq, tail.segment);
+  }
+  if (journal.value()->last_seq() > 0 && journal.value()->first_seq() > 1) {
+    return Die("the input journal in " + journal_dir + " starts at seq " +
+               std::to_string(journal.value()->first_seq()) + " and this saild has no snapshot to start from");
+  }
+  if (fs::exists(fs::path(memory) / "l1.r")) {
+    spdlog::warn("{} holds trees of an older saild (l1.r, ...); they are not used (trees live in {})", memory, live_dir);
+  }
+  fs::remove_all(live_dir, fec);
+  if (fec) return Die("cannot clear " + live_dir + " for the replay: " + fec.message());
+
   engine::AgentConfig acfg;
   acfg.effectors = effectors;
-  acfg.memory_dir = memory;
+  acfg.memory_dir = live_dir;
   for (const auto& a : ablate) {
     if (a == "ptree") acfg.ablate.ptree = true;
     if (a == "attention") acfg.ablate.attention = true;
@@ -157,6 +185,16 @@ int main(int argc, char** argv) {
   tcfg.rt_priority = rt_priority;
   tcfg.telemetry_capacity = static_cast<size_t>(telemetry_seconds / daemon::kTickSeconds) + 1;
   daemon::TickLoop loop(std::move(agent).value(), tcfg);
+  loop.AttachJournal(journal.value().get());
+  {
+    uint64_t replayed = 0;
+    const auto t0 = std::chrono::steady_clock::now();
+    if (Status s = loop.Replay(*journal.value(), 0, &replayed); !s.ok()) {
+      return Die("cannot replay the input journal " + journal_dir + ": " + s.ToString());
+    }
+    spdlog::info("journal: replayed {} inputs in {:.1f} s", replayed,
+                 std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+  }
 
   asio::io_context io(1);
   daemon::Server server(io, loop, sopt);

@@ -12,6 +12,7 @@
 
 #include <spdlog/spdlog.h>
 
+#include "daemon/input_codec.h"
 #include "util/hash.h"
 
 namespace sail::daemon {
@@ -164,6 +165,12 @@ nlohmann::json TickLoop::BuildStatus() {
       {"duplicates", duplicates_},
       {"idempotency_keys", keys_.size()},
       {"buffered_samples", buffered_},
+      {"journal", journal_ == nullptr ? nlohmann::json(nullptr)
+                                      : nlohmann::json{{"last_seq", journal_->last_seq()},
+                                                       {"replayed", replayed_},
+                                                       {"persist_errors", persist_errors_},
+                                                       {"idle_errors", idle_errors_},
+                                                       {"error", persist_error_}}},
       {"imposed", {{"action", imposed_left_ > 0 ? imposed_action_ : 0}, {"ticks_left", imposed_left_}}},
   };
   if (config_.clock == ClockMode::kRealtime) {
@@ -196,8 +203,32 @@ void TickLoop::Apply(Input& in) {
       }
       return;
     }
-    keys_.Insert(in.key, agent_->tick());
   }
+  if (journal_ != nullptr && !replaying_) {
+    // Durable before applied: a crash after this line replays the input,
+    // and a re-send with the same key then finds it already applied.
+    const uint64_t t = agent_->tick();
+    auto seq = journal_->Append(static_cast<uint8_t>(JournalTypeOf(in.kind)), in.key, EncodeInput(in, t));
+    if (!seq.ok()) {
+      ++persist_errors_;
+      ++status_version_;
+      persist_error_ = seq.status().ToString();
+      if (persist_errors_ <= 10 || persist_errors_ % 1000 == 0) {
+        spdlog::error("cannot persist input ({} refused so far): {}", persist_errors_, persist_error_);
+      }
+      if (in.kind == Input::Kind::kAudio) backlog_.fetch_sub(in.samples.size());
+      if (in.done) {
+        in.done({Status(seq.status().code(), "cannot persist input: " + seq.status().message()), false, {}});
+      }
+      return;
+    }
+    if (!persist_error_.empty()) {
+      spdlog::info("the journal accepts inputs again");
+      persist_error_.clear();
+    }
+    journaled_tick_ = t;
+  }
+  if (!in.key.empty()) keys_.Insert(in.key, agent_->tick());
   ++inputs_applied_;
   ++status_version_;
   const uint64_t now_tick = agent_->tick();
@@ -333,6 +364,64 @@ void TickLoop::FireAudioCompletions(bool stepped_tail) {
   }
 }
 
+void TickLoop::JournalIdleTicks(bool force) {
+  if (journal_ == nullptr || config_.clock != ClockMode::kRealtime) return;
+  const uint64_t now = agent_->tick();
+  if (now == journaled_tick_ || (!force && now - journaled_tick_ < kIdleRecordTicks)) return;
+  auto seq = journal_->Append(static_cast<uint8_t>(JournalType::kIdle), "", EncodeIdle(journaled_tick_, now - journaled_tick_));
+  if (!seq.ok()) {
+    // Time cannot be refused; the next idle record covers these ticks too.
+    ++idle_errors_;
+    if (idle_errors_ <= 10 || idle_errors_ % 1000 == 0) {
+      spdlog::error("cannot journal idle ticks ({} failures so far): {}", idle_errors_, seq.status().ToString());
+    }
+    return;
+  }
+  journaled_tick_ = now;
+}
+
+Status TickLoop::Replay(const storage::Journal& journal, uint64_t after_seq, uint64_t* records) {
+  const bool stepped = config_.clock == ClockMode::kStepped;
+  uint64_t n = 0;
+  replaying_ = true;
+  auto run_until = [&](uint64_t until, uint64_t seq) -> Status {
+    if (agent_->tick() > until) {
+      return Status::Corruption("journal record " + std::to_string(seq) + " belongs at tick " + std::to_string(until) +
+                                " but the replayed state is already at tick " + std::to_string(agent_->tick()));
+    }
+    while (agent_->tick() < until) {
+      const uint64_t before = agent_->tick();
+      RunTick(0);
+      FireAudioCompletions(false);
+      if (agent_->tick() == before) return Status::Internal("replay: the agent did not advance at tick " + std::to_string(before));
+    }
+    return Status::Ok();
+  };
+  Status st = journal.Replay(after_seq, [&](const storage::JournalRecord& rec) -> Status {
+    SAIL_ASSIGN_OR_RETURN(DecodedRecord d, DecodeInput(rec.type, rec.key, rec.payload));
+    SAIL_RETURN_IF_ERROR(run_until(d.idle ? d.tick + d.idle_ticks : d.tick, rec.seq));
+    if (!d.idle) {
+      if (d.input.kind == Input::Kind::kAudio) backlog_.fetch_add(d.input.samples.size());
+      Apply(d.input);
+      if (stepped) {
+        while (buffered_ >= static_cast<uint64_t>(engine::kHopSamples)) {
+          RunTick(0);
+          FireAudioCompletions(false);
+        }
+        FireAudioCompletions(true);
+      }
+    }
+    ++n;
+    return Status::Ok();
+  });
+  replaying_ = false;
+  journaled_tick_ = agent_->tick();
+  replayed_ = n;
+  ++status_version_;
+  if (records != nullptr) *records = n;
+  return st;
+}
+
 void TickLoop::FailAll(std::vector<Input>& inputs) {
   for (auto& in : inputs) {
     if (in.kind == Input::Kind::kAudio) backlog_.fetch_sub(in.samples.size());
@@ -393,6 +482,7 @@ void TickLoop::Run() {
         ++grid_index_;
         if (Clock::now() > t0_ + GridOffset(grid_index_)) ++deadline_misses_;
         FireAudioCompletions(false);
+        JournalIdleTicks(false);
         AnswerQueries();
         if (stop_requested()) break;
       }
@@ -430,6 +520,7 @@ void TickLoop::Run() {
     if (p.done) p.done({Status::FailedPrecondition("saild is shutting down"), true, {}});
   }
   pending_audio_.clear();
+  JournalIdleTicks(true);
   AnswerQueries();
   flush_status_ = agent_->Flush();
   if (!flush_status_.ok()) spdlog::error("flush at shutdown failed: {}", flush_status_.ToString());

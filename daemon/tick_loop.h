@@ -50,6 +50,7 @@
 #include "daemon/telemetry_ring.h"
 #include "engine/agent/agent.h"
 #include "sim/arm.h"
+#include "storage/journal.h"
 #include "util/status.h"
 
 namespace sail::daemon {
@@ -98,6 +99,27 @@ class TickLoop {
   TickLoop(const TickLoop&) = delete;
   TickLoop& operator=(const TickLoop&) = delete;
 
+  // Makes every learning input durable before it is applied and
+  // acknowledged (docs/storage.md §9b): Apply appends it to `journal` (type,
+  // --id key, daemon/input_codec.h payload with the apply tick) and, if the
+  // append fails, replies "cannot persist input: ..." (kNoSpace / kIOError)
+  // and applies nothing; the next input retries. In realtime mode the ticks
+  // that run without input are journaled as idle records every
+  // kIdleRecordTicks ticks. `journal` must outlive the loop.
+  // REQUIRES: before Start(); called at most once.
+  void AttachJournal(storage::Journal* journal) noexcept { journal_ = journal; }
+  static constexpr uint64_t kIdleRecordTicks = 6;  // ~109 ms
+
+  // Re-applies the journal's records with seq > after_seq through the same
+  // code path as live inputs (Apply, and the ticks between them), rebuilding
+  // the idempotency keys; nothing is re-journaled and no completion fires.
+  // The agent must be in the state it had when record after_seq + 1 was
+  // journaled (for after_seq = 0: a fresh agent). Returns the number of
+  // records in *records. kCorruption for a record that cannot be decoded or
+  // lies before the agent's tick (the state is then part-replayed: the
+  // caller must not serve it). REQUIRES: before Start().
+  Status Replay(const storage::Journal& journal, uint64_t after_seq, uint64_t* records);
+
   void Start();
   // Asks the thread to stop after the current tick, waits for it and returns
   // the status of Agent::Flush(). Idempotent (later calls return the same).
@@ -143,7 +165,16 @@ class TickLoop {
   nlohmann::json BuildStatus();
   void FailAll(std::vector<Input>& inputs);
   bool stop_requested();
+  // Realtime: journals the ticks run since journaled_tick_ as one idle record.
+  void JournalIdleTicks(bool force);
 
+  storage::Journal* journal_ = nullptr;
+  bool replaying_ = false;
+  uint64_t journaled_tick_ = 0;    // ticks before this are covered by journal records
+  uint64_t persist_errors_ = 0;    // inputs refused because the journal append failed
+  uint64_t idle_errors_ = 0;       // idle records that could not be appended
+  std::string persist_error_;      // the last append error ("" after a success)
+  uint64_t replayed_ = 0;          // records replayed at start
   std::unique_ptr<engine::Agent> agent_;
   const TickLoopConfig config_;
   const int effectors_;

@@ -2,6 +2,7 @@
 // in the trees' files, saved and loaded so that a restored agent continues
 // bit-identically (docs/storage.md §9a).
 #include <cmath>
+#include <cstdio>
 #include <filesystem>
 #include <random>
 #include <string>
@@ -92,6 +93,7 @@ TEST(AgentStateTest, SaveRestoreContinueIsBitIdentical) {
     }
     ASSERT_TRUE(A.Flush().ok());
     const std::string blob = A.SaveState();
+    std::printf("[ info ] tick %llu: state blob %zu bytes\n", static_cast<unsigned long long>(n), blob.size());
     fs::remove_all(db);
     fs::copy(da, db, fs::copy_options::recursive);
 
