@@ -1,0 +1,235 @@
+// Exact crash recovery (issue 6, item 1) against the real saild: a scripted
+// stepped session is run uninterrupted, and again with kill -9 of the daemon
+// at >= 50 random moments (mid-request, mid-journal-append, mid-tick, after
+// the reply), re-sending with the same --id what was not acknowledged. After
+// every restart the daemon's (tick, state_hash) must be that of the
+// uninterrupted run after the acknowledged inputs (or after one more, if the
+// killed input was journaled but its reply was lost), and at the end equal.
+#include <fcntl.h>
+#include <signal.h>
+#include <sys/socket.h>
+#include <sys/un.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <random>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+#include "client/connection.h"
+#include "tests/integration/daemon_harness.h"
+
+namespace sail::testing {
+namespace {
+
+struct Step {
+  std::string cmd;
+  nlohmann::json args;
+  std::string payload;
+};
+
+// ~160 learning inputs: tone utterances, imposed actions, rewards, silences,
+// and a frozen stretch; every one with its own --id.
+std::vector<Step> Script() {
+  std::vector<Step> s;
+  std::mt19937_64 g(42);
+  std::normal_distribution<double> noise(0.0, 1.0);
+  auto tone = [&](double f, int ticks) {
+    const int n = ticks * 200;
+    std::string pcm(static_cast<size_t>(n) * 4, '\0');
+    for (int i = 0; i < n; ++i) {
+      const double t = i / 11025.0;
+      const auto v = static_cast<float>(0.3 * std::sin(2 * M_PI * f * t) + 0.002 * noise(g));
+      std::memcpy(pcm.data() + static_cast<size_t>(i) * 4, &v, 4);
+    }
+    return Step{"say", {{"rate", 11025}, {"channels", 1}, {"format", "f32"}, {"frames", n}}, pcm};
+  };
+  for (int r = 0; r < 36; ++r) {
+    const int action = 1 + r % 3;
+    s.push_back(tone(r % 2 == 0 ? 440.0 : 880.0, 20 + r % 7));
+    s.push_back({"impose", {{"action", action}, {"ticks", 12}}, ""});
+    s.push_back({"silence", {{"seconds", 0.3}}, ""});
+    if (r % 3 == 0) s.push_back({"reward", {{"value", r % 2 == 0 ? 1 : -1}}, ""});
+    if (r == 20) s.push_back({"freeze", nlohmann::json::object(), ""});
+    if (r == 25) s.push_back({"unfreeze", nlohmann::json::object(), ""});
+    s.push_back({"silence", {{"seconds", 0.2 + 0.01 * r}}, ""});
+  }
+  for (size_t i = 0; i < s.size(); ++i) s[i].args["id"] = "crash-step-" + std::to_string(i);
+  return s;
+}
+
+bool CanConnect(const std::string& path) {
+  const int fd = ::socket(AF_UNIX, SOCK_STREAM | SOCK_CLOEXEC, 0);
+  if (fd < 0) return false;
+  sockaddr_un a{};
+  a.sun_family = AF_UNIX;
+  std::strncpy(a.sun_path, path.c_str(), sizeof a.sun_path - 1);
+  const bool ok = ::connect(fd, reinterpret_cast<sockaddr*>(&a), sizeof a) == 0;
+  ::close(fd);
+  return ok;
+}
+
+// saild --memory DIR --clock stepped, stderr appended to DIR/../saild.log.
+class Saild {
+ public:
+  explicit Saild(std::string memory) : memory_(std::move(memory)) {}
+  ~Saild() {
+    if (pid_ > 0) Kill();
+  }
+  bool Start() {
+    std::vector<std::string> args = {SaildPath(), "--memory", memory_, "--clock", "stepped"};
+    std::vector<char*> argv;
+    for (auto& a : args) argv.push_back(a.data());
+    argv.push_back(nullptr);
+    const std::string log = memory_ + ".log";
+    const int log_fd = ::open(log.c_str(), O_WRONLY | O_CREAT | O_APPEND | O_CLOEXEC, 0600);
+    pid_ = ::fork();
+    if (pid_ == 0) {
+      ::dup2(log_fd, 2);
+      ::execv(argv[0], argv.data());
+      ::_exit(127);
+    }
+    ::close(log_fd);
+    for (;;) {
+      if (CanConnect(socket())) return true;
+      int st;
+      if (::waitpid(pid_, &st, WNOHANG) == pid_) {
+        pid_ = -1;
+        return false;
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(5));
+    }
+  }
+  void Kill() {
+    ::kill(pid_, SIGKILL);
+    int st;
+    ::waitpid(pid_, &st, 0);
+    pid_ = -1;
+  }
+  int Terminate() {
+    ::kill(pid_, SIGTERM);
+    int st = 0;
+    ::waitpid(pid_, &st, 0);
+    pid_ = -1;
+    return WIFEXITED(st) ? WEXITSTATUS(st) : -1;
+  }
+  int pid() const { return pid_; }
+  std::string socket() const { return memory_ + "/saild.sock"; }
+
+ private:
+  std::string memory_;
+  pid_t pid_ = -1;
+};
+
+struct Point {
+  uint64_t tick = 0;
+  std::string hash;
+  bool operator==(const Point& o) const { return tick == o.tick && hash == o.hash; }
+};
+
+Point StatusPoint(client::Connection& c) {
+  auto r = c.Call("status");
+  if (!r.ok() || !r.value().ok) return {};
+  return {r.value().result["tick"].get<uint64_t>(), r.value().result["state_hash"].get<std::string>()};
+}
+
+std::string Describe(const Point& p) { return std::to_string(p.tick) + "/" + p.hash; }
+
+TEST(CrashRecoveryTest, KillNineAtFiftyRandomMomentsRecoversExactly) {
+  const std::vector<Step> script = Script();
+  ASSERT_GE(script.size(), 150u);
+  const std::string dir = MakeTempDir();
+
+  // 1. Uninterrupted: the reference point after every acknowledged input.
+  std::vector<Point> ref;
+  {
+    Saild d(dir + "/ref");
+    ASSERT_TRUE(d.Start());
+    auto c = client::Connection::Open(d.socket());
+    ASSERT_TRUE(c.ok()) << c.status().ToString();
+    ref.push_back(StatusPoint(*c.value()));
+    for (const Step& s : script) {
+      auto r = c.value()->Call(s.cmd, s.args, s.payload);
+      ASSERT_TRUE(r.ok() && r.value().ok) << s.cmd;
+      ref.push_back(StatusPoint(*c.value()));
+    }
+    EXPECT_EQ(d.Terminate(), 0);
+  }
+  ASSERT_GT(ref.back().tick, 2000u);
+
+  // 2. The same session, killed at random moments.
+  Saild d(dir + "/crash");
+  std::mt19937_64 g(20261212);
+  size_t acked = 0;  // inputs acknowledged so far
+  int kills = 0, duplicates = 0, lost_replies_applied = 0;
+  const int kWantKills = 60;
+  while (acked < script.size()) {
+    ASSERT_TRUE(d.Start()) << "saild did not start after kill " << kills;
+    auto c = client::Connection::Open(d.socket());
+    ASSERT_TRUE(c.ok()) << c.status().ToString();
+    // After a restart the state is the reference after `acked` inputs, or
+    // after acked + 1 if the killed one was journaled but not acknowledged.
+    const Point p = StatusPoint(*c.value());
+    const bool at_acked = p == ref[acked];
+    const bool one_more = acked + 1 < ref.size() && p == ref[acked + 1];
+    ASSERT_TRUE(at_acked || one_more) << "after kill " << kills << ": " << Describe(p) << ", expected "
+                                      << Describe(ref[acked]) << " or " << Describe(ref[acked + 1]);
+    if (one_more) ++lost_replies_applied;
+    // Run a few inputs normally (re-sending the unacknowledged one first),
+    // then kill while the next is in flight, after a random delay.
+    const bool kill_this_round = kills < kWantKills;
+    const size_t calm = kill_this_round ? static_cast<size_t>(g() % 3) : script.size();
+    for (size_t n = 0; n < calm && acked < script.size(); ++n) {
+      auto r = c.value()->Call(script[acked].cmd, script[acked].args, script[acked].payload);
+      ASSERT_TRUE(r.ok() && r.value().ok) << "step " << acked;
+      if (r.value().result.value("duplicate", false)) ++duplicates;
+      ++acked;
+      ASSERT_EQ(StatusPoint(*c.value()), ref[acked]) << "step " << acked;
+    }
+    if (!kill_this_round || acked >= script.size()) break;
+    const auto delay = std::chrono::microseconds(g() % 4000);
+    std::thread killer([&] {
+      std::this_thread::sleep_for(delay);
+      ::kill(d.pid(), SIGKILL);
+    });
+    auto r = c.value()->Call(script[acked].cmd, script[acked].args, script[acked].payload);
+    killer.join();
+    if (r.ok() && r.value().ok) ++acked;  // the reply made it out before the kill
+    d.Kill();
+    ++kills;
+  }
+  ASSERT_TRUE(d.pid() > 0 || d.Start());
+  auto c = client::Connection::Open(d.socket());
+  ASSERT_TRUE(c.ok());
+  EXPECT_EQ(StatusPoint(*c.value()), ref.back());
+  EXPECT_EQ(d.Terminate(), 0);
+  // And once more after a clean restart.
+  ASSERT_TRUE(d.Start());
+  auto c2 = client::Connection::Open(d.socket());
+  ASSERT_TRUE(c2.ok());
+  EXPECT_EQ(StatusPoint(*c2.value()), ref.back());
+  EXPECT_EQ(d.Terminate(), 0);
+  EXPECT_GE(kills, 50);
+  std::printf("[ info ] %zu inputs, %d kills, %d re-sent inputs already applied (duplicate), %d restarts one input "
+              "ahead of the last ack; final tick %llu state_hash %s\n",
+              script.size(), kills, duplicates, lost_replies_applied,
+              static_cast<unsigned long long>(ref.back().tick), ref.back().hash.c_str());
+  if (std::getenv("SAIL_KEEP_TEST_DIRS") == nullptr) {
+    std::string cmd = "rm -rf '" + dir + "'";
+    if (std::system(cmd.c_str()) != 0) {
+      // Best effort.
+    }
+  }
+}
+
+}  // namespace
+}  // namespace sail::testing
