@@ -5,7 +5,7 @@ set(_sail_daemon_deps sail_storage sail_protocol sail_sim sail_audio sail_util s
 # need the server (Asio) objects.
 sail_library(sail_input_codec SOURCES input_codec.cc DEPS sail_util nlohmann_json::nlohmann_json)
 sail_library(sail_daemon
-  SOURCES tick_loop.cc telemetry_ring.cc idempotency.cc session.cc server.cc handlers.cc notify.cc
+  SOURCES tick_loop.cc tick_loop_snapshot.cc telemetry_ring.cc idempotency.cc session.cc server.cc handlers.cc notify.cc
   DEPS sail_input_codec ${_sail_daemon_deps})
 # GCC 12 reports -Wnull-dereference inside inlined Boost.Asio internals
 # (scheduler.ipp) and libstdc++ construct helpers; not our code, so off here.

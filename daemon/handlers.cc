@@ -15,6 +15,7 @@
 #include "daemon/server.h"
 #include "daemon/session.h"
 #include "sim/plot.h"
+#include "util/hash.h"
 
 namespace sail::daemon {
 namespace {
@@ -328,13 +329,137 @@ void HandleArm(Server& server, Session& s, Request& r, uint64_t slot) {
   });
 }
 
-// The snapshot commands' wire side: requests are parsed and validated by the
-// table; their storage lands with the storage layer (issue 6).
-void HandleSnapshot(Server&, Session& s, Request& r, uint64_t slot) {
-  ReplyError(s, r, slot, WireCode::kUnsupported,
-             std::string(r.spec->name) +
-                 ": snapshot storage is not available in this build yet (it lands with the storage layer); "
-                 "the request was valid and nothing was changed");
+// The snapshot commands (docs/protocol.md "snapshot.*"). create and rollback
+// run on the tick thread (TickLoop::SnapshotCreate / SnapshotRollback); list
+// and show read the catalog here; verify reads every segment on the
+// background pool.
+SnapshotDone MakeSnapshotDone(Server& server, Session& s, const Request& r, uint64_t slot) {
+  return [&io = server.io(), weak = Weak(s), seq = r.seq, slot](StatusOr<json> res) {
+    asio::post(io, [weak, seq, slot, res = std::move(res)] {
+      auto session = weak.lock();
+      if (!session || session->closed()) return;
+      if (!res.ok()) {
+        session->FillError(slot, seq, protocol::ToWireError(res.status()));
+      } else {
+        session->FillSlot(slot, protocol::EncodeOk(seq, *res));
+      }
+    });
+  };
+}
+
+// Parses a snapshot id argument ("12"); the table checked it is a string.
+StatusOr<uint64_t> SnapshotId(const Request& r) {
+  const std::string& v = r.args.at("snapshot").get_ref<const std::string&>();
+  uint64_t id = 0;
+  for (char c : v) {
+    if (c < '0' || c > '9' || id > (UINT64_MAX - 9) / 10) {
+      return Status::InvalidArgument("snapshot id must be a positive integer, got '" + v + "'");
+    }
+    id = id * 10 + static_cast<uint64_t>(c - '0');
+  }
+  if (id == 0) return Status::InvalidArgument("snapshot id must be a positive integer, got '" + v + "'");
+  return id;
+}
+
+json RowJson(const storage::SnapshotRow& row) {
+  return {{"id", std::to_string(row.id)},
+          {"label", row.label},
+          {"kind", row.kind},
+          {"parent", row.parent ? json(std::to_string(*row.parent)) : json(nullptr)},
+          {"tick", row.tick},
+          {"created", row.created_ms / 1000.0},
+          {"created_ms", row.created_ms},
+          {"bytes", row.bytes},
+          {"written_bytes", row.written_bytes},
+          {"state_hash", HexU64(row.state_hash)},
+          {"journal_seq", row.journal_seq}};
+}
+
+bool HaveStore(Server& server, Session& s, const Request& r, uint64_t slot) {
+  if (server.loop().snapshot_store() != nullptr) return true;
+  ReplyError(s, r, slot, WireCode::kUnsupported, std::string(r.spec->name) + ": this saild has no snapshot store");
+  return false;
+}
+
+void HandleSnapshotCreate(Server& server, Session& s, Request& r, uint64_t slot) {
+  if (!HaveStore(server, s, r, slot)) return;
+  server.loop().SnapshotCreate(r.args.value("label", std::string()), "manual", MakeSnapshotDone(server, s, r, slot));
+}
+
+void HandleSnapshotRollback(Server& server, Session& s, Request& r, uint64_t slot) {
+  if (!HaveStore(server, s, r, slot)) return;
+  auto id = SnapshotId(r);
+  if (!id.ok()) return ReplyError(s, r, slot, WireCode::kBadArgument, id.status().message());
+  server.loop().SnapshotRollback(*id, MakeSnapshotDone(server, s, r, slot));
+}
+
+void HandleSnapshotList(Server& server, Session& s, Request& r, uint64_t slot) {
+  if (!HaveStore(server, s, r, slot)) return;
+  storage::SnapshotStore* store = server.loop().snapshot_store();
+  auto rows = store->List();
+  if (!rows.ok()) return s.FillError(slot, r.seq, protocol::ToWireError(rows.status()));
+  auto head = store->GetHead();
+  json list = json::array();
+  for (const auto& row : *rows) list.push_back(RowJson(row));
+  json out = {{"snapshots", list}, {"head", nullptr}};
+  if (head.ok() && head->has_value()) out["head"] = std::to_string((*head)->snapshot_id);
+  ReplyOk(s, r, slot, out);
+}
+
+void HandleSnapshotShow(Server& server, Session& s, Request& r, uint64_t slot) {
+  if (!HaveStore(server, s, r, slot)) return;
+  auto id = SnapshotId(r);
+  if (!id.ok()) return ReplyError(s, r, slot, WireCode::kBadArgument, id.status().message());
+  storage::SnapshotStore* store = server.loop().snapshot_store();
+  auto row = store->Get(*id);
+  if (!row.ok()) return s.FillError(slot, r.seq, protocol::ToWireError(row.status()));
+  json out = RowJson(*row);
+  out["trees"] = SnapshotTreesJson(row->app_meta);
+  auto files = store->Files(*id);
+  if (files.ok()) {
+    json fl = json::array();
+    for (const auto& f : *files) {
+      fl.push_back({{"name", f.name}, {"size", f.size}, {"pages", f.pages}, {"zero_pages", f.zero_pages}});
+    }
+    out["files"] = fl;
+  }
+  ReplyOk(s, r, slot, out);
+}
+
+void HandleSnapshotVerify(Server& server, Session& s, Request& r, uint64_t slot) {
+  if (!HaveStore(server, s, r, slot)) return;
+  uint64_t id = 0;
+  if (r.args.contains("snapshot")) {
+    auto v = SnapshotId(r);
+    if (!v.ok()) return ReplyError(s, r, slot, WireCode::kBadArgument, v.status().message());
+    id = *v;
+  }
+  storage::SnapshotStore* store = server.loop().snapshot_store();
+  asio::post(server.background(), [&io = server.io(), store, id, weak = Weak(s), seq = r.seq, slot] {
+    storage::VerifyReport rep;
+    const Status st = store->Verify(id, &rep);
+    json intact = json::array(), damaged = json::array();
+    for (const auto& [sid, ok] : rep.intact) (ok ? intact : damaged).push_back(std::to_string(sid));
+    json out = {{"ok", st.ok()},
+                {"snapshots_checked", rep.snapshots_checked},
+                {"pages_checked", rep.pages_checked},
+                {"bytes_checked", rep.bytes_checked},
+                {"intact", intact},
+                {"damaged", damaged},
+                {"problems", rep.problems}};
+    asio::post(io, [weak, seq, slot, st, out = std::move(out)] {
+      auto session = weak.lock();
+      if (!session || session->closed()) return;
+      if (st.ok()) {
+        session->FillSlot(slot, protocol::EncodeOk(seq, out));
+        return;
+      }
+      // The error names the first problem and the intact snapshots.
+      std::string msg = st.message();
+      if (!out["intact"].empty()) msg += "; intact snapshots: " + out["intact"].dump();
+      session->FillError(slot, seq, {protocol::ToWireError(st).code, msg});
+    });
+  });
 }
 
 struct HandlerEntry {
@@ -352,11 +477,11 @@ constexpr std::array<HandlerEntry, 19> kHandlers{{
     {"reward", HandleReward},
     {"say", HandleSay},
     {"silence", HandleSilence},
-    {"snapshot.create", HandleSnapshot},
-    {"snapshot.list", HandleSnapshot},
-    {"snapshot.rollback", HandleSnapshot},
-    {"snapshot.show", HandleSnapshot},
-    {"snapshot.verify", HandleSnapshot},
+    {"snapshot.create", HandleSnapshotCreate},
+    {"snapshot.list", HandleSnapshotList},
+    {"snapshot.rollback", HandleSnapshotRollback},
+    {"snapshot.show", HandleSnapshotShow},
+    {"snapshot.verify", HandleSnapshotVerify},
     {"status", HandleStatus},
     {"telemetry", HandleTelemetry},
     {"unfreeze", HandleUnfreeze},

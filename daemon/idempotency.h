@@ -1,7 +1,8 @@
 // IdempotencyKeys: the keys of learning inputs already applied (contract:
 // `--id KEY`; at least the last 10,000 are remembered). Each key maps to the
 // tick at which its input was applied. FIFO eviction beyond capacity.
-// In memory for now; the storage layer (issue 6) makes it durable.
+// Durable through the journal (each record carries its key) and snapshots
+// (Encode() goes into the snapshot's catalog row: docs/storage.md §9c).
 //
 // Thread-safety: not thread-safe; owned by the tick loop.
 #ifndef SAIL_DAEMON_IDEMPOTENCY_H_
@@ -12,7 +13,10 @@
 #include <deque>
 #include <optional>
 #include <string>
+#include <string_view>
 #include <unordered_map>
+
+#include "util/status.h"
 
 namespace sail::daemon {
 
@@ -27,6 +31,14 @@ class IdempotencyKeys {
   // REQUIRES: !Find(key).
   void Insert(const std::string& key, uint64_t tick);
   size_t size() const noexcept { return map_.size(); }
+
+  // The remembered keys, oldest first, as a versioned, checksummed blob:
+  // u32 version (1) | u64 count | count x {u16 len, key, u64 tick} |
+  // u64 Checksum64(all before).
+  std::string Encode() const;
+  // Replaces the contents with a blob made by Encode(). kCorruption for any
+  // damage (and then nothing changes). Keys beyond capacity: oldest dropped.
+  Status Decode(std::string_view blob);
 
  private:
   size_t capacity_;

@@ -20,6 +20,7 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <optional>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -38,6 +39,7 @@
 #include "engine/agent/agent.h"
 #include "protocol/commands.h"
 #include "storage/journal.h"
+#include "storage/snapshot_store.h"
 #include "util/env.h"
 
 namespace {
@@ -76,6 +78,9 @@ int main(int argc, char** argv) {
   double idle_timeout = 300, telemetry_seconds = 600;
   size_t watch_buffer = 256 * 1024;
   int rt_priority = 10;
+  double snapshot_every = 0;
+  size_t keep = 0;
+  uint64_t journal_segment_bytes = 64ull << 20;
   app.add_option("--memory", memory, "directory of all persistent state (created if absent)")->required();
   app.add_option("--socket", socket_path, "Unix socket path (default DIR/saild.sock)");
   app.add_option("--clock", clock, "realtime | stepped")->check(CLI::IsMember({"realtime", "stepped"}));
@@ -92,6 +97,12 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(1.0, 86400.0));
   app.add_option("--rt-priority", rt_priority, "realtime: SCHED_FIFO priority of the tick thread (0 = off)")
       ->check(CLI::Range(0, 99));
+  app.add_option("--snapshot-every", snapshot_every, "take a snapshot every SECONDS (0 = only on request)")
+      ->check(CLI::Range(0.0, 86400.0 * 365));
+  app.add_option("--keep", keep, "retain the newest N snapshots (and the head); 0 = keep all")
+      ->check(CLI::Range(size_t{0}, size_t{1} << 30));
+  app.add_option("--journal-segment-bytes", journal_segment_bytes, "input journal segment size (default 64 MiB)")
+      ->check(CLI::Range(uint64_t{4096}, uint64_t{1} << 34));
   app.add_option("--log-level", log_level, "trace|debug|info|warn|error");
   try {
     app.parse(argc, argv);
@@ -143,30 +154,64 @@ int main(int argc, char** argv) {
     sopt.token = *token;
   }
 
-  // The input journal (docs/storage.md §9b). Until snapshots give a later
-  // checkpoint, the only checkpoint is the empty state: the trees in
-  // DIR/live are rebuilt at every start by replaying the whole journal, so a
-  // crash at any moment (kill -9 mid-tick, mid-write) recovers exactly the
-  // acknowledged inputs.
+  // Recovery (docs/storage.md §9c): the durable state is the head snapshot
+  // plus the journal records after head.journal_seq. The live files are a
+  // cache: they are restored from the head (every page compared), or, with
+  // no snapshot yet, rebuilt from the empty state by replaying the journal.
   Env* env = Env::Default();
   const std::string journal_dir = (fs::path(memory) / "journal").string();
   const std::string live_dir = (fs::path(memory) / "live").string();
+  const std::string store_dir = (fs::path(memory) / "store").string();
+  auto store = storage::SnapshotStore::Open(env, store_dir);
+  if (!store.ok()) return Die("cannot open the snapshot store " + store_dir + ": " + store.status().ToString());
+  auto head = store.value()->GetHead();
+  if (!head.ok()) return Die("cannot read the head snapshot in " + store_dir + ": " + head.status().ToString());
+  std::optional<storage::SnapshotRow> head_row;
+  if (head->has_value()) {
+    const uint64_t hid = (*head)->snapshot_id;
+    auto row = store.value()->Get(hid);
+    Status rs = row.ok() ? store.value()->Restore(hid, live_dir, /*basis=*/0) : row.status();
+    if (!rs.ok()) {
+      // Never start from damaged data: say what is damaged and what is intact.
+      storage::VerifyReport rep;
+      (void)store.value()->Verify(0, &rep);
+      std::string intact;
+      for (const auto& [id, ok] : rep.intact) {
+        if (ok) intact += (intact.empty() ? "" : ", ") + std::to_string(id);
+      }
+      return Die("cannot restore the head snapshot " + std::to_string(hid) + " into " + live_dir + ": " +
+                 rs.ToString() + (intact.empty() ? "; no snapshot is intact"
+                                                 : "; intact snapshots: " + intact +
+                                                       " (sailctl snapshot verify lists the damage)"));
+    }
+    head_row = std::move(*row);
+  }
+  storage::JournalOptions jopt;
+  jopt.max_segment_bytes = journal_segment_bytes;
   storage::JournalTail tail;
-  auto journal = storage::Journal::Open(env, journal_dir, {}, &tail);
+  const uint64_t head_seq = head_row ? (*head)->journal_seq : 0;
+  auto journal = storage::Journal::Open(env, journal_dir, jopt, &tail, head_seq + 1);
   if (!journal.ok()) return Die("cannot open the input journal " + journal_dir + ": " + journal.status().ToString());
   if (tail.kind != storage::JournalTail::Kind::kClean) {
     spdlog::warn("journal: cut a {} tail of {} bytes after seq {} in {}", storage::JournalTailKindName(tail.kind),
                  tail.dropped_bytes, tail.last_seq, tail.segment);
   }
-  if (journal.value()->last_seq() > 0 && journal.value()->first_seq() > 1) {
+  if (journal.value()->last_seq() > head_seq && journal.value()->first_seq() > head_seq + 1) {
     return Die("the input journal in " + journal_dir + " starts at seq " +
-               std::to_string(journal.value()->first_seq()) + " and this saild has no snapshot to start from");
+               std::to_string(journal.value()->first_seq()) + " but the state to replay it onto ends at seq " +
+               std::to_string(head_seq) + (head_row ? " (head snapshot " + std::to_string(head_row->id) + ")" : " (no snapshot)"));
+  }
+  if (journal.value()->last_seq() < head_seq) {
+    return Die("the input journal in " + journal_dir + " ends at seq " + std::to_string(journal.value()->last_seq()) +
+               " but the head snapshot contains inputs up to seq " + std::to_string(head_seq) + " (journal lost)");
   }
   if (fs::exists(fs::path(memory) / "l1.r")) {
     spdlog::warn("{} holds trees of an older saild (l1.r, ...); they are not used (trees live in {})", memory, live_dir);
   }
-  fs::remove_all(live_dir, fec);
-  if (fec) return Die("cannot clear " + live_dir + " for the replay: " + fec.message());
+  if (!head_row) {
+    fs::remove_all(live_dir, fec);
+    if (fec) return Die("cannot clear " + live_dir + " for the replay: " + fec.message());
+  }
 
   engine::AgentConfig acfg;
   acfg.effectors = effectors;
@@ -186,10 +231,23 @@ int main(int argc, char** argv) {
   tcfg.telemetry_capacity = static_cast<size_t>(telemetry_seconds / daemon::kTickSeconds) + 1;
   daemon::TickLoop loop(std::move(agent).value(), tcfg);
   loop.AttachJournal(journal.value().get());
+  daemon::SnapshotBinding sb;
+  sb.store = store.value().get();
+  sb.env = env;
+  sb.live_dir = live_dir;
+  sb.keep = keep;
+  sb.reopen = [acfg] { return engine::Agent::Open(acfg); };
+  loop.AttachSnapshots(std::move(sb));
+  if (head_row) {
+    if (Status s = loop.LoadSnapshot(*head_row); !s.ok()) {
+      return Die("cannot load the state of the head snapshot " + std::to_string(head_row->id) + ": " + s.ToString());
+    }
+    spdlog::info("restored head snapshot {} (tick {}, journal seq {})", head_row->id, head_row->tick, head_seq);
+  }
   {
     uint64_t replayed = 0;
     const auto t0 = std::chrono::steady_clock::now();
-    if (Status s = loop.Replay(*journal.value(), 0, &replayed); !s.ok()) {
+    if (Status s = loop.Replay(*journal.value(), head_seq, &replayed); !s.ok()) {
       return Die("cannot replay the input journal " + journal_dir + ": " + s.ToString());
     }
     spdlog::info("journal: replayed {} inputs in {:.1f} s", replayed,
@@ -204,6 +262,7 @@ int main(int argc, char** argv) {
   Status flush_status;
   asio::signal_set signals(io, SIGTERM, SIGINT);
   asio::steady_timer watchdog(io);
+  asio::steady_timer snapshot_timer(io);
   auto shutdown = [&](const char* why) {
     if (stopping) return;
     stopping = true;
@@ -211,6 +270,7 @@ int main(int argc, char** argv) {
     daemon::NotifyStopping();
     flush_status = loop.Stop();
     watchdog.cancel();
+    snapshot_timer.cancel();
     // Replies posted by the loop's last completions go out before the sessions close.
     asio::post(io, [&] {
       server.CloseAll();
@@ -233,8 +293,19 @@ int main(int argc, char** argv) {
     });
   };
 
+  std::function<void()> arm_snapshot_timer = [&] {
+    if (snapshot_every <= 0) return;
+    snapshot_timer.expires_after(std::chrono::milliseconds(static_cast<int64_t>(snapshot_every * 1000)));
+    snapshot_timer.async_wait([&](const boost::system::error_code& ec) {
+      if (ec || stopping) return;
+      loop.SnapshotCreate("", "timer", {});
+      arm_snapshot_timer();
+    });
+  };
+
   loop.Start();
   arm_watchdog();
+  arm_snapshot_timer();
   spdlog::info("saild {} (protocol {}) listening on {}{}; clock {}, {} effectors, memory {}", SAIL_VERSION,
                protocol::kProtocolVersion, socket_path,
                sopt.tcp_port ? " and tcp " + sopt.tcp_host + ":" + std::to_string(*sopt.tcp_port) : "",

@@ -8,6 +8,7 @@
 #include <cmath>
 #include <cstdio>
 #include <fstream>
+#include <string_view>
 #include <utility>
 
 #include <spdlog/spdlog.h>
@@ -83,6 +84,7 @@ Status TickLoop::Stop() {
   }
   cv_.notify_all();
   if (thread_.joinable()) thread_.join();
+  if (writer_.joinable()) writer_.join();  // only if the loop never ran its shutdown
   stopped_ = true;
   return flush_status_;
 }
@@ -155,7 +157,7 @@ nlohmann::json TickLoop::BuildStatus() {
       {"step_us", Percentiles(step_us_)},
       {"deadline_misses", deadline_misses_},
       {"memory_bytes", memory},
-      {"head", nullptr},
+      {"head", head_id_.load() == 0 ? nlohmann::json(nullptr) : nlohmann::json(std::to_string(head_id_.load()))},
       // Extras (not in the contract's list; documented in docs/protocol.md).
       {"effectors", effectors_},
       {"rss_bytes", ResidentBytes()},
@@ -171,6 +173,11 @@ nlohmann::json TickLoop::BuildStatus() {
                                                        {"persist_errors", persist_errors_},
                                                        {"idle_errors", idle_errors_},
                                                        {"error", persist_error_}}},
+      {"snapshots", snap_.store == nullptr ? nlohmann::json(nullptr)
+                                           : nlohmann::json{{"taken", snapshots_taken_},
+                                                            {"errors", snapshot_errors_},
+                                                            {"error", snapshot_error_},
+                                                            {"writing", writer_.joinable()}}},
       {"imposed", {{"action", imposed_left_ > 0 ? imposed_action_ : 0}, {"ticks_left", imposed_left_}}},
   };
   if (config_.clock == ClockMode::kRealtime) {
@@ -317,6 +324,13 @@ void TickLoop::RunTick(int64_t lateness_us) {
     tel.tick = agent_->tick();
   }
   const int executed = arm_.Step(s.ok() ? tel.executed_action : 0);
+  // Mirror of sim::Arm's petal phase, which the arm does not expose: a
+  // snapshot stores it so that a restored arm continues the same petal.
+  if (executed != 0) {
+    if (executed != arm_last_primitive_) arm_phase_ = 0;
+    arm_phase_ = (arm_phase_ + 1) % arm_.config().steps_per_petal;
+    arm_last_primitive_ = executed;
+  }
   if (imposed_left_ > 0) --imposed_left_;
   reward_ = 0;
   const auto end = Clock::now();
@@ -452,7 +466,7 @@ void TickLoop::Run() {
   while (!stopping) {
     {
       std::unique_lock lk(mu_);
-      auto ready = [&] { return stop_ || !inputs_.empty() || !queries_.empty(); };
+      auto ready = [&] { return stop_ || !inputs_.empty() || !queries_.empty() || !controls_.empty(); };
       if (realtime) {
         cv_.wait_until(lk, t0_ + GridOffset(grid_index_), ready);
       } else {
@@ -464,6 +478,7 @@ void TickLoop::Run() {
     heartbeat_ns_.store(Clock::now().time_since_epoch().count());
     AnswerQueries();
     if (stopping) break;
+    RunControls();
     if (realtime) {
       for (auto& in : batch) Apply(in);
       batch.clear();
@@ -484,6 +499,7 @@ void TickLoop::Run() {
         FireAudioCompletions(false);
         JournalIdleTicks(false);
         AnswerQueries();
+        RunControls();
         if (stop_requested()) break;
       }
     } else {
@@ -522,6 +538,27 @@ void TickLoop::Run() {
   pending_audio_.clear();
   JournalIdleTicks(true);
   AnswerQueries();
+  // A snapshot being written finishes; then, if inputs were journaled after
+  // the head, a last snapshot makes the restart start from here.
+  WaitForWriter();
+  if (snap_.store != nullptr && journal_ != nullptr) {
+    auto head = snap_.store->GetHead();
+    if (head.ok() && (!head->has_value() || (*head)->journal_seq < journal_->last_seq())) {
+      DoSnapshotCreate("", "shutdown", {});
+      WaitForWriter();
+    }
+  }
+  {
+    // Snapshot requests that came too late are refused (closing_).
+    std::vector<std::function<void()>> late;
+    {
+      std::lock_guard lk(mu_);
+      closing_ = true;
+      late.swap(controls_);
+      has_controls_.store(false);
+    }
+    for (auto& fn : late) fn();
+  }
   flush_status_ = agent_->Flush();
   if (!flush_status_.ok()) spdlog::error("flush at shutdown failed: {}", flush_status_.ToString());
 }

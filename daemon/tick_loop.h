@@ -51,6 +51,7 @@
 #include "engine/agent/agent.h"
 #include "sim/arm.h"
 #include "storage/journal.h"
+#include "storage/snapshot_store.h"
 #include "util/status.h"
 
 namespace sail::daemon {
@@ -79,6 +80,24 @@ struct InputResult {
   nlohmann::json result = nlohmann::json::object();
 };
 using Completion = std::function<void(InputResult)>;
+
+// Where the loop keeps its snapshots (docs/storage.md §9c).
+struct SnapshotBinding {
+  storage::SnapshotStore* store = nullptr;  // must outlive the loop
+  Env* env = nullptr;                       // for reading the live files
+  std::string live_dir;                     // the agent's memory_dir (DIR/live)
+  // Reopens the agent over live_dir after a rollback rewrote its files.
+  std::function<StatusOr<std::unique_ptr<engine::Agent>>()> reopen;
+  size_t keep = 0;            // retention after each snapshot (0 = keep all)
+  uint64_t compact_every = 8; // Compact(0.5) after every this many snapshots
+};
+
+// The trees JSON a snapshot's app_meta holds (for `snapshot show`), or null
+// if the blob is not one saild wrote.
+nlohmann::json SnapshotTreesJson(std::string_view app_meta);
+
+// What a snapshot operation answers (on the tick or the writer thread).
+using SnapshotDone = std::function<void(StatusOr<nlohmann::json>)>;
 
 struct Input {
   enum class Kind { kAudio, kSilence, kImpose, kReward, kFreeze };
@@ -119,6 +138,38 @@ class TickLoop {
   // lies before the agent's tick (the state is then part-replayed: the
   // caller must not serve it). REQUIRES: before Start().
   Status Replay(const storage::Journal& journal, uint64_t after_seq, uint64_t* records);
+
+  // Snapshots through the store (docs/storage.md §9c). REQUIRES: before
+  // Start(), after AttachJournal(); called at most once.
+  void AttachSnapshots(SnapshotBinding binding);
+  // Loads the loop and agent state of a snapshot row (restart recovery:
+  // the live files already hold the row's trees; Restore did that). Checks
+  // that the result's state_hash equals the row's. REQUIRES: before Start().
+  Status LoadSnapshot(const storage::SnapshotRow& row);
+
+  // Queues a snapshot of the whole state (trees, agent blob, loop state,
+  // idempotency keys, journal position), captured between two ticks on the
+  // tick thread and written by a writer thread; done gets
+  // {id, label, tick, state_hash, bytes, written_bytes, capture_ms,
+  // commit_ms}. Thread-safe.
+  void SnapshotCreate(std::string label, std::string kind, SnapshotDone done);
+  // Queues a rollback to snapshot id: the current state is snapshotted first
+  // (kind "pre-rollback", label "pre-rollback-<id>"), then the snapshot's
+  // trees, agent and loop state become live. done gets {snapshot, undo,
+  // tick, state_hash, ms}. Thread-safe.
+  void SnapshotRollback(uint64_t id, SnapshotDone done);
+  // Waits for a snapshot being written (tests, shutdown). Tick thread or
+  // before Start()/after Stop() only.
+  void WaitForWriter();
+  // The store (nullptr = none); its methods are thread-safe.
+  storage::SnapshotStore* snapshot_store() const noexcept { return snap_.store; }
+  // The head snapshot id (0 = none), readable from any thread.
+  uint64_t head_id() const noexcept { return head_id_.load(); }
+  // The loop's own state (not the agent's) as a versioned blob: simulated arm
+  // pose and petal phase, imposed action and ticks left, pending reward,
+  // buffered audio, idempotency keys. Tick thread (or before Start()).
+  std::string SaveLoopState() const;
+  Status LoadLoopState(std::string_view blob);
 
   void Start();
   // Asks the thread to stop after the current tick, waits for it and returns
@@ -167,6 +218,17 @@ class TickLoop {
   bool stop_requested();
   // Realtime: journals the ticks run since journaled_tick_ as one idle record.
   void JournalIdleTicks(bool force);
+  // Snapshot internals (tick_loop_snapshot.cc), all on the tick thread.
+  void RunControls();
+  bool PushControl(std::function<void()> fn);  // false when closing
+  bool closing();
+  void DoSnapshotCreate(const std::string& label, const std::string& kind, const SnapshotDone& done);
+  void DoRollback(uint64_t id, const SnapshotDone& done);
+  StatusOr<std::vector<std::unique_ptr<storage::PagedFile>>> OpenLiveFiles();
+  std::string BuildAppMeta() const;
+  storage::SnapshotMeta CurrentMeta(const std::string& label, const std::string& kind) const;
+  Status LoadAppMeta(std::string_view app_meta, uint64_t expect_hash);
+  void AfterCommit(uint64_t head_journal_seq);
 
   storage::Journal* journal_ = nullptr;
   bool replaying_ = false;
@@ -190,6 +252,19 @@ class TickLoop {
   std::atomic<bool> has_queries_{false};
   std::atomic<uint64_t> backlog_{0};
   std::atomic<int64_t> heartbeat_ns_{0};
+
+  std::vector<std::function<void()>> controls_;                  // GUARDED_BY(mu_)
+  std::atomic<bool> has_controls_{false};
+  bool closing_ = false;  // GUARDED_BY(mu_) (written once, at shutdown); read on the tick thread
+  SnapshotBinding snap_;
+  std::atomic<uint64_t> head_id_{0};
+  std::thread writer_;             // commits the last capture
+  uint64_t snapshots_taken_ = 0;   // by this process
+  uint64_t snapshots_committed_ = 0;  // writer thread only (writers are joined in turn)
+  uint64_t snapshot_errors_ = 0;
+  std::string snapshot_error_;     // last snapshot failure ("" after a success)
+  int arm_phase_ = 0;              // mirrors sim::Arm's petal phase (restore)
+  int arm_last_primitive_ = 0;
 
   std::thread thread_;
   std::mutex stop_mu_;

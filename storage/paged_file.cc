@@ -7,14 +7,23 @@
 
 namespace sail::storage {
 
-bool IsValidPagedFileName(std::string_view name) {
-  if (name.empty() || name.size() > 128 || name[0] == '.') return false;
+namespace {
+bool IsValidComponent(std::string_view name) {
+  if (name.empty() || name[0] == '.') return false;
   for (char c : name) {
     bool ok = (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') || c == '.' || c == '_' ||
               c == '-';
     if (!ok) return false;
   }
   return true;
+}
+}  // namespace
+
+bool IsValidPagedFileName(std::string_view name) {
+  if (name.empty() || name.size() > 128) return false;
+  const size_t slash = name.find('/');
+  if (slash == std::string_view::npos) return IsValidComponent(name);
+  return IsValidComponent(name.substr(0, slash)) && IsValidComponent(name.substr(slash + 1));
 }
 
 StatusOr<std::unique_ptr<MappedPagedFile>> MappedPagedFile::Open(Env* env, const std::string& dir,

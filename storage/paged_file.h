@@ -36,7 +36,9 @@ class PagedFile {
  public:
   virtual ~PagedFile() = default;
   // The file's name in the live directory: 1..128 of [A-Za-z0-9._-], not
-  // starting with '.', unique within a snapshot. Constant for the object's life.
+  // starting with '.', or "SUBDIR/FILE" (one level, each part such a name;
+  // the daemon's trees live in one subdirectory each), unique within a
+  // snapshot. Constant for the object's life.
   virtual const std::string& name() const = 0;
   // A multiple of kSlotBytes, at most kMaxPageBytes. Constant.
   virtual uint32_t page_size() const = 0;

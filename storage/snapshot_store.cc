@@ -731,16 +731,28 @@ Status SnapshotStore::Restore(uint64_t id, const std::string& live_dir, uint64_t
     SAIL_ASSIGN_OR_RETURN(base, LoadIndex(basis));
   }
   SAIL_RETURN_IF_ERROR(env_->CreateDirIfMissing(live_dir));
-  bool dir_changed = false;
+  // Directories whose entries changed (synced at the end): "" = live_dir, or
+  // a subdirectory name (file names may be "SUBDIR/FILE", one level).
+  std::set<std::string> dirs_changed;
   SAIL_ASSIGN_OR_RETURN(std::vector<std::string> names, env_->GetChildren(live_dir));
   for (const std::string& n : names) {
     if (target->Find(n) != nullptr) continue;
-    // Only regular files are the store's business: a subdirectory (which
-    // unlink cannot remove anyway) is left alone.
-    if (env_->GetChildren(live_dir + "/" + n).ok()) continue;
+    // Only regular files are the store's business. A subdirectory is
+    // searched one level deep for files the snapshot does not contain; its
+    // own subdirectories (and the directory itself) are left alone.
+    if (auto sub = env_->GetChildren(live_dir + "/" + n); sub.ok()) {
+      for (const std::string& c : *sub) {
+        const std::string rel = n + "/" + c;
+        if (target->Find(rel) != nullptr || env_->GetChildren(live_dir + "/" + rel).ok()) continue;
+        SAIL_RETURN_IF_ERROR(env_->RemoveFile(live_dir + "/" + rel).WithContext("restore"));
+        ++stats.files_removed;
+        dirs_changed.insert(n);
+      }
+      continue;
+    }
     SAIL_RETURN_IF_ERROR(env_->RemoveFile(live_dir + "/" + n).WithContext("restore"));
     ++stats.files_removed;
-    dir_changed = true;
+    dirs_changed.insert("");
   }
   const std::string where = "restore of snapshot " + std::to_string(id);
   std::string page, live;
@@ -749,7 +761,13 @@ Status SnapshotStore::Restore(uint64_t id, const std::string& live_dir, uint64_t
     const FileIndex* b = base ? base->Find(f.name) : nullptr;
     const bool existed = env_->FileExists(path);
     if (!existed) {
-      dir_changed = true;
+      const size_t slash = f.name.find('/');
+      const std::string sub = slash == std::string::npos ? std::string() : f.name.substr(0, slash);
+      if (!sub.empty() && !env_->FileExists(live_dir + "/" + sub)) {
+        SAIL_RETURN_IF_ERROR(env_->CreateDirIfMissing(live_dir + "/" + sub).WithContext(where));
+        dirs_changed.insert("");
+      }
+      dirs_changed.insert(sub);
       b = nullptr;
     }
     if (b != nullptr && b->page_size != f.page_size) b = nullptr;
@@ -838,7 +856,9 @@ Status SnapshotStore::Restore(uint64_t id, const std::string& live_dir, uint64_t
   }
   // The live files are a cache of (head snapshot + journal): they need not be
   // durable, but their names should be, so a restart finds the same set.
-  if (dir_changed) SAIL_RETURN_IF_ERROR(env_->SyncDir(live_dir));
+  for (const std::string& d : dirs_changed) {
+    SAIL_RETURN_IF_ERROR(env_->SyncDir(d.empty() ? live_dir : live_dir + "/" + d));
+  }
   if (stats_out != nullptr) *stats_out = stats;
   return Status::Ok();
 }

@@ -117,7 +117,9 @@ StatusOr<std::unique_ptr<Arena>> Arena::Open(FileSystem* fs, const std::string& 
   a->count_ = h->count;
   SAIL_RETURN_IF_ERROR(a->MapCapacity(h->capacity));
   a->count_ = h->count;
-  a->sums_.assign(chunks, 0);
+  // sums_ is already sized for the capacity (MapCapacity -> GrowBitmaps);
+  // shrinking it to the current chunk count made Flush() write past its end
+  // once appends within the capacity added chunks after a reopen.
   if (chunks > 0) std::memcpy(a->sums_.data(), sum.data() + 16, chunks * 8);
   for (uint64_t c = 0; c < chunks; ++c) {
     if (a->ChunkChecksum(c) != a->sums_[c]) {

@@ -12,6 +12,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -27,6 +28,7 @@
 
 #include "client/connection.h"
 #include "tests/integration/daemon_harness.h"
+#include "tests/integration/saild_process.h"
 
 namespace sail::testing {
 namespace {
@@ -39,7 +41,7 @@ struct Step {
 
 // ~160 learning inputs: tone utterances, imposed actions, rewards, silences,
 // and a frozen stretch; every one with its own --id.
-std::vector<Step> Script() {
+std::vector<Step> Script(int reps) {
   std::vector<Step> s;
   std::mt19937_64 g(42);
   std::normal_distribution<double> noise(0.0, 1.0);
@@ -53,82 +55,19 @@ std::vector<Step> Script() {
     }
     return Step{"say", {{"rate", 11025}, {"channels", 1}, {"format", "f32"}, {"frames", n}}, pcm};
   };
-  for (int r = 0; r < 36; ++r) {
+  for (int r = 0; r < reps; ++r) {
     const int action = 1 + r % 3;
     s.push_back(tone(r % 2 == 0 ? 440.0 : 880.0, 20 + r % 7));
     s.push_back({"impose", {{"action", action}, {"ticks", 12}}, ""});
     s.push_back({"silence", {{"seconds", 0.3}}, ""});
     if (r % 3 == 0) s.push_back({"reward", {{"value", r % 2 == 0 ? 1 : -1}}, ""});
-    if (r == 20) s.push_back({"freeze", nlohmann::json::object(), ""});
-    if (r == 25) s.push_back({"unfreeze", nlohmann::json::object(), ""});
+    if (r % 36 == 20) s.push_back({"freeze", nlohmann::json::object(), ""});
+    if (r % 36 == 25) s.push_back({"unfreeze", nlohmann::json::object(), ""});
     s.push_back({"silence", {{"seconds", 0.2 + 0.01 * r}}, ""});
   }
   for (size_t i = 0; i < s.size(); ++i) s[i].args["id"] = "crash-step-" + std::to_string(i);
   return s;
 }
-
-bool CanConnect(const std::string& path) {
-  const int fd = ::socket(AF_UNIX, SOCK_STREAM | SOCK_CLOEXEC, 0);
-  if (fd < 0) return false;
-  sockaddr_un a{};
-  a.sun_family = AF_UNIX;
-  std::strncpy(a.sun_path, path.c_str(), sizeof a.sun_path - 1);
-  const bool ok = ::connect(fd, reinterpret_cast<sockaddr*>(&a), sizeof a) == 0;
-  ::close(fd);
-  return ok;
-}
-
-// saild --memory DIR --clock stepped, stderr appended to DIR/../saild.log.
-class Saild {
- public:
-  explicit Saild(std::string memory) : memory_(std::move(memory)) {}
-  ~Saild() {
-    if (pid_ > 0) Kill();
-  }
-  bool Start() {
-    std::vector<std::string> args = {SaildPath(), "--memory", memory_, "--clock", "stepped"};
-    std::vector<char*> argv;
-    for (auto& a : args) argv.push_back(a.data());
-    argv.push_back(nullptr);
-    const std::string log = memory_ + ".log";
-    const int log_fd = ::open(log.c_str(), O_WRONLY | O_CREAT | O_APPEND | O_CLOEXEC, 0600);
-    pid_ = ::fork();
-    if (pid_ == 0) {
-      ::dup2(log_fd, 2);
-      ::execv(argv[0], argv.data());
-      ::_exit(127);
-    }
-    ::close(log_fd);
-    for (;;) {
-      if (CanConnect(socket())) return true;
-      int st;
-      if (::waitpid(pid_, &st, WNOHANG) == pid_) {
-        pid_ = -1;
-        return false;
-      }
-      std::this_thread::sleep_for(std::chrono::milliseconds(5));
-    }
-  }
-  void Kill() {
-    ::kill(pid_, SIGKILL);
-    int st;
-    ::waitpid(pid_, &st, 0);
-    pid_ = -1;
-  }
-  int Terminate() {
-    ::kill(pid_, SIGTERM);
-    int st = 0;
-    ::waitpid(pid_, &st, 0);
-    pid_ = -1;
-    return WIFEXITED(st) ? WEXITSTATUS(st) : -1;
-  }
-  int pid() const { return pid_; }
-  std::string socket() const { return memory_ + "/saild.sock"; }
-
- private:
-  std::string memory_;
-  pid_t pid_ = -1;
-};
 
 struct Point {
   uint64_t tick = 0;
@@ -144,15 +83,24 @@ Point StatusPoint(client::Connection& c) {
 
 std::string Describe(const Point& p) { return std::to_string(p.tick) + "/" + p.hash; }
 
+// SAIL_CRASH_KILLS (default 60) sets the number of kills; the script grows
+// with it (bench/storage/crash_bench.sh runs 1000).
+int WantKills() {
+  const char* k = std::getenv("SAIL_CRASH_KILLS");
+  const int n = k != nullptr ? std::atoi(k) : 0;
+  return n > 0 ? n : 60;
+}
+
 TEST(CrashRecoveryTest, KillNineAtFiftyRandomMomentsRecoversExactly) {
-  const std::vector<Step> script = Script();
+  const int want_kills = WantKills();
+  const std::vector<Step> script = Script(std::max(36, want_kills * 2 / 5));
   ASSERT_GE(script.size(), 150u);
   const std::string dir = MakeTempDir();
 
   // 1. Uninterrupted: the reference point after every acknowledged input.
   std::vector<Point> ref;
   {
-    Saild d(dir + "/ref");
+    SaildProcess d(dir + "/ref");
     ASSERT_TRUE(d.Start());
     auto c = client::Connection::Open(d.socket());
     ASSERT_TRUE(c.ok()) << c.status().ToString();
@@ -166,12 +114,16 @@ TEST(CrashRecoveryTest, KillNineAtFiftyRandomMomentsRecoversExactly) {
   }
   ASSERT_GT(ref.back().tick, 2000u);
 
-  // 2. The same session, killed at random moments.
-  Saild d(dir + "/crash");
+  // 2. The same session, killed at random moments, while snapshots are
+  // taken (on a timer, and on request right before some kills, so that kills
+  // land mid-capture and mid-commit too), retained (--keep 3) and the journal
+  // is compacted (small segments). Restarts recover head + journal tail.
+  SaildProcess d(dir + "/crash", {"--snapshot-every", "0.25", "--keep", "3", "--journal-segment-bytes", "65536"});
   std::mt19937_64 g(20261212);
   size_t acked = 0;  // inputs acknowledged so far
   int kills = 0, duplicates = 0, lost_replies_applied = 0;
-  const int kWantKills = 60;
+  const int kWantKills = want_kills;
+  int snapshot_requests = 0, snapshots_acked = 0;
   while (acked < script.size()) {
     ASSERT_TRUE(d.Start()) << "saild did not start after kill " << kills;
     auto c = client::Connection::Open(d.socket());
@@ -194,14 +146,31 @@ TEST(CrashRecoveryTest, KillNineAtFiftyRandomMomentsRecoversExactly) {
       if (r.value().result.value("duplicate", false)) ++duplicates;
       ++acked;
       ASSERT_EQ(StatusPoint(*c.value()), ref[acked]) << "step " << acked;
+      if (kill_this_round && g() % 3 == 0) {
+        // A committed snapshot: later restarts start from it.
+        auto sr = c.value()->Call("snapshot.create", {{"label", "calm-" + std::to_string(acked)}});
+        ASSERT_TRUE(sr.ok() && sr.value().ok) << "snapshot after step " << acked;
+        ++snapshots_acked;
+      }
     }
     if (!kill_this_round || acked >= script.size()) break;
+    // Some rounds also ask for a snapshot right before the input (replies
+    // come in request order), so the kill may land mid-capture or mid-commit.
+    const bool snap = g() % 4 == 0;
     const auto delay = std::chrono::microseconds(g() % 4000);
     std::thread killer([&] {
       std::this_thread::sleep_for(delay);
       ::kill(d.pid(), SIGKILL);
     });
-    auto r = c.value()->Call(script[acked].cmd, script[acked].args, script[acked].payload);
+    if (snap) {
+      (void)c.value()->Send("snapshot.create", {{"label", "crash-" + std::to_string(kills)}});
+      ++snapshot_requests;
+    }
+    StatusOr<protocol::Reply> r = Status::IOError("not sent");
+    if (c.value()->Send(script[acked].cmd, script[acked].args, script[acked].payload).ok()) {
+      if (snap) (void)c.value()->Receive();
+      r = c.value()->Receive();
+    }
     killer.join();
     if (r.ok() && r.value().ok) ++acked;  // the reply made it out before the kill
     d.Kill();
@@ -218,10 +187,18 @@ TEST(CrashRecoveryTest, KillNineAtFiftyRandomMomentsRecoversExactly) {
   ASSERT_TRUE(c2.ok());
   EXPECT_EQ(StatusPoint(*c2.value()), ref.back());
   EXPECT_EQ(d.Terminate(), 0);
-  EXPECT_GE(kills, 50);
-  std::printf("[ info ] %zu inputs, %d kills, %d re-sent inputs already applied (duplicate), %d restarts one input "
-              "ahead of the last ack; final tick %llu state_hash %s\n",
-              script.size(), kills, duplicates, lost_replies_applied,
+  EXPECT_GE(kills, std::min(50, want_kills));
+  const std::string log = d.log();
+  size_t restored = 0;
+  for (size_t at = log.find("restored head snapshot"); at != std::string::npos;
+       at = log.find("restored head snapshot", at + 1)) {
+    ++restored;
+  }
+  EXPECT_GT(restored, 0u) << "no restart started from a snapshot";
+  std::printf("[ info ] %zu inputs, %d kills, %d snapshots acknowledged, %d requested just before a kill, %zu restarts from a head snapshot, %d re-sent "
+              "inputs already applied (duplicate), %d restarts one input ahead of the last ack; final tick %llu "
+              "state_hash %s\n",
+              script.size(), kills, snapshots_acked, snapshot_requests, restored, duplicates, lost_replies_applied,
               static_cast<unsigned long long>(ref.back().tick), ref.back().hash.c_str());
   if (std::getenv("SAIL_KEEP_TEST_DIRS") == nullptr) {
     std::string cmd = "rm -rf '" + dir + "'";

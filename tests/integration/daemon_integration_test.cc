@@ -253,9 +253,10 @@ TEST(DaemonIntegrationTest, ErrorsAreOneLineAndNonZero) {
   EXPECT_EQ(r.exit_code, 1);
   EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
   EXPECT_NE(r.err.find("out_of_range"), std::string::npos) << r.err;
-  const RunResult snap = Sailctl(d.socket(), {"snapshot", "create", "--label", "x"});
+  const RunResult snap = Sailctl(d.socket(), {"snapshot", "rollback", "77"});
   EXPECT_EQ(snap.exit_code, 1);
-  EXPECT_NE(snap.err.find("unsupported"), std::string::npos) << snap.err;
+  EXPECT_EQ(std::count(snap.err.begin(), snap.err.end(), '\n'), 1) << snap.err;
+  EXPECT_NE(snap.err.find("not_found"), std::string::npos) << snap.err;
   const RunResult nodaemon = Sailctl(d.dir() + "/nope.sock", {"status"});
   EXPECT_EQ(nodaemon.exit_code, 1);
   EXPECT_NE(nodaemon.err.find("cannot connect"), std::string::npos) << nodaemon.err;

@@ -20,7 +20,7 @@ using testing::TempDir;
 TEST(MappedPagedFileTest, RejectsBadNamesAndPageSizes) {
   TempDir d;
   Env* env = Env::Default();
-  for (const char* bad : {"", ".hidden", "a/b", "sp ace", "x\n"}) {
+  for (const char* bad : {"", ".hidden", "a/b/c", "a/.b", "/a", "a/", "sp ace", "x\n"}) {
     EXPECT_EQ(MappedPagedFile::Open(env, d.path(), bad, 4096).status().code(), StatusCode::kInvalidArgument) << bad;
   }
   EXPECT_FALSE(IsValidPagedFileName(std::string(129, 'a')));

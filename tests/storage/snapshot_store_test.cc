@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "storage/paged_file.h"
+#include "storage/pread_paged_file.h"
 #include "tests/storage/test_util.h"
 
 namespace sail::storage {
@@ -358,6 +359,52 @@ TEST_F(SnapshotStoreTest, FileSetChangesAndRestoreRemovesStrangers) {
   EXPECT_EQ(rs.files_removed, 2u);  // extra.bin and junk
   ASSERT_SAIL_OK(store->Restore(s2.id, live_->dir(), s1.id));
   EXPECT_EQ(live_->Read(), c2);
+}
+
+// The daemon's trees live one subdirectory each ("l1.r/prototypes.arena"):
+// names with one '/' round-trip, Restore creates missing subdirectories and
+// removes files in them that the snapshot does not contain.
+TEST_F(SnapshotStoreTest, SubdirectoryNamesRoundTrip) {
+  EXPECT_TRUE(IsValidPagedFileName("l1.r/prototypes.arena"));
+  EXPECT_FALSE(IsValidPagedFileName("a/b/c"));
+  EXPECT_FALSE(IsValidPagedFileName("a/.b"));
+  EXPECT_FALSE(IsValidPagedFileName("/b"));
+  EXPECT_FALSE(IsValidPagedFileName("a/"));
+  live_->Close();
+  const std::string d = dir_.Sub("tree_live");
+  ASSERT_SAIL_OK(Env::Default()->CreateDirIfMissing(d));
+  ASSERT_SAIL_OK(Env::Default()->CreateDirIfMissing(d + "/t1"));
+  ASSERT_SAIL_OK(Env::Default()->CreateDirIfMissing(d + "/t2"));
+  ASSERT_SAIL_OK(Env::Default()->WriteFileAtomically(d + "/t1/a.arena", std::string(3 * 4096 + 5, 'a')));
+  ASSERT_SAIL_OK(Env::Default()->WriteFileAtomically(d + "/t2/b.arena", std::string(4096, 'b')));
+  auto store = OpenStore();
+  std::vector<std::unique_ptr<PreadPagedFile>> files;
+  std::vector<PagedFile*> ptrs;
+  for (const char* n : {"t1/a.arena", "t2/b.arena"}) {
+    auto f = PreadPagedFile::Open(Env::Default(), d + "/" + n, n, 4096);
+    ASSERT_TRUE(f.ok()) << f.status().ToString();
+    (*f)->MarkAllDirty();
+    ptrs.push_back(f->get());
+    files.push_back(std::move(*f));
+  }
+  SnapshotMeta m;
+  m.label = "trees";
+  auto row = store->Create(ptrs, m);
+  ASSERT_TRUE(row.ok()) << row.status().ToString();
+  files.clear();
+  // Damage: a stranger in a tree directory, a tree directory gone.
+  ASSERT_SAIL_OK(Env::Default()->WriteFileAtomically(d + "/t1/stranger", "x"));
+  ASSERT_SAIL_OK(Env::Default()->RemoveFile(d + "/t2/b.arena"));
+  ASSERT_SAIL_OK(Env::Default()->RemoveDir(d + "/t2"));
+  RestoreStats rs;
+  ASSERT_SAIL_OK(store->Restore(row->id, d, 0, &rs));
+  EXPECT_EQ(rs.files_removed, 1u);
+  EXPECT_FALSE(Env::Default()->FileExists(d + "/t1/stranger"));
+  std::string a, b;
+  ASSERT_SAIL_OK(Env::Default()->ReadFileToString(d + "/t1/a.arena", &a));
+  ASSERT_SAIL_OK(Env::Default()->ReadFileToString(d + "/t2/b.arena", &b));
+  EXPECT_EQ(a, std::string(3 * 4096 + 5, 'a'));
+  EXPECT_EQ(b, std::string(4096, 'b'));
 }
 
 // A snapshot that does not become the head must leave the dirty sets alone:

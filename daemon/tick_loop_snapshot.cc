@@ -1,0 +1,491 @@
+// TickLoop's snapshot side (docs/storage.md §9c): create (capture on the tick
+// thread, commit on a writer thread), rollback with undo, the loop's own
+// state blob, and restart recovery from a snapshot row.
+#include <algorithm>
+#include <chrono>
+#include <cstdlib>
+#include <utility>
+
+#include <spdlog/spdlog.h>
+
+#include "daemon/tick_loop.h"
+#include "storage/pread_paged_file.h"
+#include "util/hash.h"
+#include "util/state_codec.h"
+
+namespace sail::daemon {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+double MsSince(Clock::time_point t0) {
+  return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+}
+
+// The loop blob (SaveLoopState), little-endian:
+//   "SAILLOP1" | u32 version | u64 tick | i32 imposed action | i32 imposed
+//   ticks left | i32 pending reward | f64 x3 arm joints | i32 arm last action |
+//   i32 arm last primitive | i32 petal phase | u64 n | n x {u64 zeros,
+//   u64 pos, f32s data} (buffered audio) | u64 Checksum64(all before)
+constexpr std::string_view kLoopMagic = "SAILLOP1";
+constexpr uint32_t kLoopVersion = 1;
+// The snapshot's app_meta (BuildAppMeta):
+//   "SAILDSN1" | u32 version | bytes agent blob (Agent::SaveState) |
+//   bytes loop blob | bytes trees JSON (for `snapshot show`) | u64 Checksum64
+constexpr std::string_view kMetaMagic = "SAILDSN1";
+constexpr uint32_t kMetaVersion = 1;
+
+// Checks magic, checksum and version; returns the body after the version.
+StatusOr<std::string_view> Unseal(std::string_view blob, std::string_view magic, uint32_t version,
+                                  const char* what) {
+  if (blob.size() < magic.size() + 4 + 8 || blob.substr(0, magic.size()) != magic) {
+    return Status::Corruption(std::string(what) + ": not a " + std::string(magic) + " blob");
+  }
+  const std::string_view body = blob.substr(0, blob.size() - 8);
+  StateReader tail(blob.substr(blob.size() - 8));
+  uint64_t sum = 0;
+  tail.GetU64(&sum);
+  if (sum != Checksum64(body.data(), body.size())) return Status::Corruption(std::string(what) + ": bad checksum");
+  StateReader r(body.substr(magic.size()));
+  uint32_t v = 0;
+  r.GetU32(&v);
+  if (v != version) {
+    return Status::InvalidArgument(std::string(what) + ": format version " + std::to_string(v) + " (this saild reads " +
+                                   std::to_string(version) + ")");
+  }
+  return body.substr(magic.size() + 4);
+}
+
+struct AppMeta {
+  std::string agent, loop, trees;
+};
+
+StatusOr<AppMeta> ParseAppMeta(std::string_view blob) {
+  SAIL_ASSIGN_OR_RETURN(std::string_view body, Unseal(blob, kMetaMagic, kMetaVersion, "snapshot state"));
+  StateReader r(body);
+  AppMeta m;
+  if (!r.GetBytes(&m.agent) || !r.GetBytes(&m.loop) || !r.GetBytes(&m.trees) || r.remaining() != 0) {
+    return Status::Corruption("snapshot state: bad layout");
+  }
+  return m;
+}
+
+}  // namespace
+
+nlohmann::json SnapshotTreesJson(std::string_view app_meta) {
+  auto m = ParseAppMeta(app_meta);
+  if (!m.ok()) return nullptr;
+  return nlohmann::json::parse(m->trees, nullptr, /*allow_exceptions=*/false);
+}
+
+void TickLoop::AttachSnapshots(SnapshotBinding binding) {
+  snap_ = std::move(binding);
+  if (snap_.store != nullptr) {
+    auto head = snap_.store->GetHead();
+    if (head.ok() && head->has_value()) head_id_.store((*head)->snapshot_id);
+  }
+}
+
+std::string TickLoop::SaveLoopState() const {
+  std::string out(kLoopMagic);
+  StateWriter s;
+  s.PutU32(kLoopVersion);
+  s.PutU64(agent_->tick());
+  s.PutU32(static_cast<uint32_t>(imposed_action_));
+  s.PutU32(static_cast<uint32_t>(imposed_left_));
+  s.PutU32(static_cast<uint32_t>(reward_));
+  for (double q : arm_.joints()) s.PutF64(q);
+  s.PutU32(static_cast<uint32_t>(arm_.last_action()));
+  s.PutU32(static_cast<uint32_t>(arm_last_primitive_));
+  s.PutU32(static_cast<uint32_t>(arm_phase_));
+  s.PutU64(segments_.size());
+  for (const Segment& seg : segments_) {
+    s.PutU64(seg.zeros);
+    s.PutU64(seg.pos);
+    s.PutF32s(seg.data);
+  }
+  out += s.data();
+  StateWriter c;
+  c.PutU64(Checksum64(out.data(), out.size()));
+  return out + c.data();
+}
+
+Status TickLoop::LoadLoopState(std::string_view blob) {
+  SAIL_ASSIGN_OR_RETURN(std::string_view body, Unseal(blob, kLoopMagic, kLoopVersion, "loop state"));
+  StateReader r(body);
+  uint64_t tick = 0, n = 0;
+  uint32_t ia = 0, il = 0, rw = 0, la = 0, lp = 0, ph = 0;
+  std::array<double, 3> q{};
+  r.GetU64(&tick);
+  r.GetU32(&ia);
+  r.GetU32(&il);
+  r.GetU32(&rw);
+  for (double& v : q) r.GetF64(&v);
+  r.GetU32(&la);
+  r.GetU32(&lp);
+  r.GetU32(&ph);
+  r.GetU64(&n);
+  if (!r.ok() || n > body.size()) return Status::Corruption("loop state: truncated header");
+  const int k = effectors_;
+  const auto in_range = [k](uint32_t v) { return static_cast<int>(v) >= 0 && static_cast<int>(v) <= k; };
+  const int reward = static_cast<int>(rw);
+  if (!in_range(ia) || static_cast<int>(il) < 0 || !in_range(la) || !in_range(lp) || reward < -1 || reward > 1 ||
+      static_cast<int>(ph) < 0 || static_cast<int>(ph) >= arm_.config().steps_per_petal) {
+    return Status::Corruption("loop state: a field is out of range");
+  }
+  std::deque<Segment> segs;
+  uint64_t buffered = 0, real = 0;
+  for (uint64_t i = 0; i < n; ++i) {
+    Segment seg;
+    uint64_t len = 0;
+    if (!r.GetU64(&seg.zeros) || !r.GetU64(&seg.pos)) return Status::Corruption("loop state: truncated audio");
+    // GetF32s wants the length up front: peek it.
+    StateReader peek = r;
+    if (!peek.GetU64(&len) || len > body.size()) return Status::Corruption("loop state: bad audio length");
+    seg.data.resize(static_cast<size_t>(len));
+    if (!r.GetF32s(seg.data)) return Status::Corruption("loop state: truncated audio");
+    if ((seg.data.empty() && seg.pos > seg.zeros) || (!seg.data.empty() && (seg.zeros != 0 || seg.pos > len))) {
+      return Status::Corruption("loop state: bad audio segment");
+    }
+    buffered += seg.remaining();
+    if (!seg.data.empty()) real += seg.remaining();
+    segs.push_back(std::move(seg));
+  }
+  if (!r.ok() || r.remaining() != 0) return Status::Corruption("loop state: trailing bytes");
+  if (tick != agent_->tick()) {
+    return Status::FailedPrecondition("loop state is for tick " + std::to_string(tick) + " but the agent is at tick " +
+                                      std::to_string(agent_->tick()));
+  }
+  // All checked: apply.
+  imposed_action_ = static_cast<int>(ia);
+  imposed_left_ = static_cast<int>(il);
+  reward_ = reward;
+  // The arm: replay the petal to its phase (only the last primitive's phase
+  // matters: switching primitive restarts a petal), then put the pose back.
+  arm_ = sim::Arm(arm_.config());
+  if (lp != 0) {
+    const int steps = ph == 0 ? arm_.config().steps_per_petal : static_cast<int>(ph);
+    for (int i = 0; i < steps; ++i) arm_.Step(static_cast<int>(lp));
+  }
+  if (la == 0) arm_.Step(0);
+  arm_.set_joints(q);
+  arm_phase_ = static_cast<int>(ph);
+  arm_last_primitive_ = static_cast<int>(lp);
+  uint64_t old_real = 0;  // real audio the backlog counts for the old buffer
+  for (const Segment& seg : segments_) old_real += seg.data.empty() ? 0 : seg.remaining();
+  backlog_.fetch_sub(std::min(backlog_.load(), old_real));
+  backlog_.fetch_add(real);
+  segments_ = std::move(segs);
+  buffered_ = buffered;
+  audio_out_ = audio_in_;
+  audio_in_ += buffered;
+  journaled_tick_ = agent_->tick();
+  ++status_version_;
+  return Status::Ok();
+}
+
+std::string TickLoop::BuildAppMeta() const {
+  nlohmann::json trees = nlohmann::json::array();
+  for (const auto& t : agent_->Trees()) {
+    trees.push_back({{"name", t.name},
+                     {"prototypes", t.stats.prototypes},
+                     {"nodes", t.stats.nodes},
+                     {"depth", t.stats.depth},
+                     {"nodes_per_depth", t.stats.nodes_per_depth},
+                     {"prototypes_per_depth", t.stats.prototypes_per_depth},
+                     {"memory_bytes", t.stats.memory_bytes}});
+  }
+  std::string out(kMetaMagic);
+  StateWriter w;
+  w.PutU32(kMetaVersion);
+  w.PutBytes(agent_->SaveState());
+  w.PutBytes(SaveLoopState());
+  w.PutBytes(trees.dump());
+  out += w.data();
+  StateWriter c;
+  c.PutU64(Checksum64(out.data(), out.size()));
+  return out + c.data();
+}
+
+storage::SnapshotMeta TickLoop::CurrentMeta(const std::string& label, const std::string& kind) const {
+  storage::SnapshotMeta m;
+  m.label = label;
+  m.kind = kind;
+  m.tick = static_cast<int64_t>(agent_->tick());
+  m.state_hash = agent_->StateHash();
+  m.journal_seq = journal_ != nullptr ? journal_->last_seq() : 0;
+  m.keys = keys_.Encode();
+  m.app_meta = BuildAppMeta();
+  return m;
+}
+
+Status TickLoop::LoadAppMeta(std::string_view app_meta, uint64_t expect_hash) {
+  SAIL_ASSIGN_OR_RETURN(AppMeta m, ParseAppMeta(app_meta));
+  SAIL_RETURN_IF_ERROR(agent_->LoadState(m.agent));
+  SAIL_RETURN_IF_ERROR(LoadLoopState(m.loop));
+  if (agent_->StateHash() != expect_hash) {
+    return Status::FailedPrecondition("the restored state_hash " + HexU64(agent_->StateHash()) +
+                                      " differs from the snapshot's " + HexU64(expect_hash));
+  }
+  return Status::Ok();
+}
+
+Status TickLoop::LoadSnapshot(const storage::SnapshotRow& row) {
+  SAIL_RETURN_IF_ERROR(LoadAppMeta(row.app_meta, row.state_hash).WithContext("snapshot " + std::to_string(row.id)));
+  SAIL_RETURN_IF_ERROR(keys_.Decode(row.keys).WithContext("snapshot " + std::to_string(row.id)));
+  head_id_.store(row.id);
+  return Status::Ok();
+}
+
+StatusOr<std::vector<std::unique_ptr<storage::PagedFile>>> TickLoop::OpenLiveFiles() {
+  // Every regular file in live_dir and one level of subdirectories (the
+  // trees' directories), sorted. Each is marked all dirty: the store reads and
+  // checksums every page and writes only those whose checksum changed.
+  std::vector<std::unique_ptr<storage::PagedFile>> files;
+  Env* env = snap_.env;
+  SAIL_ASSIGN_OR_RETURN(std::vector<std::string> top, env->GetChildren(snap_.live_dir));
+  auto add = [&](const std::string& name) -> Status {
+    SAIL_ASSIGN_OR_RETURN(auto f, storage::PreadPagedFile::Open(env, snap_.live_dir + "/" + name, name, 4096));
+    f->MarkAllDirty();
+    files.push_back(std::move(f));
+    return Status::Ok();
+  };
+  for (const std::string& n : top) {
+    if (auto sub = env->GetChildren(snap_.live_dir + "/" + n); sub.ok()) {
+      for (const std::string& c : *sub) {
+        if (env->GetChildren(snap_.live_dir + "/" + n + "/" + c).ok()) continue;  // deeper: not ours
+        SAIL_RETURN_IF_ERROR(add(n + "/" + c));
+      }
+    } else {
+      SAIL_RETURN_IF_ERROR(add(n));
+    }
+  }
+  return files;
+}
+
+bool TickLoop::PushControl(std::function<void()> fn) {
+  {
+    std::lock_guard lk(mu_);
+    if (closing_) return false;
+    controls_.push_back(std::move(fn));
+    has_controls_.store(true);
+  }
+  cv_.notify_one();
+  return true;
+}
+
+bool TickLoop::closing() {
+  std::lock_guard lk(mu_);
+  return closing_;
+}
+
+void TickLoop::SnapshotCreate(std::string label, std::string kind, SnapshotDone done) {
+  if (!PushControl([this, label = std::move(label), kind = std::move(kind), done] {
+        DoSnapshotCreate(label, kind, done);
+      })) {
+    if (done) done(Status::FailedPrecondition("saild is shutting down"));
+  }
+}
+
+void TickLoop::SnapshotRollback(uint64_t id, SnapshotDone done) {
+  if (!PushControl([this, id, done] { DoRollback(id, done); })) {
+    if (done) done(Status::FailedPrecondition("saild is shutting down"));
+  }
+}
+
+void TickLoop::RunControls() {
+  if (!has_controls_.load()) return;
+  std::vector<std::function<void()>> c;
+  {
+    std::lock_guard lk(mu_);
+    c.swap(controls_);
+    has_controls_.store(false);
+  }
+  for (auto& fn : c) fn();
+}
+
+void TickLoop::WaitForWriter() {
+  if (writer_.joinable()) writer_.join();
+  RunControls();  // the writer's result (head, journal compaction, reply)
+}
+
+void TickLoop::DoSnapshotCreate(const std::string& label, const std::string& kind, const SnapshotDone& done) {
+  if (closing()) {
+    if (done) done(Status::FailedPrecondition("saild is shutting down"));
+    return;
+  }
+  if (snap_.store == nullptr) {
+    if (done) done(Status::Unsupported("this saild has no snapshot store"));
+    return;
+  }
+  WaitForWriter();  // one capture pending at a time
+  const auto t0 = Clock::now();
+  auto fail = [&](const Status& s) {
+    ++snapshot_errors_;
+    snapshot_error_ = s.ToString();
+    ++status_version_;
+    spdlog::error("snapshot failed: {}", snapshot_error_);
+    if (done) done(s);
+  };
+  // The arenas' headers and checksum side files must be current.
+  if (Status s = agent_->Flush(); !s.ok()) return fail(s.WithContext("snapshot: flushing the trees"));
+  auto files = OpenLiveFiles();
+  if (!files.ok()) return fail(files.status().WithContext("snapshot: opening the live files"));
+  std::vector<storage::PagedFile*> ptrs;
+  for (auto& f : *files) ptrs.push_back(f.get());
+  const storage::SnapshotMeta meta = CurrentMeta(label, kind);
+  storage::CreateStats stats;
+  auto pending = snap_.store->Capture(ptrs, meta, /*set_head=*/true, &stats);
+  files->clear();
+  if (!pending.ok()) return fail(pending.status().WithContext("snapshot"));
+  const double capture_ms = MsSince(t0);
+  writer_ = std::thread([this, p = std::move(*pending), done, capture_ms, stats]() mutable {
+    const auto t1 = Clock::now();
+    auto row = snap_.store->Commit(std::move(p));
+    const double commit_ms = MsSince(t1);
+    storage::GcStats gc;
+    Status gc_status;
+    if (row.ok()) {
+      ++snapshots_committed_;
+      if (snap_.keep > 0) gc_status = snap_.store->Retain(snap_.keep, &gc);
+      if (gc_status.ok() && snap_.compact_every > 0 && snapshots_committed_ % snap_.compact_every == 0) {
+        gc_status = snap_.store->Compact(0.5);
+      }
+    }
+    // Back to the tick thread for the journal and the status. Never refused:
+    // the tick thread joins the writer and runs this before it closes.
+    std::lock_guard lk(mu_);
+    controls_.push_back([this, row = std::move(row), done, capture_ms, commit_ms, stats, gc, gc_status] {
+      if (!row.ok()) {
+        ++snapshot_errors_;
+        snapshot_error_ = row.status().ToString();
+        ++status_version_;
+        spdlog::error("snapshot commit failed: {}", snapshot_error_);
+        if (done) done(row.status());
+        return;
+      }
+      if (!gc_status.ok()) spdlog::warn("snapshot {}: retention/compaction failed: {}", row->id, gc_status.ToString());
+      ++snapshots_taken_;
+      snapshot_error_.clear();
+      AfterCommit(row->journal_seq);
+      if (done) {
+        done(nlohmann::json{{"id", std::to_string(row->id)},
+                            {"label", row->label},
+                            {"kind", row->kind},
+                            {"tick", row->tick},
+                            {"state_hash", HexU64(row->state_hash)},
+                            {"journal_seq", row->journal_seq},
+                            {"bytes", row->bytes},
+                            {"written_bytes", row->written_bytes},
+                            {"pages_examined", stats.pages_examined},
+                            {"pages_written", stats.pages_written},
+                            {"capture_ms", capture_ms},
+                            {"commit_ms", commit_ms},
+                            {"snapshots_deleted", gc.snapshots_deleted},
+                            {"segments_deleted", gc.segments_deleted}});
+      }
+    });
+    has_controls_.store(true);
+    cv_.notify_one();
+  });
+}
+
+void TickLoop::AfterCommit(uint64_t) {
+  // The head may have moved meanwhile (a rollback waits for the writer, but
+  // its own head change can be applied before this result): ask the store.
+  auto head = snap_.store->GetHead();
+  if (!head.ok() || !head->has_value()) return;
+  head_id_.store((*head)->snapshot_id);
+  ++status_version_;
+  if (journal_ != nullptr) {
+    // Records up to the head's journal_seq are in the head: whole segments
+    // before it are no longer needed by any recovery.
+    if (Status s = journal_->DropBefore((*head)->journal_seq + 1); !s.ok()) {
+      spdlog::warn("journal compaction failed (retried after the next snapshot): {}", s.ToString());
+    }
+  }
+}
+
+void TickLoop::DoRollback(uint64_t id, const SnapshotDone& done) {
+  if (closing()) {
+    if (done) done(Status::FailedPrecondition("saild is shutting down"));
+    return;
+  }
+  if (snap_.store == nullptr) {
+    if (done) done(Status::Unsupported("this saild has no snapshot store"));
+    return;
+  }
+  WaitForWriter();
+  const auto t0 = Clock::now();
+  auto target = snap_.store->Get(id);
+  if (!target.ok()) {
+    if (done) done(target.status().WithContext("rollback"));
+    return;
+  }
+  if (auto m = ParseAppMeta(target->app_meta); !m.ok()) {
+    if (done) done(m.status().WithContext("rollback to snapshot " + std::to_string(id)));
+    return;
+  }
+  if (Status s = agent_->Flush(); !s.ok()) {
+    if (done) done(s.WithContext("rollback: flushing the trees"));
+    return;
+  }
+  auto files = OpenLiveFiles();
+  if (!files.ok()) {
+    if (done) done(files.status().WithContext("rollback: opening the live files"));
+    return;
+  }
+  std::vector<storage::PagedFile*> ptrs;
+  for (auto& f : *files) ptrs.push_back(f.get());
+  const storage::SnapshotMeta current = CurrentMeta("pre-rollback-" + std::to_string(id), "pre-rollback");
+  // Audio applied but not yet played belongs to the state being replaced.
+  for (auto& p : pending_audio_) {
+    if (p.done) p.done({Status::FailedPrecondition("rolled back to snapshot " + std::to_string(id) +
+                                                   " before this audio was played"), false, {}});
+  }
+  pending_audio_.clear();
+  // The agent's mappings must be gone before the store rewrites the files.
+  agent_.reset();
+  storage::RestoreStats rs;
+  auto undo = snap_.store->Rollback(id, ptrs, snap_.live_dir, current, &rs);
+  files->clear();
+  auto reopened = snap_.reopen();
+  if (!reopened.ok()) {
+    // The durable state is consistent (head = the target or the undo
+    // snapshot), but this process has no agent: restart recovers it.
+    spdlog::critical("rollback: cannot reopen the agent ({}); exiting so that a restart recovers the head",
+                     reopened.status().ToString());
+    std::_Exit(3);
+  }
+  agent_ = std::move(*reopened);
+  Status loaded = undo.ok() ? LoadAppMeta(target->app_meta, target->state_hash)
+                            : LoadAppMeta(current.app_meta, current.state_hash);
+  if (loaded.ok() && undo.ok()) loaded = keys_.Decode(target->keys);
+  if (!loaded.ok()) {
+    spdlog::critical("rollback: cannot load the state blob ({}); exiting so that a restart recovers the head",
+                     loaded.ToString());
+    std::_Exit(3);
+  }
+  auto head = snap_.store->GetHead();
+  if (head.ok() && head->has_value()) head_id_.store((*head)->snapshot_id);
+  journaled_tick_ = agent_->tick();
+  ++status_version_;
+  if (!undo.ok()) {
+    spdlog::error("rollback to snapshot {} failed, state unchanged: {}", id, undo.status().ToString());
+    if (done) done(undo.status());
+    return;
+  }
+  const double ms = MsSince(t0);
+  spdlog::info("rolled back to snapshot {} (tick {}) in {:.1f} ms; snapshot {} undoes it", id, target->tick, ms,
+               undo->id);
+  if (done) {
+    done(nlohmann::json{{"snapshot", std::to_string(id)},
+                        {"undo", std::to_string(undo->id)},
+                        {"tick", agent_->tick()},
+                        {"state_hash", HexU64(agent_->StateHash())},
+                        {"pages_written", rs.pages_written},
+                        {"ms", ms}});
+  }
+}
+
+}  // namespace sail::daemon
