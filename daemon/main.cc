@@ -81,6 +81,7 @@ int main(int argc, char** argv) {
   double snapshot_every = 0;
   size_t keep = 0;
   uint64_t journal_segment_bytes = 64ull << 20;
+  std::string test_faults;
   app.add_option("--memory", memory, "directory of all persistent state (created if absent)")->required();
   app.add_option("--socket", socket_path, "Unix socket path (default DIR/saild.sock)");
   app.add_option("--clock", clock, "realtime | stepped")->check(CLI::IsMember({"realtime", "stepped"}));
@@ -103,6 +104,9 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(size_t{0}, size_t{1} << 30));
   app.add_option("--journal-segment-bytes", journal_segment_bytes, "input journal segment size (default 64 MiB)")
       ->check(CLI::Range(uint64_t{4096}, uint64_t{1} << 34));
+  app.add_option("--test-faults", test_faults,
+                 "TESTS ONLY: on SIGUSR1 read FILE ('OP ERRNO' lines, OP write|sync|syncdir|rename|create|truncate, "
+                 "ERRNO ENOSPC|EIO; empty = none) and inject those faults into the journal and snapshot I/O");
   app.add_option("--log-level", log_level, "trace|debug|info|warn|error");
   try {
     app.parse(argc, argv);
@@ -158,7 +162,11 @@ int main(int argc, char** argv) {
   // plus the journal records after head.journal_seq. The live files are a
   // cache: they are restored from the head (every page compared), or, with
   // no snapshot yet, rebuilt from the empty state by replaying the journal.
-  Env* env = Env::Default();
+  // Tests only (--test-faults): every journal and snapshot file operation goes
+  // through a FaultInjectionEnv whose faults SIGUSR1 reloads from a file.
+  std::unique_ptr<FaultInjectionEnv> fault_env;
+  if (!test_faults.empty()) fault_env = std::make_unique<FaultInjectionEnv>(Env::Default());
+  Env* env = fault_env ? fault_env.get() : Env::Default();
   const std::string journal_dir = (fs::path(memory) / "journal").string();
   const std::string live_dir = (fs::path(memory) / "live").string();
   const std::string store_dir = (fs::path(memory) / "store").string();
@@ -261,6 +269,34 @@ int main(int argc, char** argv) {
   bool stopping = false;
   Status flush_status;
   asio::signal_set signals(io, SIGTERM, SIGINT);
+  asio::signal_set usr1(io);
+  std::function<void()> arm_usr1 = [&] {
+    if (!fault_env) return;
+    usr1.async_wait([&](const boost::system::error_code& ec, int) {
+      if (ec) return;
+      std::ifstream f(test_faults);
+      std::string op, err, applied;
+      fault_env->ClearFaults();
+      while (f >> op >> err) {
+        static const std::pair<const char*, FaultOp> kOps[] = {
+            {"write", FaultOp::kWrite},   {"sync", FaultOp::kSync},     {"syncdir", FaultOp::kSyncDir},
+            {"rename", FaultOp::kRename}, {"create", FaultOp::kCreate}, {"truncate", FaultOp::kTruncate}};
+        const int e = err == "ENOSPC" ? ENOSPC : err == "EIO" ? EIO : 0;
+        for (const auto& [name, fop] : kOps) {
+          if (op == name && e != 0) {
+            fault_env->SetError(fop, e);
+            applied += (applied.empty() ? "" : ", ") + op + " " + err;
+          }
+        }
+      }
+      spdlog::warn("test faults now: {}", applied.empty() ? "none" : applied);
+      arm_usr1();
+    });
+  };
+  if (fault_env) {
+    usr1.add(SIGUSR1);
+    arm_usr1();
+  }
   asio::steady_timer watchdog(io);
   asio::steady_timer snapshot_timer(io);
   auto shutdown = [&](const char* why) {
@@ -271,6 +307,7 @@ int main(int argc, char** argv) {
     flush_status = loop.Stop();
     watchdog.cancel();
     snapshot_timer.cancel();
+    usr1.cancel();
     // Replies posted by the loop's last completions go out before the sessions close.
     asio::post(io, [&] {
       server.CloseAll();

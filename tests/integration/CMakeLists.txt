@@ -1,6 +1,6 @@
 # Integration tests: the real saild + the real sailctl over the real socket.
 # They need saild, which needs the real agent (sail_agent).
-set(_integration_tests daemon_integration_test bad_input_test concurrency_test crash_recovery_test snapshot_test)
+set(_integration_tests daemon_integration_test bad_input_test concurrency_test crash_recovery_test snapshot_test storage_fault_test)
 if(TARGET saild)
   add_library(sail_daemon_harness STATIC daemon_harness.cc)
   target_link_libraries(sail_daemon_harness PUBLIC nlohmann_json::nlohmann_json Threads::Threads)
