@@ -1,7 +1,7 @@
 // sailctl snapshot create [--label L] | list [--json] | show ID [--json] |
 // rollback ID | verify [ID]: the wire side of the snapshot commands. The
-// requests are sent as snapshot.create / .list / .show / .rollback / .verify;
-// until the storage layer serves them the daemon answers "unsupported".
+// requests are sent as snapshot.create / .list / .show / .rollback / .verify
+// (docs/protocol.md). verify exits 3 (kExitCorrupt) on corruption.
 #include <cstdio>
 #include <memory>
 
@@ -43,6 +43,7 @@ void RegisterSnapshotCommand(CLI::App& app, Context& ctx) {
   auto a = std::make_shared<SnapArgs>();
   CLI::App* create = snap->add_subcommand("create", "snapshot the state now (prints the id)");
   create->add_option("--label", a->label, "label");
+  create->add_flag("--json", a->json, "print the whole reply (capture/commit times, bytes written) as JSON");
   create->callback([&ctx, a] {
     nlohmann::json args = nlohmann::json::object();
     if (!a->label.empty()) args["label"] = a->label;

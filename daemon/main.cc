@@ -13,6 +13,7 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cerrno>
 #include <chrono>
 #include <csignal>
@@ -82,6 +83,7 @@ int main(int argc, char** argv) {
   size_t keep = 0;
   uint64_t journal_segment_bytes = 64ull << 20;
   std::string test_faults;
+  uint64_t rollback_to = 0;
   app.add_option("--memory", memory, "directory of all persistent state (created if absent)")->required();
   app.add_option("--socket", socket_path, "Unix socket path (default DIR/saild.sock)");
   app.add_option("--clock", clock, "realtime | stepped")->check(CLI::IsMember({"realtime", "stepped"}));
@@ -107,6 +109,10 @@ int main(int argc, char** argv) {
   app.add_option("--test-faults", test_faults,
                  "TESTS ONLY: on SIGUSR1 read FILE ('OP ERRNO' lines, OP write|sync|syncdir|rename|create|truncate, "
                  "ERRNO ENOSPC|EIO; empty = none) and inject those faults into the journal and snapshot I/O");
+  app.add_option("--rollback-to", rollback_to,
+                 "start from snapshot ID instead of the head (e.g. when the head is damaged); inputs journaled "
+                 "after it are not replayed")
+      ->check(CLI::Range(uint64_t{1}, UINT64_MAX));
   app.add_option("--log-level", log_level, "trace|debug|info|warn|error");
   try {
     app.parse(argc, argv);
@@ -172,6 +178,30 @@ int main(int argc, char** argv) {
   const std::string store_dir = (fs::path(memory) / "store").string();
   auto store = storage::SnapshotStore::Open(env, store_dir);
   if (!store.ok()) return Die("cannot open the snapshot store " + store_dir + ": " + store.status().ToString());
+  storage::JournalOptions jopt;
+  jopt.max_segment_bytes = journal_segment_bytes;
+  if (rollback_to != 0) {
+    // Make ID the head, with the journal position at its end: like a
+    // rollback, the inputs after ID's are not replayed (they stay in the
+    // journal until compaction). The snapshot is verified first.
+    auto row = store.value()->Get(rollback_to);
+    if (!row.ok()) return Die("--rollback-to " + std::to_string(rollback_to) + ": " + row.status().ToString());
+    storage::VerifyReport rep;
+    if (Status v = store.value()->Verify(rollback_to, &rep); !v.ok()) {
+      return Die("--rollback-to " + std::to_string(rollback_to) + ": the snapshot is damaged: " + v.ToString());
+    }
+    uint64_t last = row->journal_seq;
+    {
+      auto j = storage::Journal::Open(env, journal_dir, jopt, nullptr, row->journal_seq + 1);
+      if (!j.ok()) return Die("cannot open the input journal " + journal_dir + ": " + j.status().ToString());
+      last = std::max(last, j.value()->last_seq());
+    }
+    if (Status h = store.value()->SetHead(storage::Head{rollback_to, last}); !h.ok()) {
+      return Die("--rollback-to " + std::to_string(rollback_to) + ": " + h.ToString());
+    }
+    spdlog::warn("starting from snapshot {} (--rollback-to): inputs journaled after seq {} are not replayed",
+                 rollback_to, row->journal_seq);
+  }
   auto head = store.value()->GetHead();
   if (!head.ok()) return Die("cannot read the head snapshot in " + store_dir + ": " + head.status().ToString());
   std::optional<storage::SnapshotRow> head_row;
@@ -190,12 +220,10 @@ int main(int argc, char** argv) {
       return Die("cannot restore the head snapshot " + std::to_string(hid) + " into " + live_dir + ": " +
                  rs.ToString() + (intact.empty() ? "; no snapshot is intact"
                                                  : "; intact snapshots: " + intact +
-                                                       " (sailctl snapshot verify lists the damage)"));
+                                                       " (start with --rollback-to ID to use one)"));
     }
     head_row = std::move(*row);
   }
-  storage::JournalOptions jopt;
-  jopt.max_segment_bytes = journal_segment_bytes;
   storage::JournalTail tail;
   const uint64_t head_seq = head_row ? (*head)->journal_seq : 0;
   auto journal = storage::Journal::Open(env, journal_dir, jopt, &tail, head_seq + 1);

@@ -466,7 +466,8 @@ void TickLoop::Run() {
   while (!stopping) {
     {
       std::unique_lock lk(mu_);
-      auto ready = [&] { return stop_ || !inputs_.empty() || !queries_.empty() || !controls_.empty(); };
+      auto ready = [&] { return stop_ || !inputs_.empty() || !queries_.empty() || !controls_.empty() ||
+                          !writer_results_.empty(); };
       if (realtime) {
         cv_.wait_until(lk, t0_ + GridOffset(grid_index_), ready);
       } else {

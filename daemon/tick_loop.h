@@ -221,6 +221,7 @@ class TickLoop {
   // Snapshot internals (tick_loop_snapshot.cc), all on the tick thread.
   void RunControls();
   bool PushControl(std::function<void()> fn);  // false when closing
+  void RunWriterResults();
   bool closing();
   void DoSnapshotCreate(const std::string& label, const std::string& kind, const SnapshotDone& done);
   void DoRollback(uint64_t id, const SnapshotDone& done);
@@ -254,7 +255,8 @@ class TickLoop {
   std::atomic<int64_t> heartbeat_ns_{0};
 
   std::vector<std::function<void()>> controls_;                  // GUARDED_BY(mu_)
-  std::atomic<bool> has_controls_{false};
+  std::vector<std::function<void()>> writer_results_;            // GUARDED_BY(mu_)
+  std::atomic<bool> has_controls_{false};  // controls_ or writer_results_ non-empty
   bool closing_ = false;  // GUARDED_BY(mu_) (written once, at shutdown); read on the tick thread
   SnapshotBinding snap_;
   std::atomic<uint64_t> head_id_{0};

@@ -293,20 +293,34 @@ void TickLoop::SnapshotRollback(uint64_t id, SnapshotDone done) {
   }
 }
 
-void TickLoop::RunControls() {
-  if (!has_controls_.load()) return;
-  std::vector<std::function<void()>> c;
+void TickLoop::RunWriterResults() {
+  std::vector<std::function<void()>> r;
   {
     std::lock_guard lk(mu_);
-    c.swap(controls_);
-    has_controls_.store(false);
+    r.swap(writer_results_);
   }
+  for (auto& fn : r) fn();
+}
+
+void TickLoop::RunControls() {
+  if (!has_controls_.load()) return;
+  std::vector<std::function<void()>> r, c;
+  {
+    std::lock_guard lk(mu_);
+    has_controls_.store(false);
+    r.swap(writer_results_);
+    c.swap(controls_);
+  }
+  // Writer results first: they never start another snapshot.
+  for (auto& fn : r) fn();
   for (auto& fn : c) fn();
 }
 
 void TickLoop::WaitForWriter() {
   if (writer_.joinable()) writer_.join();
-  RunControls();  // the writer's result (head, journal compaction, reply)
+  // Only the writer's result (head, journal compaction, reply): running the
+  // other queued controls here would start a snapshot inside a snapshot.
+  RunWriterResults();
 }
 
 void TickLoop::DoSnapshotCreate(const std::string& label, const std::string& kind, const SnapshotDone& done) {
@@ -329,6 +343,7 @@ void TickLoop::DoSnapshotCreate(const std::string& label, const std::string& kin
   };
   // The arenas' headers and checksum side files must be current.
   if (Status s = agent_->Flush(); !s.ok()) return fail(s.WithContext("snapshot: flushing the trees"));
+  const double flush_ms = MsSince(t0);
   auto files = OpenLiveFiles();
   if (!files.ok()) return fail(files.status().WithContext("snapshot: opening the live files"));
   std::vector<storage::PagedFile*> ptrs;
@@ -339,7 +354,7 @@ void TickLoop::DoSnapshotCreate(const std::string& label, const std::string& kin
   files->clear();
   if (!pending.ok()) return fail(pending.status().WithContext("snapshot"));
   const double capture_ms = MsSince(t0);
-  writer_ = std::thread([this, p = std::move(*pending), done, capture_ms, stats]() mutable {
+  writer_ = std::thread([this, p = std::move(*pending), done, capture_ms, flush_ms, stats]() mutable {
     const auto t1 = Clock::now();
     auto row = snap_.store->Commit(std::move(p));
     const double commit_ms = MsSince(t1);
@@ -355,7 +370,7 @@ void TickLoop::DoSnapshotCreate(const std::string& label, const std::string& kin
     // Back to the tick thread for the journal and the status. Never refused:
     // the tick thread joins the writer and runs this before it closes.
     std::lock_guard lk(mu_);
-    controls_.push_back([this, row = std::move(row), done, capture_ms, commit_ms, stats, gc, gc_status] {
+    writer_results_.push_back([this, row = std::move(row), done, capture_ms, flush_ms, commit_ms, stats, gc, gc_status] {
       if (!row.ok()) {
         ++snapshot_errors_;
         snapshot_error_ = row.status().ToString();
@@ -380,6 +395,7 @@ void TickLoop::DoSnapshotCreate(const std::string& label, const std::string& kin
                             {"pages_examined", stats.pages_examined},
                             {"pages_written", stats.pages_written},
                             {"capture_ms", capture_ms},
+                            {"flush_ms", flush_ms},
                             {"commit_ms", commit_ms},
                             {"snapshots_deleted", gc.snapshots_deleted},
                             {"segments_deleted", gc.segments_deleted}});

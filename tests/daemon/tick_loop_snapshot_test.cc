@@ -211,6 +211,40 @@ TEST(TickLoopSnapshotTest, RestoreReplayContinueEqualsTheUninterruptedLoop) {
   EXPECT_TRUE(again.ok()) << again.status().ToString();
 }
 
+// Snapshot requests that arrive while one is being written (a timer and a
+// client at once) queue behind it; each one is taken, in order.
+TEST(TickLoopSnapshotTest, ConcurrentRequestsQueueBehindTheWriter) {
+  Dirs d("sail_tick_loop_snapshot_queue");
+  auto store = storage::SnapshotStore::Open(Env::Default(), d.Sub("store"));
+  ASSERT_TRUE(store.ok());
+  auto journal = storage::Journal::Open(Env::Default(), d.Sub("journal"));
+  ASSERT_TRUE(journal.ok());
+  auto loop = MakeLoop(d.Sub("live"));
+  loop->AttachJournal(journal.value().get());
+  Bind(*loop, store.value().get(), Env::Default(), d.Sub("live"));
+  loop->Start();
+  Feed(*loop, Part(1, 2));
+  std::vector<std::future<StatusOr<nlohmann::json>>> results;
+  for (int i = 0; i < 6; ++i) {
+    auto p = std::make_shared<std::promise<StatusOr<nlohmann::json>>>();
+    results.push_back(p->get_future());
+    loop->SnapshotCreate("q", "manual", [p](StatusOr<nlohmann::json> r) { p->set_value(std::move(r)); });
+    if (i == 2) {
+      auto q = std::make_shared<std::promise<StatusOr<nlohmann::json>>>();
+      results.push_back(q->get_future());
+      loop->SnapshotRollback(1, [q](StatusOr<nlohmann::json> r) { q->set_value(std::move(r)); });
+    }
+  }
+  for (auto& f : results) {
+    StatusOr<nlohmann::json> r = f.get();
+    EXPECT_TRUE(r.ok()) << r.status().ToString();
+  }
+  auto list = store.value()->List();
+  ASSERT_TRUE(list.ok());
+  EXPECT_EQ(list->size(), 7u);  // 6 snapshots + the rollback's undo
+  (void)loop->Stop();
+}
+
 TEST(TickLoopSnapshotTest, FaultAtEverySnapshotSiteIsReportedAndChangesNothing) {
   Dirs d("sail_tick_loop_snapshot_faults");
   FaultInjectionEnv env(Env::Default());

@@ -37,8 +37,8 @@ inline bool SocketAccepts(const std::string& path) {
 
 class SaildProcess {
  public:
-  explicit SaildProcess(std::string memory, std::vector<std::string> extra = {})
-      : memory_(std::move(memory)), extra_(std::move(extra)) {}
+  explicit SaildProcess(std::string memory, std::vector<std::string> extra = {}, std::string clock = "stepped")
+      : memory_(std::move(memory)), extra_(std::move(extra)), clock_(std::move(clock)) {}
   ~SaildProcess() {
     if (pid_ > 0) Kill();
   }
@@ -48,7 +48,7 @@ class SaildProcess {
   // Starts saild and waits until its socket accepts (true) or it exited
   // (false; exit_status() says how).
   bool Start() {
-    std::vector<std::string> args = {SaildPath(), "--memory", memory_, "--clock", "stepped"};
+    std::vector<std::string> args = {SaildPath(), "--memory", memory_, "--clock", clock_};
     args.insert(args.end(), extra_.begin(), extra_.end());
     std::vector<char*> argv;
     for (auto& a : args) argv.push_back(a.data());
@@ -101,6 +101,7 @@ class SaildProcess {
  private:
   std::string memory_;
   std::vector<std::string> extra_;
+  std::string clock_;
   pid_t pid_ = -1;
   int exit_status_ = 0;
 };

@@ -12,6 +12,7 @@
 #include <sys/stat.h>
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -20,6 +21,7 @@
 #include <fstream>
 #include <random>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include <gtest/gtest.h>
@@ -277,12 +279,13 @@ TEST_F(SnapshotTest, KillNineRecoversHeadPlusJournalTailAndRetentionCollects) {
 
 TEST_F(SnapshotTest, VerifyFindsAFlippedByteAndADamagedHeadIsRefused) {
   SaildProcess d(dir_ + "/mem");
+  json one;
   ASSERT_TRUE(d.Start()) << d.log();
   {
     auto c = client::Connection::Open(d.socket());
     ASSERT_TRUE(c.ok());
     Send(**c, Part(30, 3));
-    Ok(**c, "snapshot.create", {{"label", "one"}});
+    one = Ok(**c, "snapshot.create", {{"label", "one"}});
     Send(**c, Part(31, 3));
     Ok(**c, "snapshot.create", {{"label", "two"}});
   }
@@ -317,8 +320,57 @@ TEST_F(SnapshotTest, VerifyFindsAFlippedByteAndADamagedHeadIsRefused) {
   const std::string log = d.log();
   EXPECT_NE(log.find("cannot restore the head snapshot 2"), std::string::npos) << log;
   EXPECT_NE(log.find("intact snapshots: 1"), std::string::npos) << log;
+  // --rollback-to the intact one starts, at its state.
+  SaildProcess from_one(d.memory(), {"--rollback-to", "1"});
+  ASSERT_TRUE(from_one.Start()) << from_one.log();
+  {
+    auto c = client::Connection::Open(from_one.socket());
+    ASSERT_TRUE(c.ok());
+    const json st = Ok(**c, "status");
+    EXPECT_EQ(st["state_hash"], one["state_hash"]);
+    EXPECT_EQ(st["tick"], one["tick"]);
+    EXPECT_EQ(st["head"], "1");
+  }
+  from_one.Kill();
   std::printf("[ info ] %d single-byte flips across %zu segment files, each found by snapshot verify\n", flips,
               segs.size());
+}
+
+// Realtime: ticks keep coming while snapshots are captured and written; a
+// rollback goes back in time and the clock goes on from there; a restart
+// after kill -9 starts from the head (idle ticks are in the journal).
+TEST_F(SnapshotTest, RealtimeSnapshotRollbackAndRestart) {
+  SaildProcess d(dir_ + "/mem", {"--rt-priority", "0"}, "realtime");
+  ASSERT_TRUE(d.Start()) << d.log();
+  auto c = client::Connection::Open(d.socket());
+  ASSERT_TRUE(c.ok());
+  auto wait_ticks = [&](uint64_t n) {
+    const uint64_t t0 = Ok(**c, "status")["tick"].get<uint64_t>();
+    while (Ok(**c, "status")["tick"].get<uint64_t>() < t0 + n) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+  };
+  wait_ticks(20);
+  const json s1 = Ok(**c, "snapshot.create", {{"label", "rt1"}});
+  ASSERT_TRUE(s1.contains("id")) << s1.dump();
+  const uint64_t t1 = s1["tick"].get<uint64_t>();
+  wait_ticks(40);
+  const json rb = Ok(**c, "snapshot.rollback", {{"snapshot", s1["id"]}});
+  EXPECT_EQ(rb["tick"].get<uint64_t>(), t1);
+  EXPECT_EQ(rb["state_hash"], s1["state_hash"]);
+  wait_ticks(10);
+  EXPECT_GT(Ok(**c, "status")["tick"].get<uint64_t>(), t1);
+  EXPECT_EQ(Ok(**c, "status")["head"], s1["id"]);
+  c.value().reset();
+  d.Kill();
+  ASSERT_TRUE(d.Start()) << d.log();
+  auto c2 = client::Connection::Open(d.socket());
+  ASSERT_TRUE(c2.ok());
+  const json st = Ok(**c2, "status");
+  EXPECT_GE(st["tick"].get<uint64_t>(), t1);
+  EXPECT_EQ(st["head"], s1["id"]);
+  EXPECT_NE(d.log().find("restored head snapshot"), std::string::npos) << d.log();
+  EXPECT_EQ(d.Terminate(), 0);
 }
 
 }  // namespace
