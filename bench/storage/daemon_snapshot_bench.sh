@@ -37,7 +37,7 @@ st=$(ctl status --json)
 echo "after $seconds s of learning: tick $tick, memory_bytes $(echo "$st" | field "['memory_bytes']"), rss $(echo "$st" | field "['rss_bytes']")"
 for i in 1 2 3; do
   s=$(ctl snapshot create --label "after-$i" --json)
-  echo "snapshot $i: capture_ms $(echo "$s" | field "['capture_ms']") commit_ms $(echo "$s" | field "['commit_ms']") bytes $(echo "$s" | field "['bytes']") written_bytes $(echo "$s" | field "['written_bytes']") pages_written $(echo "$s" | field "['pages_written']")"
+  echo "snapshot $i: capture_ms $(echo "$s" | field "['capture_ms']") (flush_ms $(echo "$s" | field "['flush_ms']")) commit_ms $(echo "$s" | field "['commit_ms']") bytes $(echo "$s" | field "['bytes']") written_bytes $(echo "$s" | field "['written_bytes']") pages_written $(echo "$s" | field "['pages_written']")"
   [ "$i" -lt 3 ] && { ctl silence 1 >/dev/null; }
 done
 r=$(ctl snapshot rollback "$base_id" 2>&1)

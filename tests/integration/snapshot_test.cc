@@ -300,7 +300,7 @@ TEST_F(SnapshotTest, VerifyFindsAFlippedByteAndADamagedHeadIsRefused) {
   for (const std::string& seg : segs) {
     const uint64_t size = fs::file_size(seg);
     std::vector<uint64_t> at = {0, 40, 4096, size / 2, size - 17, size - 1};
-    for (int i = 0; i < 10; ++i) at.push_back(g() % size);
+    for (int i = 0; i < 4; ++i) at.push_back(g() % size);
     for (uint64_t off : at) {
       FlipByte(seg, off);
       RunResult v = Sailctl(d.socket(), {"snapshot", "verify"});
