@@ -208,7 +208,8 @@ class AgentImpl final : public Agent {
     if (st.ok() && StateHash() != saved_hash) {
       st = Status::FailedPrecondition("agent state: state_hash after loading is " + HexU64(StateHash()) +
                                       ", saved " + HexU64(saved_hash) +
-                                      " (the trees are not the ones this state was saved with)");
+                                      " (the trees, or the agent parameters given with saild --param, differ from those this "
+                                      "state was saved with)");
     }
     if (!st.ok()) {
       const Status undo = LoadBody(backup.data());
