@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <limits>
 
 #include "engine/ihdr/kernels.h"
 
@@ -36,7 +37,7 @@ struct TreeMeta {
 // Offsets inside one internal-node record (docs/ihdr.md "internal.arena").
 struct IhdrRegressor::Layout {
   uint32_t X, Y, q, d, bl;
-  size_t child, count, xmean, ymean, cbar, basis, bc, cproj, gamma, cproj_live, gamma_live, stride;
+  size_t child, count, xmean, ymean, cbar, basis, bc, cproj, gamma, cproj_live, gamma_live, linv, logdet, stride;
   size_t leaf_stride;
 
   Layout(const RegressorShape& s, const IhdrParams& p)
@@ -53,6 +54,11 @@ struct IhdrRegressor::Layout {
     gamma = at; at = Align8(at + 4ull * q * d * d);
     cproj_live = at; at = Align8(at + 4ull * q * d);
     gamma_live = at; at = Align8(at + 4ull * q * d * d);
+    // Routing factors of the snapshot (format version 2): per cluster the
+    // inverse Cholesky factor L_i⁻¹ of W_i (lower triangle, row-major d×d) and
+    // ln|W_i|/2, so an SDNLL costs d²/2 MACs instead of a Cholesky per call.
+    linv = at; at += 8ull * q * d * d;
+    logdet = at; at += 8ull * q;
     stride = Align8(at);
     leaf_stride = Align8(16 + 4ull * bl);
   }
@@ -82,6 +88,8 @@ inline const float* Fl(const std::byte* p) { return reinterpret_cast<const float
 inline uint32_t* U32(std::byte* p) { return reinterpret_cast<uint32_t*>(p); }
 inline const uint32_t* U32(const std::byte* p) { return reinterpret_cast<const uint32_t*>(p); }
 inline uint64_t* U64(std::byte* p) { return reinterpret_cast<uint64_t*>(p); }
+inline double* D64(std::byte* p) { return reinterpret_cast<double*>(p); }
+inline const double* D64(const std::byte* p) { return reinterpret_cast<const double*>(p); }
 inline const uint64_t* U64(const std::byte* p) { return reinterpret_cast<const uint64_t*>(p); }
 // Internal header fields.
 inline uint64_t NodeN(const std::byte* r) { return Get<uint64_t>(r); }
@@ -115,6 +123,7 @@ void IhdrRegressor::InitScratch() {
   cand_.reserve(k * q + q);
   scores_.resize(kMaxQ);
   path_.reserve(64);
+  cache_x_.assign(config_.shape.x_dim, 0.0f);
 }
 
 StatusOr<std::unique_ptr<IhdrRegressor>> IhdrRegressor::Create(FileSystem* fs, const std::string& dir,
@@ -150,6 +159,11 @@ StatusOr<std::unique_ptr<IhdrRegressor>> IhdrRegressor::Open(FileSystem* fs, con
                         Arena::Open(fs, dir + "/" + kInternalFile, kInternalMagic, kModelFormatVersion));
   SAIL_ASSIGN_OR_RETURN(std::unique_ptr<Arena> leaves,
                         Arena::Open(fs, dir + "/" + kLeafFile, kLeafMagic, kModelFormatVersion));
+  if (internal->format_version() < 2) {
+    // Version 1 nodes lack the routing factors (docs/ihdr.md "Storage formats").
+    return Status::Unsupported(dir + ": tree written by format version " +
+                               std::to_string(internal->format_version()) + "; this build reads version 2");
+  }
   if (internal->stride() != layout.stride || leaves->stride() != layout.leaf_stride) {
     return Status::Corruption(dir + ": tree record strides do not match the stored shape");
   }
@@ -183,9 +197,12 @@ void IhdrRegressor::Project(uint32_t node, const float* x, double* xp) const {
   const uint32_t dim = NodeDim(r);
   const float* basis = Fl(r + L.basis);
   const float* bc = Fl(r + L.bc);
-  for (uint32_t k = 0; k < dim; ++k) {
-    xp[k] = static_cast<double>(Dot(basis + size_t{k} * L.X, x, L.X)) - bc[k];
-  }
+  if (dim == 0) return;
+  // One GEMV over the contiguous basis rows (x is read once, not dim times).
+  using RowMat = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+  using SmallF = Eigen::Matrix<float, Eigen::Dynamic, 1, 0, kMaxDim, 1>;
+  const SmallF v = Eigen::Map<const RowMat>(basis, dim, L.X) * ConstVecMap(x, L.X);
+  for (uint32_t k = 0; k < dim; ++k) xp[k] = static_cast<double>(v[k]) - bc[k];
 }
 
 uint32_t IhdrRegressor::BestChild(uint32_t node, const double* xp, double* scores) const {
@@ -204,6 +221,32 @@ void IhdrRegressor::Scores(uint32_t node, const double* xp, double* scores) cons
     for (uint32_t i = 0; i < nc; ++i) scores[i] = 0;
     return;
   }
+  const float* cproj = Fl(r + L.cproj);
+  const double* linv = D64(r + L.linv);
+  const double* logdet = D64(r + L.logdet);
+  const size_t dd = size_t{L.d} * L.d;
+  double diff[kMaxQ];
+  for (uint32_t i = 0; i < nc; ++i) {
+    for (uint32_t a = 0; a < dim; ++a) diff[a] = xp[a] - cproj[size_t{i} * L.d + a];
+    const double* li = linv + i * dd;
+    double s = 0;
+    for (uint32_t a = 0; a < dim; ++a) {
+      double t = 0;
+      for (uint32_t b = 0; b <= a; ++b) t += li[a * L.d + b] * diff[b];
+      s += t * t;
+    }
+    scores[i] = 0.5 * s + logdet[i];
+  }
+}
+
+void IhdrRegressor::FitFactors(uint32_t node) {
+  std::byte* r = NODE(node);
+  const uint32_t nc = NodeNc(r), dim = NodeDim(r);
+  double* linv = D64(r + L.linv);
+  double* logdet = D64(r + L.logdet);
+  std::memset(linv, 0, 8ull * L.q * L.d * L.d);
+  std::memset(logdet, 0, 8ull * L.q);
+  if (dim == 0) return;
   const IhdrParams& p = config_.params;
   const double n = static_cast<double>(Get<uint64_t>(r + 24));  // n when the routing was fitted
   const double q = p.q;
@@ -212,8 +255,9 @@ void IhdrRegressor::Scores(uint32_t node, const double* xp, double* scores) cons
   const double bg = std::max(2 * (n - q) / (q * q), 0.0);
   const double b = std::max(be + bm + bg, 1e-12);
   const double we = be / b, wm = bm / b, wg = bg / b;
+  // The cluster counts at fitting time weight S_w: the snapshot is a pure
+  // function of the record, so a reopened tree routes exactly as before.
   const uint64_t* counts = U64(r + L.count);
-  const float* cproj = Fl(r + L.cproj);
   const float* gamma = Fl(r + L.gamma);
   const int d = static_cast<int>(dim);
   SmallMat sw = SmallMat::Zero(d, d);
@@ -228,8 +272,8 @@ void IhdrRegressor::Scores(uint32_t node, const double* xp, double* scores) cons
     }
     if (total > 0) sw /= total;
   }
-  SmallVec diff(d);
   for (uint32_t i = 0; i < nc; ++i) {
+    double* li = linv + size_t{i} * L.d * L.d;
     SmallMat w = SmallMat::Identity(d, d) * (we * p.rho2 + 1e-9 * p.rho2);
     if (wm > 0) w += wm * sw;
     if (wg > 0) {
@@ -237,16 +281,19 @@ void IhdrRegressor::Scores(uint32_t node, const double* xp, double* scores) cons
       for (int a = 0; a < d; ++a)
         for (int bb = 0; bb < d; ++bb) w(a, bb) += wg * g[a * L.d + bb];
     }
-    for (int a = 0; a < d; ++a) diff(a) = xp[a] - cproj[size_t{i} * L.d + a];
     Eigen::LLT<SmallMat> llt(w);
     if (llt.info() != Eigen::Success) {
-      scores[i] = 0.5 * diff.squaredNorm() / (p.rho2);
+      // Degenerate metric: the Euclidean score ½|d|²/ρ².
+      for (int a = 0; a < d; ++a) li[a * L.d + a] = 1.0 / std::sqrt(p.rho2);
       continue;
     }
-    const SmallVec sol = llt.solve(diff);
-    double logdet = 0;
-    for (int a = 0; a < d; ++a) logdet += std::log(llt.matrixL()(a, a));
-    scores[i] = 0.5 * diff.dot(sol) + logdet;
+    const SmallMat inv = llt.matrixL().solve(SmallMat::Identity(d, d));
+    double ld = 0;
+    for (int a = 0; a < d; ++a) {
+      ld += std::log(llt.matrixL()(a, a));
+      for (int bb = 0; bb <= a; ++bb) li[a * L.d + bb] = inv(a, bb);
+    }
+    logdet[i] = ld;
   }
 }
 
@@ -305,6 +352,7 @@ void IhdrRegressor::RefreshMdf(uint32_t node) {
   std::memcpy(r + L.gamma, r + L.gamma_live, 4ull * L.q * L.d * L.d);
   std::memcpy(r + L.cproj_live, r + L.cproj, 4ull * L.q * L.d);
   Put<uint64_t>(r + 24, NodeN(r));
+  FitFactors(node);
 }
 
 // ---- Search ---------------------------------------------------------------
@@ -371,21 +419,36 @@ void IhdrRegressor::Search(const float* x, SearchResult& out) {
     if (xp_.size() < entries_.size() * kMaxQ) xp_.resize(entries_.size() * kMaxQ);
     std::swap(frontier_, next_);
   }
-  // Scan the microclusters of every reached leaf.
+  // Scan the microclusters of every reached leaf, the primary leaf first.
+  // A distance is abandoned as soon as its partial sum exceeds what it has to
+  // beat (partial sums of squares never decrease, so nothing that matters is
+  // lost): in the primary leaf, the leaf's best so far; elsewhere the beam's
+  // best, and, once the primary leaf has an answer, δx² as well, because a
+  // prototype outside the primary leaf is only ever the answer when it lies
+  // within δx (Retrieve's rule). So best/best_d2 are the exact beam nearest
+  // when that is within δx (or the primary leaf is empty), else ≥ δx².
   const uint32_t X = config_.shape.x_dim;
+  constexpr float kInf = std::numeric_limits<float>::infinity();
+  const float dx2 = config_.params.delta_x * config_.params.delta_x;
+  if (out.primary >= 0) {
+    auto it = std::find(leaf_entries_.begin(), leaf_entries_.end(), static_cast<uint32_t>(out.primary));
+    if (it != leaf_entries_.end()) std::rotate(leaf_entries_.begin(), it, it + 1);
+  }
   for (uint32_t e : leaf_entries_) {
     const std::byte* lr = leaves_->record(Index(entries_[e].ref));
     const uint32_t m = LeafCount(lr);
     const uint32_t* ids = LeafIds(lr);
     const bool is_primary = static_cast<int32_t>(e) == out.primary;
     for (uint32_t j = 0; j < m; ++j) {
-      const float d2 = SquaredDistance(store_->x(ids[j]), x, X);
-      if (out.best == kNoPrototype || d2 < out.best_d2) {
-        out.best = ids[j];
-        out.best_d2 = d2;
-        out.best_entry = static_cast<int32_t>(e);
-      }
-      if (is_primary && (out.primary_best == kNoPrototype || d2 < out.primary_d2)) {
+      if (j + 1 < m) __builtin_prefetch(store_->x(ids[j + 1]));
+      float bound = out.best == kNoPrototype ? kInf : out.best_d2;
+      if (!is_primary && out.primary_best != kNoPrototype) bound = std::min(bound, dx2);
+      const float d2 = SquaredDistanceBounded(store_->x(ids[j]), x, X, bound);
+      if (d2 > bound || (out.best != kNoPrototype && !(d2 < out.best_d2))) continue;
+      out.best = ids[j];
+      out.best_d2 = d2;
+      out.best_entry = static_cast<int32_t>(e);
+      if (is_primary) {
         out.primary_best = ids[j];
         out.primary_d2 = d2;
       }
@@ -393,9 +456,21 @@ void IhdrRegressor::Search(const float* x, SearchResult& out) {
   }
 }
 
+void IhdrRegressor::CachedSearch(const float* x, SearchResult& out) {
+  const uint32_t X = config_.shape.x_dim;
+  if (cache_valid_ && std::memcmp(cache_x_.data(), x, 4ull * X) == 0) {
+    out = cache_;
+    return;
+  }
+  Search(x, out);
+  std::memcpy(cache_x_.data(), x, 4ull * X);
+  cache_ = out;
+  cache_valid_ = true;
+}
+
 Retrieval IhdrRegressor::Retrieve(std::span<const float> x) {
   SearchResult s;
-  Search(x.data(), s);
+  CachedSearch(x.data(), s);
   Retrieval r;
   uint32_t id = kNoPrototype;
   float d2 = 0;
@@ -684,6 +759,7 @@ StatusOr<uint32_t> IhdrRegressor::Spawn(uint32_t leaf, uint32_t parent_node, uin
           gm[a * L.d + b] += static_cast<float>(w * (xp[a] - cp[a]) * (xp[b] - cp[b]));
     }
     std::memcpy(r + L.gamma_live, r + L.gamma, 4ull * L.q * L.d * L.d);
+    FitFactors(node);
   };
   fill(assign, g);
   // Refine: move each prototype to the child the node's own SDNLL picks, so a
@@ -755,7 +831,10 @@ StatusOr<uint32_t> IhdrRegressor::Spawn(uint32_t leaf, uint32_t parent_node, uin
 
 StatusOr<LearnResult> IhdrRegressor::Learn(std::span<const float> x, std::span<const float> y) {
   SearchResult s;
-  Search(x.data(), s);
+  // The agent retrieves x and then learns x: the search (and the scratch it
+  // leaves in entries_/xp_) is reused when nothing changed in between.
+  CachedSearch(x.data(), s);
+  cache_valid_ = false;  // every Learn changes the tree
   const float dx = config_.params.delta_x;
   LearnResult out;
   ++samples_;

@@ -102,6 +102,11 @@ class IhdrRegressor final : public Regressor {
                 std::unique_ptr<Arena> internal, std::unique_ptr<Arena> leaves);
   void InitScratch();
   void Search(const float* x, SearchResult& out);
+  // Search, or the last search's result when x equals its input and the tree
+  // has not changed since (every Learn clears the cache).
+  void CachedSearch(const float* x, SearchResult& out);
+  // Fits the routing factors (L_i⁻¹ and ln|W_i|/2) of node's snapshot.
+  void FitFactors(uint32_t node);
   // SDNLL of every cluster of internal node `node` for the projection xp.
   void Scores(uint32_t node, const double* xp, double* scores) const;
   // The slot of the cluster with the smallest SDNLL (the learning route);
@@ -144,6 +149,9 @@ class IhdrRegressor final : public Regressor {
   std::vector<double> scores_;
   std::vector<uint32_t> path_;
   bool rehomed_ = false;  // set when a Rehome moved anything during this call
+  std::vector<float> cache_x_;  // the last searched input (x_dim floats)
+  SearchResult cache_;
+  bool cache_valid_ = false;
 };
 
 }  // namespace sail::engine::ihdr

@@ -15,7 +15,7 @@
 
 namespace sail::engine::ihdr {
 
-inline constexpr uint32_t kModelFormatVersion = 1;
+inline constexpr uint32_t kModelFormatVersion = 2;
 inline constexpr char kPrototypeMagic[8] = {'S', 'A', 'I', 'L', 'P', 'R', 'O', 'T'};
 inline constexpr char kInternalMagic[8] = {'S', 'A', 'I', 'L', 'I', 'N', 'O', 'D'};
 inline constexpr char kLeafMagic[8] = {'S', 'A', 'I', 'L', 'L', 'E', 'A', 'F'};
