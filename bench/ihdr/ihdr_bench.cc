@@ -6,9 +6,15 @@
 //       other speakers' recordings replayed in passes with a different start
 //       offset and a little noise per pass, to reach 1e6 distinct contexts);
 //   (b) "synthetic": 540-d points around 10,000 Gaussian cluster centres.
-// Labels: the spoken digit / the cluster id mod 10; y is their one-hot code.
-// Quality = accuracy of the retrieved prototype's label (argmax of ȳ) on held-out
-// queries. Every memory is grown by its own insert (IHDR by Learn with δx = 0,
+// Outputs y: on speech, what the agent stores as primed sensation: the 13
+// MFCCs of the newest frame kAhead ticks later (next-context regression); on
+// synthetic, the one-hot code of the label (cluster id mod 10).
+// Quality, on held-out queries, prequential (retrieve, score, then learn):
+//   speech:    NMSE of the retrieved prototype's ȳ against the true future
+//              frame (MSE / variance of that frame over the queries; 1 = the
+//              mean predictor), and the accuracy of the matched prototype's
+//              digit label (the label of the utterance that created it);
+//   synthetic: accuracy of the matched prototype's label. Every memory is grown by its own insert (IHDR by Learn with δx = 0,
 // so every sample is a prototype); at each checkpoint the timed phase runs, per
 // query, retrieve then learn (prequential), on ONE thread. Brute force at large
 // N is timed on as many queries as fit in --bf-seconds.
@@ -42,10 +48,15 @@ constexpr uint32_t kDim = 540, kLabels = 10;
 
 struct Dataset {
   std::string name;
+  uint32_t y_dim = 0;
   std::vector<float> train;   // n_train × kDim
+  std::vector<float> train_y;  // n_train × y_dim
   std::vector<uint8_t> train_label;
   std::vector<float> query;   // n_query × kDim
+  std::vector<float> query_y;
   std::vector<uint8_t> query_label;
+  const float* ty(size_t i) const { return train_y.data() + i * y_dim; }
+  const float* qy(size_t i) const { return query_y.data() + i * y_dim; }
   size_t n_train() const { return train_label.size(); }
   size_t n_query() const { return query_label.size(); }
 };
@@ -62,6 +73,7 @@ uint64_t RssBytes() {
 Dataset Synthetic(size_t n_train, size_t n_query, uint64_t seed) {
   Dataset d;
   d.name = "synthetic";
+  d.y_dim = kLabels;
   const int clusters = 10000;
   std::mt19937_64 rng(seed);
   std::normal_distribution<float> g(0.0f, 1.0f);
@@ -69,17 +81,19 @@ Dataset Synthetic(size_t n_train, size_t n_query, uint64_t seed) {
   for (float& v : centres) v = g(rng);
   std::uniform_int_distribution<int> pick(0, clusters - 1);
   const float spread = 0.8f;
-  auto make = [&](size_t n, std::vector<float>& x, std::vector<uint8_t>& lab) {
+  auto make = [&](size_t n, std::vector<float>& x, std::vector<uint8_t>& lab, std::vector<float>& y) {
     x.resize(n * kDim);
     lab.resize(n);
+    y.assign(n * kLabels, 0.0f);
     for (size_t i = 0; i < n; ++i) {
       const int c = pick(rng);
       lab[i] = static_cast<uint8_t>(c % kLabels);
+      y[i * kLabels + lab[i]] = 1.0f;
       for (uint32_t k = 0; k < kDim; ++k) x[i * kDim + k] = centres[size_t(c) * kDim + k] + spread * g(rng);
     }
   };
-  make(n_train, d.train, d.train_label);
-  make(n_query, d.query, d.query_label);
+  make(n_train, d.train, d.train_label, d.train_y);
+  make(n_query, d.query, d.query_label, d.query_y);
   return d;
 }
 
@@ -90,28 +104,47 @@ struct Recording {
   int index;
 };
 
-// Runs each recording through the front end; emits a context per tick from
-// the 5th tick of each recording on.
+// Runs each recording through the front end (K = 3 effectors: 30 frames × 18
+// = 540-d contexts); emits, from the 5th tick of each recording on, the
+// context of tick t with y = the MFCCs of tick t + kAhead's newest frame.
+constexpr int kAhead = 5;
+constexpr uint32_t kSpeechY = sail::audio::ContextLayout::kMfcc;
 void SpeechContexts(const std::vector<const Recording*>& recs, int pass, uint64_t seed, size_t limit,
-                    std::vector<float>& x, std::vector<uint8_t>& lab) {
+                    std::vector<float>& x, std::vector<float>& y, std::vector<uint8_t>& lab) {
   std::mt19937_64 rng(seed * 1000003 + static_cast<uint64_t>(pass));
   std::normal_distribution<float> g(0.0f, 1.0f);
   const float noise = 0.001f * static_cast<float>(pass % 4);
   const size_t offset = static_cast<size_t>(pass * 37) % 200;
-  const std::vector<float> eff(4, 0.0f);
-  std::vector<float> hop(200);
+  const std::vector<float> eff(3, 0.0f);
+  std::vector<float> hop(200), ctx;
   for (const Recording* r : recs) {
     // A fresh front end per recording: a 30-frame context (0.54 s) is longer
     // than most FSDD recordings, so back-to-back streaming would label
     // contexts mostly made of the previous digit.
-    sail::audio::AudioFrontEnd fe(sail::audio::ContextLayout{4});
+    const sail::audio::ContextLayout layout{3};
+    sail::audio::AudioFrontEnd fe(layout);
+    if (static_cast<uint32_t>(layout.dim()) != kDim) {
+      std::fprintf(stderr, "ihdr_bench: context dim %d != %u\n", layout.dim(), kDim);
+      std::exit(2);
+    }
+    ctx.clear();
     int tick = 0;
     for (size_t at = offset; at + 200 <= r->samples.size(); at += 200, ++tick) {
       for (size_t k = 0; k < 200; ++k) hop[k] = r->samples[at + k] + (noise > 0 ? noise * g(rng) : 0.0f);
       fe.Tick(hop, 0.0f, eff, 0.0f);
       if (tick < 5) continue;
       const auto c = fe.context();
-      x.insert(x.end(), c.begin(), c.end());
+      ctx.insert(ctx.end(), c.begin(), c.end());
+    }
+    const size_t t_n = ctx.size() / kDim;
+    const size_t fd = static_cast<size_t>(layout.frame_dim());
+    for (size_t t = 0; t + kAhead < t_n; ++t) {
+      x.insert(x.end(), ctx.begin() + static_cast<std::ptrdiff_t>(t * kDim),
+               ctx.begin() + static_cast<std::ptrdiff_t>((t + 1) * kDim));
+      // The newest frame is the last one of the context (oldest first).
+      const size_t newest = (t + kAhead) * kDim + (sail::audio::ContextLayout::kFrames - 1) * fd;
+      y.insert(y.end(), ctx.begin() + static_cast<std::ptrdiff_t>(newest),
+               ctx.begin() + static_cast<std::ptrdiff_t>(newest + kSpeechY));
       lab.push_back(r->digit);
       if (lab.size() >= limit) return;
     }
@@ -121,6 +154,7 @@ void SpeechContexts(const std::vector<const Recording*>& recs, int pass, uint64_
 Dataset Speech(const std::string& dir, size_t n_train, size_t n_query, uint64_t seed) {
   Dataset d;
   d.name = "speech";
+  d.y_dim = kSpeechY;
   std::vector<std::string> files;
   for (const auto& e : std::filesystem::directory_iterator(dir)) {
     if (e.path().extension() == ".wav") files.push_back(e.path().string());
@@ -150,162 +184,186 @@ Dataset Speech(const std::string& dir, size_t n_train, size_t n_query, uint64_t 
                query.size());
   d.train.reserve(n_train * kDim);
   for (int pass = 0; d.n_train() < n_train; ++pass) {
-    SpeechContexts(train, pass, seed, n_train, d.train, d.train_label);
+    SpeechContexts(train, pass, seed, n_train, d.train, d.train_y, d.train_label);
   }
   for (int pass = 0; d.n_query() < n_query; ++pass) {
-    SpeechContexts(query, pass, seed + 1, n_query, d.query, d.query_label);
+    SpeechContexts(query, pass, seed + 1, n_query, d.query, d.query_y, d.query_label);
   }
   return d;
 }
 
 // ---- methods -----------------------------------------------------------------
 
-uint8_t Argmax(std::span<const float> y) {
-  return static_cast<uint8_t>(std::max_element(y.begin(), y.end()) - y.begin());
-}
-
+// Every method keeps, per stored item id, the label of the sample that made it;
+// Retrieve writes the prediction ŷ (y_dim floats) and the matched label.
 class Method {
  public:
+  explicit Method(uint32_t y_dim) : y_dim_(y_dim) {}
   virtual ~Method() = default;
   virtual std::string name() const = 0;
-  virtual void Load(const float* x, uint8_t label) = 0;       // grow (untimed)
-  virtual uint8_t Retrieve(const float* x) = 0;               // label of the match
-  virtual void Learn(const float* x, uint8_t label) = 0;
+  virtual void Load(const float* x, const float* y, uint8_t label) { Learn(x, y, label); }  // grow (untimed)
+  virtual bool Retrieve(const float* x, float* yhat, uint8_t* label) = 0;
+  virtual void Learn(const float* x, const float* y, uint8_t label) = 0;
   virtual nlohmann::json Extra() const { return nlohmann::json::object(); }
+
+ protected:
+  void Label(uint32_t id, uint8_t label) {
+    if (id >= labels_.size()) labels_.resize(id + 1, 255);
+    labels_[id] = label;
+  }
+  uint8_t LabelOf(uint32_t id) const { return id < labels_.size() ? labels_[id] : 255; }
+  uint32_t y_dim_;
+  std::vector<uint8_t> labels_;
 };
 
-std::vector<float> OneHot(uint8_t label) {
-  std::vector<float> y(kLabels, 0.0f);
-  y[label] = 1.0f;
-  return y;
-}
-
-class IhdrMethod final : public Method {
+// IHDR or brute force behind the Regressor interface.
+class RegressorMethod final : public Method {
  public:
-  IhdrMethod() {
+  RegressorMethod(sail::engine::RegressorKind kind, uint32_t y_dim) : Method(y_dim), kind_(kind) {
     sail::engine::RegressorOptions o;
-    o.kind = sail::engine::RegressorKind::kIhdr;
-    o.shape = {kDim, kLabels, 0};
+    o.kind = kind;
+    o.shape = {kDim, y_dim, 0};
     o.params.delta_x = 0.0f;
-    // Parameter experiments (docs/ihdr.md): IHDR_Q, IHDR_LEAF, IHDR_BEAM override the defaults.
-    if (const char* v = std::getenv("IHDR_Q")) o.params.q = static_cast<uint32_t>(std::atoi(v));
-    if (const char* v = std::getenv("IHDR_LEAF")) o.params.leaf_capacity = static_cast<uint32_t>(std::atoi(v));
-    if (const char* v = std::getenv("IHDR_BEAM")) o.params.beam = static_cast<uint32_t>(std::atoi(v));
+    if (kind == sail::engine::RegressorKind::kIhdr) {
+      // Parameter experiments (docs/ihdr.md): IHDR_Q, IHDR_LEAF, IHDR_BEAM override the defaults.
+      if (const char* v = std::getenv("IHDR_Q")) o.params.q = static_cast<uint32_t>(std::atoi(v));
+      if (const char* v = std::getenv("IHDR_LEAF")) o.params.leaf_capacity = static_cast<uint32_t>(std::atoi(v));
+      if (const char* v = std::getenv("IHDR_BEAM")) o.params.beam = static_cast<uint32_t>(std::atoi(v));
+    }
     params_ = o.params;
     r_ = std::move(sail::engine::OpenRegressor(o)).value();
   }
-  std::string name() const override { return "ihdr"; }
-  void Load(const float* x, uint8_t label) override { Learn(x, label); }
-  uint8_t Retrieve(const float* x) override {
-    const auto got = r_->Retrieve({x, kDim});
-    return got.found() ? Argmax(got.y_mean) : 255;
+  std::string name() const override {
+    return kind_ == sail::engine::RegressorKind::kIhdr ? "ihdr" : "brute_force";
   }
-  void Learn(const float* x, uint8_t label) override {
-    const auto y = OneHot(label);
-    (void)r_->Learn({x, kDim}, y);
+  void Load(const float* x, const float* y, uint8_t label) override {
+    if (kind_ == sail::engine::RegressorKind::kIhdr) return Learn(x, y, label);
+    auto id = static_cast<sail::engine::ihdr::BruteForceRegressor*>(r_.get())->Append({x, kDim}, {y, y_dim_});
+    if (id.ok()) Label(*id, label);
+  }
+  bool Retrieve(const float* x, float* yhat, uint8_t* label) override {
+    const auto got = r_->Retrieve({x, kDim});
+    if (!got.found()) return false;
+    std::copy(got.y_mean.begin(), got.y_mean.end(), yhat);
+    *label = LabelOf(got.prototype);
+    return true;
+  }
+  void Learn(const float* x, const float* y, uint8_t label) override {
+    const auto res = r_->Learn({x, kDim}, {y, y_dim_});
+    if (res.ok() && res->created) Label(res->prototype, label);
   }
   nlohmann::json Extra() const override {
+    if (kind_ != sail::engine::RegressorKind::kIhdr) return nlohmann::json::object();
     const auto st = r_->Stats();
     return {{"nodes", st.nodes}, {"depth", st.depth}, {"memory_bytes", st.memory_bytes},
             {"q", params_.q}, {"leaf_capacity", params_.leaf_capacity}, {"beam", params_.beam}};
   }
 
  private:
+  sail::engine::RegressorKind kind_;
   sail::engine::IhdrParams params_;
   std::unique_ptr<sail::engine::Regressor> r_;
 };
 
-class BruteMethod final : public Method {
+// A store of y per id for the ANN indexes.
+class AnnMethod : public Method {
  public:
-  BruteMethod() {
-    sail::engine::RegressorOptions o;
-    o.kind = sail::engine::RegressorKind::kNearestNeighbor;
-    o.shape = {kDim, kLabels, 0};
-    o.params.delta_x = 0.0f;
-    r_ = std::move(sail::engine::OpenRegressor(o)).value();
-  }
-  std::string name() const override { return "brute_force"; }
-  void Load(const float* x, uint8_t label) override {
-    const auto y = OneHot(label);
-    (void)static_cast<sail::engine::ihdr::BruteForceRegressor*>(r_.get())->Append({x, kDim}, y);
-  }
-  uint8_t Retrieve(const float* x) override {
-    const auto got = r_->Retrieve({x, kDim});
-    return got.found() ? Argmax(got.y_mean) : 255;
-  }
-  void Learn(const float* x, uint8_t label) override {
-    const auto y = OneHot(label);
-    (void)r_->Learn({x, kDim}, y);
-  }
+  using Method::Method;
 
- private:
-  std::unique_ptr<sail::engine::Regressor> r_;
+ protected:
+  void Store(uint32_t id, const float* y, uint8_t label) {
+    Label(id, label);
+    if (ys_.size() < (size_t{id} + 1) * y_dim_) ys_.resize((size_t{id} + 1) * y_dim_);
+    std::copy(y, y + y_dim_, ys_.begin() + static_cast<std::ptrdiff_t>(size_t{id} * y_dim_));
+  }
+  void Answer(uint32_t id, float* yhat, uint8_t* label) const {
+    std::copy(ys_.begin() + static_cast<std::ptrdiff_t>(size_t{id} * y_dim_),
+              ys_.begin() + static_cast<std::ptrdiff_t>((size_t{id} + 1) * y_dim_), yhat);
+    *label = LabelOf(id);
+  }
+  std::vector<float> ys_;
 };
 
-class HnswMethod final : public Method {
+class HnswMethod final : public AnnMethod {
  public:
-  explicit HnswMethod(size_t max_elements) : space_(kDim), index_(&space_, max_elements, 16, 40) {
+  HnswMethod(size_t max_elements, uint32_t y_dim)
+      : AnnMethod(y_dim), space_(kDim), index_(&space_, max_elements, 16, 40) {
     index_.setEf(32);
   }
   std::string name() const override { return "hnswlib"; }
-  void Load(const float* x, uint8_t label) override { Learn(x, label); }
-  uint8_t Retrieve(const float* x) override {
-    if (labels_.empty()) return 255;
+  bool Retrieve(const float* x, float* yhat, uint8_t* label) override {
+    if (n_ == 0) return false;
     auto res = index_.searchKnn(x, 1);
-    return labels_[res.top().second];
+    Answer(static_cast<uint32_t>(res.top().second), yhat, label);
+    return true;
   }
-  void Learn(const float* x, uint8_t label) override {
-    index_.addPoint(x, labels_.size());
-    labels_.push_back(label);
+  void Learn(const float* x, const float* y, uint8_t label) override {
+    index_.addPoint(x, n_);
+    Store(n_++, y, label);
   }
   nlohmann::json Extra() const override { return {{"M", 16}, {"ef_construction", 40}, {"ef_search", 32}}; }
 
  private:
   hnswlib::L2Space space_;
   hnswlib::HierarchicalNSW<float> index_;
-  std::vector<uint8_t> labels_;
+  uint32_t n_ = 0;
 };
 
-class FaissMethod final : public Method {
+class FaissMethod final : public AnnMethod {
  public:
-  FaissMethod() : index_(kDim, 16) {
+  explicit FaissMethod(uint32_t y_dim) : AnnMethod(y_dim), index_(kDim, 16) {
     index_.hnsw.efConstruction = 40;
     index_.hnsw.efSearch = 32;
   }
   std::string name() const override { return "faiss_hnswflat"; }
-  void Load(const float* x, uint8_t label) override {
+  void Load(const float* x, const float* y, uint8_t label) override {
     pending_.insert(pending_.end(), x, x + kDim);
-    pending_labels_.push_back(label);
-    if (pending_labels_.size() == 1000) Drain();
+    Store(n_++, y, label);
+    if (pending_.size() == 1000 * kDim) Drain();
   }
-  uint8_t Retrieve(const float* x) override {
+  bool Retrieve(const float* x, float* yhat, uint8_t* label) override {
     Drain();
-    if (labels_.empty()) return 255;
+    if (n_ == 0) return false;
     faiss::Index::idx_t id = -1;
     float dist = 0;
     index_.search(1, x, 1, &dist, &id);
-    return id >= 0 ? labels_[static_cast<size_t>(id)] : 255;
+    if (id < 0) return false;
+    Answer(static_cast<uint32_t>(id), yhat, label);
+    return true;
   }
-  void Learn(const float* x, uint8_t label) override {
+  void Learn(const float* x, const float* y, uint8_t label) override {
     Drain();
     index_.add(1, x);
-    labels_.push_back(label);
+    Store(n_++, y, label);
   }
   nlohmann::json Extra() const override { return {{"M", 16}, {"ef_construction", 40}, {"ef_search", 32}}; }
 
  private:
   void Drain() {
-    if (pending_labels_.empty()) return;
-    index_.add(static_cast<faiss::Index::idx_t>(pending_labels_.size()), pending_.data());
-    labels_.insert(labels_.end(), pending_labels_.begin(), pending_labels_.end());
+    if (pending_.empty()) return;
+    index_.add(static_cast<faiss::Index::idx_t>(pending_.size() / kDim), pending_.data());
     pending_.clear();
-    pending_labels_.clear();
   }
   faiss::IndexHNSWFlat index_;
-  std::vector<uint8_t> labels_;
   std::vector<float> pending_;
-  std::vector<uint8_t> pending_labels_;
+  uint32_t n_ = 0;
 };
+
+// Total variance of the true y over the query block [from, from + n): the MSE
+// of predicting that block's mean (the NMSE denominator).
+double YVariance(const Dataset& d, size_t from, size_t n) {
+  n = std::min(n, d.n_query() - std::min(from, d.n_query()));
+  if (n == 0) return 1.0;
+  std::vector<double> mean(d.y_dim, 0.0);
+  for (size_t i = from; i < from + n; ++i)
+    for (uint32_t k = 0; k < d.y_dim; ++k) mean[k] += d.qy(i)[k];
+  for (double& v : mean) v /= static_cast<double>(n);
+  double var = 0;
+  for (size_t i = from; i < from + n; ++i)
+    for (uint32_t k = 0; k < d.y_dim; ++k) var += (d.qy(i)[k] - mean[k]) * (d.qy(i)[k] - mean[k]);
+  var /= static_cast<double>(n);
+  return var > 0 ? var : 1.0;
+}
 
 double Percentile(std::vector<double> v, double p) {
   if (v.empty()) return 0;
@@ -325,26 +383,34 @@ nlohmann::json RunMethod(Method& m, const Dataset& d, const std::vector<size_t>&
     const size_t s = sizes[si];
     const auto b0 = Clock::now();
     while (total < s && loaded < d.n_train()) {
-      m.Load(d.train.data() + loaded * kDim, d.train_label[loaded]);
+      m.Load(d.train.data() + loaded * kDim, d.ty(loaded), d.train_label[loaded]);
       ++loaded, ++total;
     }
     build_seconds += std::chrono::duration<double>(Clock::now() - b0).count();
     const size_t at_size = total;
     const uint64_t rss = RssBytes();
-    std::vector<double> step_us, retrieve_us;
+    std::vector<double> step_us, retrieve_us, sq_err;
     std::vector<int> correct;
+    std::vector<float> yhat(d.y_dim);
     const auto t0 = Clock::now();
     for (size_t i = 0; i < timed && qat < d.n_query(); ++i, ++qat) {
       const float* x = d.query.data() + qat * kDim;
+      uint8_t got = 255;
       const auto a = Clock::now();
-      const uint8_t got = m.Retrieve(x);
+      const bool found = m.Retrieve(x, yhat.data(), &got);
       const auto b = Clock::now();
-      m.Learn(x, d.query_label[qat]);
+      m.Learn(x, d.qy(qat), d.query_label[qat]);
       const auto c = Clock::now();
       ++total;
       step_us.push_back(std::chrono::duration<double, std::micro>(c - a).count());
       retrieve_us.push_back(std::chrono::duration<double, std::micro>(b - a).count());
-      correct.push_back(got == d.query_label[qat] ? 1 : 0);
+      correct.push_back(found && got == d.query_label[qat] ? 1 : 0);
+      double e = 0;
+      for (uint32_t k = 0; k < d.y_dim; ++k) {
+        const double t = (found ? yhat[k] : 0.0) - d.qy(qat)[k];
+        e += t * t;
+      }
+      sq_err.push_back(e);
       if (m.name() == "brute_force" && i >= 9 && std::chrono::duration<double>(Clock::now() - t0).count() > bf_seconds) {
         ++qat;
         break;
@@ -354,6 +420,9 @@ nlohmann::json RunMethod(Method& m, const Dataset& d, const std::vector<size_t>&
     qat = (si + 1) * timed;
     double acc = 0;
     for (int c : correct) acc += c;
+    double mse = 0;
+    for (double e : sq_err) mse += e;
+    mse = sq_err.empty() ? 0.0 : mse / static_cast<double>(sq_err.size());
     nlohmann::json j = {{"method", m.name()},
                         {"dataset", d.name},
                         {"prototypes", at_size},
@@ -363,13 +432,17 @@ nlohmann::json RunMethod(Method& m, const Dataset& d, const std::vector<size_t>&
                         {"retrieve_us_p50", Percentile(retrieve_us, 0.5)},
                         {"accuracy", correct.empty() ? 0.0 : acc / static_cast<double>(correct.size())},
                         {"correct", correct},
+                        {"sq_err", sq_err},
+                        {"mse", mse},
+                        {"nmse", mse / YVariance(d, si * timed, timed)},
                         {"memory_bytes_per_prototype", static_cast<double>(rss - rss0) / static_cast<double>(at_size)},
                         {"build_seconds", build_seconds}};
     const nlohmann::json extra = m.Extra();
     for (auto& [k, v] : extra.items()) j[k] = v;
-    std::fprintf(stderr, "%s %s N=%zu p50=%.1fus p99=%.1fus acc=%.3f (%zu) mem/proto=%.0f B build=%.1fs\n",
+    std::fprintf(stderr, "%s %s N=%zu p50=%.1fus p99=%.1fus acc=%.3f nmse=%.3f (%zu) mem/proto=%.0f B build=%.1fs\n",
                  d.name.c_str(), m.name().c_str(), at_size, j["learn_retrieve_us_p50"].get<double>(),
-                 j["learn_retrieve_us_p99"].get<double>(), j["accuracy"].get<double>(), step_us.size(),
+                 j["learn_retrieve_us_p99"].get<double>(), j["accuracy"].get<double>(), j["nmse"].get<double>(),
+                 step_us.size(),
                  j["memory_bytes_per_prototype"].get<double>(), build_seconds);
     out.push_back(j);
   }
@@ -399,6 +472,8 @@ int main(int argc, char** argv) {
   app.add_option("--bf-seconds", bf_seconds, "time budget of brute force per checkpoint");
   app.add_option("--hnsw-max", hnsw_max, "largest size measured for hnswlib/FAISS (their 1e6 builds take hours on this machine)");
   CLI11_PARSE(app, argc, argv);
+  std::string command;
+  for (int i = 0; i < argc; ++i) command += (i ? " " : "") + std::string(argv[i]);
   std::sort(sizes.begin(), sizes.end());
   const size_t n_train = sizes.back(), n_query = timed * sizes.size();
   nlohmann::json results = nlohmann::json::array();
@@ -409,10 +484,11 @@ int main(int argc, char** argv) {
                  std::chrono::duration<double>(Clock::now() - g0).count());
     for (const std::string& mn : methods) {
       std::unique_ptr<Method> m;
-      if (mn == "ihdr") m = std::make_unique<IhdrMethod>();
-      else if (mn == "brute_force") m = std::make_unique<BruteMethod>();
-      else if (mn == "hnswlib") m = std::make_unique<HnswMethod>(n_train + n_query + 16);
-      else if (mn == "faiss_hnswflat") m = std::make_unique<FaissMethod>();
+      if (mn == "ihdr") m = std::make_unique<RegressorMethod>(sail::engine::RegressorKind::kIhdr, d.y_dim);
+      else if (mn == "brute_force")
+        m = std::make_unique<RegressorMethod>(sail::engine::RegressorKind::kNearestNeighbor, d.y_dim);
+      else if (mn == "hnswlib") m = std::make_unique<HnswMethod>(n_train + n_query + 16, d.y_dim);
+      else if (mn == "faiss_hnswflat") m = std::make_unique<FaissMethod>(d.y_dim);
       else { std::fprintf(stderr, "unknown method %s\n", mn.c_str()); return 2; }
       std::vector<size_t> msizes = sizes;
       if (mn == "hnswlib" || mn == "faiss_hnswflat") {
@@ -422,27 +498,47 @@ int main(int argc, char** argv) {
       std::ofstream(json_path + ".partial") << results.dump(2) << "\n";  // survives an interrupted run
     }
   }
-  // Accuracy on the queries that brute force was timed on (a common subset).
+  // Quality on the queries that brute force was timed on (a common subset),
+  // and the speed ratio brute force p50 / method p50.
   for (auto& r : results) {
     for (const auto& b : results) {
       if (b["method"] == "brute_force" && b["dataset"] == r["dataset"] && b["prototypes"] == r["prototypes"]) {
         const size_t n = b["correct"].size();
-        double acc = 0;
-        for (size_t i = 0; i < n && i < r["correct"].size(); ++i) acc += r["correct"][i].get<int>();
-        r["accuracy_on_brute_force_queries"] = n == 0 ? 0.0 : acc / static_cast<double>(n);
+        double acc = 0, se = 0;
+        for (size_t i = 0; i < n && i < r["correct"].size(); ++i) {
+          acc += r["correct"][i].get<int>();
+          se += r["sq_err"][i].get<double>();
+        }
+        const double nm = n == 0 ? 0.0 : static_cast<double>(n);
+        r["accuracy_on_brute_force_queries"] = n == 0 ? 0.0 : acc / nm;
+        // Normalised like the method's own NMSE (same block variance).
+        r["nmse_on_brute_force_queries"] =
+            n == 0 ? 0.0 : se / nm / (r["mse"].get<double>() > 0 ? r["mse"].get<double>() / r["nmse"].get<double>() : 1.0);
+        r["brute_force_p50_over_p50"] =
+            b["learn_retrieve_us_p50"].get<double>() / std::max(1e-9, r["learn_retrieve_us_p50"].get<double>());
       }
     }
   }
-  for (auto& r : results) r.erase("correct");
-  std::ofstream(json_path) << results.dump(2) << "\n";
-  std::printf("| dataset | method | prototypes | learn+retrieve p50 µs | p99 µs | retrieve p50 µs | accuracy | acc. on BF queries | bytes/prototype |\n");
-  std::printf("|---|---|---|---|---|---|---|---|---|\n");
+  for (auto& r : results) {
+    r.erase("correct");
+    r.erase("sq_err");
+  }
+  nlohmann::json doc = {{"command", command},
+                        {"y", {{"speech", "13 MFCCs of the newest frame 5 ticks ahead (NMSE)"},
+                               {"synthetic", "one-hot label (accuracy)"}}},
+                        {"results", results}};
+  std::ofstream(json_path) << doc.dump(2) << "\n";
+  std::printf("| dataset | method | prototypes | learn+retrieve p50 µs | p99 µs | retrieve p50 µs | BF p50 / p50 | NMSE | accuracy (queries) | NMSE / acc. on BF queries | bytes/prototype | depth |\n");
+  std::printf("|---|---|---|---|---|---|---|---|---|---|---|---|\n");
   for (const auto& r : results) {
-    std::printf("| %s | %s | %zu | %.1f | %.1f | %.1f | %.3f (%zu) | %.3f | %.0f |\n", r["dataset"].get<std::string>().c_str(),
-                r["method"].get<std::string>().c_str(), r["prototypes"].get<size_t>(),
-                r["learn_retrieve_us_p50"].get<double>(), r["learn_retrieve_us_p99"].get<double>(),
-                r["retrieve_us_p50"].get<double>(), r["accuracy"].get<double>(), r["timed_samples"].get<size_t>(),
-                r.value("accuracy_on_brute_force_queries", 0.0), r["memory_bytes_per_prototype"].get<double>());
+    std::printf("| %s | %s | %zu | %.1f | %.1f | %.1f | %.1f | %.3f | %.3f (%zu) | %.3f / %.3f | %.0f | %s |\n",
+                r["dataset"].get<std::string>().c_str(), r["method"].get<std::string>().c_str(),
+                r["prototypes"].get<size_t>(), r["learn_retrieve_us_p50"].get<double>(),
+                r["learn_retrieve_us_p99"].get<double>(), r["retrieve_us_p50"].get<double>(),
+                r.value("brute_force_p50_over_p50", 0.0), r["nmse"].get<double>(), r["accuracy"].get<double>(),
+                r["timed_samples"].get<size_t>(), r.value("nmse_on_brute_force_queries", 0.0),
+                r.value("accuracy_on_brute_force_queries", 0.0), r["memory_bytes_per_prototype"].get<double>(),
+                r.contains("depth") ? std::to_string(r["depth"].get<uint32_t>()).c_str() : "");
   }
   return 0;
 }

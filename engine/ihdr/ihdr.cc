@@ -1,6 +1,7 @@
 #include "engine/ihdr/ihdr.h"
 
 #include <Eigen/Cholesky>
+#include <Eigen/Eigenvalues>
 #include <Eigen/Core>
 #include <algorithm>
 #include <cmath>
@@ -37,7 +38,8 @@ struct TreeMeta {
 // Offsets inside one internal-node record (docs/ihdr.md "internal.arena").
 struct IhdrRegressor::Layout {
   uint32_t X, Y, q, d, bl;
-  size_t child, count, xmean, ymean, cbar, basis, bc, cproj, gamma, cproj_live, gamma_live, linv, logdet, stride;
+  size_t child, count, xmean, ymean, cbar, basis, bc, cproj, gamma, cproj_live, gamma_live, linv, logdet, wnorm,
+      stride;
   size_t leaf_stride;
 
   Layout(const RegressorShape& s, const IhdrParams& p)
@@ -59,6 +61,7 @@ struct IhdrRegressor::Layout {
     // ln|W_i|/2, so an SDNLL costs d²/2 MACs instead of a Cholesky per call.
     linv = at; at += 8ull * q * d * d;
     logdet = at; at += 8ull * q;
+    wnorm = at; at += 8ull * q;  // ‖W_i⁻¹‖₂ = 1/λ_min(W_i), for the beam's δx bound
     stride = Align8(at);
     leaf_stride = Align8(16 + 4ull * bl);
   }
@@ -244,8 +247,10 @@ void IhdrRegressor::FitFactors(uint32_t node) {
   const uint32_t nc = NodeNc(r), dim = NodeDim(r);
   double* linv = D64(r + L.linv);
   double* logdet = D64(r + L.logdet);
+  double* wnorm = D64(r + L.wnorm);
   std::memset(linv, 0, 8ull * L.q * L.d * L.d);
   std::memset(logdet, 0, 8ull * L.q);
+  std::memset(wnorm, 0, 8ull * L.q);
   if (dim == 0) return;
   const IhdrParams& p = config_.params;
   const double n = static_cast<double>(Get<uint64_t>(r + 24));  // n when the routing was fitted
@@ -285,8 +290,11 @@ void IhdrRegressor::FitFactors(uint32_t node) {
     if (llt.info() != Eigen::Success) {
       // Degenerate metric: the Euclidean score ½|d|²/ρ².
       for (int a = 0; a < d; ++a) li[a * L.d + a] = 1.0 / std::sqrt(p.rho2);
+      wnorm[i] = 1.0 / p.rho2;
       continue;
     }
+    const double lmin = Eigen::SelfAdjointEigenSolver<SmallMat>(w, Eigen::EigenvaluesOnly).eigenvalues()(0);
+    wnorm[i] = lmin > 0 ? 1.0 / lmin : std::numeric_limits<double>::infinity();
     const SmallMat inv = llt.matrixL().solve(SmallMat::Identity(d, d));
     double ld = 0;
     for (int a = 0; a < d; ++a) {
@@ -368,6 +376,7 @@ void IhdrRegressor::Search(const float* x, SearchResult& out) {
   frontier_.push_back(0);
   uint32_t primary = 0;
   const uint32_t k = config_.params.beam;
+  const double dx = config_.params.delta_x;
   while (!frontier_.empty()) {
     cand_.clear();
     uint32_t greedy = kNoNode;
@@ -387,8 +396,31 @@ void IhdrRegressor::Search(const float* x, SearchResult& out) {
       const uint32_t nc = NodeNc(r);
       Scores(node, xp, scores_.data());
       uint32_t bi = 0;
-      for (uint32_t i = 0; i < nc; ++i) {
+      for (uint32_t i = 1; i < nc; ++i)
         if (scores_[i] < scores_[bi]) bi = i;
+      // δx-feasibility: routing put every prototype below child i at a point z
+      // where s_i(z) ≤ s_j(z) for all j. A prototype within δx of x projects
+      // within δx of xp (the basis is orthonormal), and on that ball s_i − s_b
+      // falls by at most (|∇s_i| + |∇s_b|)δx + ½(‖W_i⁻¹‖ + ‖W_b⁻¹‖)δx², with
+      // |∇s_i(xp)| ≤ ‖W_i⁻¹‖ |xp − c'_i|. A child beyond that margin cannot
+      // hold the answer and is not expanded (with δx = 0: only ties).
+      const float* cp = Fl(r + L.cproj);
+      const double* wn = D64(r + L.wnorm);
+      const uint32_t dim = NodeDim(r);
+      auto grad = [&](uint32_t i) {
+        double d2 = 0;
+        for (uint32_t a = 0; a < dim; ++a) {
+          const double t = xp[a] - cp[size_t{i} * L.d + a];
+          d2 += t * t;
+        }
+        return wn[i] * std::sqrt(d2);
+      };
+      const double gb = grad(bi);
+      for (uint32_t i = 0; i < nc; ++i) {
+        if (i != bi) {
+          const double margin = (grad(i) + gb) * dx + 0.5 * (wn[i] + wn[bi]) * dx * dx;
+          if (!(scores_[i] - scores_[bi] <= margin)) continue;
+        }
         cand_.push_back({scores_[i], (e << 4) | i});
       }
       if (e == primary) {
