@@ -163,6 +163,7 @@ void AddParams(CLI::App* c, Args& a) {
   c->add_option("--delta-y", p.delta_y, "new y-cluster when y is farther than this")->capture_default_str();
   c->add_option("--q", p.q, "max cluster pairs per internal node")->capture_default_str();
   c->add_option("--leaf-capacity", p.leaf_capacity, "max microclusters per leaf (b_l)")->capture_default_str();
+  c->add_option("--refit-cap", p.refit_cap, "a node re-fits its routing only while n <= this (0 = always)")->capture_default_str();
   c->add_option("--spawn-nspp", p.spawn_nspp, "spawn when samples per parameter exceed this (b_s)")->capture_default_str();
   c->add_option("--beam", p.beam, "k of the k-best descent")->capture_default_str();
   c->add_option("--rho2", p.rho2, "Euclidean variance term of the SDNLL metric")->capture_default_str();

@@ -462,7 +462,7 @@ int main(int argc, char** argv) {
   std::vector<std::string> methods{"ihdr", "brute_force", "hnswlib", "faiss_hnswflat"};
   size_t timed = 2000;
   double bf_seconds = 20;
-  size_t hnsw_max = 100000;
+  size_t hnsw_max = 1000000, hnsw_max_synthetic = 100000;
   app.add_option("--json", json_path, "where to write the JSON results");
   app.add_option("--fsdd", fsdd, "FSDD recordings folder (dataset a)");
   app.add_option("--sizes", sizes, "prototype counts to measure at")->delimiter(',');
@@ -470,7 +470,9 @@ int main(int argc, char** argv) {
   app.add_option("--methods", methods, "ihdr,brute_force,hnswlib,faiss_hnswflat")->delimiter(',');
   app.add_option("--timed", timed, "timed learn+retrieve queries per checkpoint");
   app.add_option("--bf-seconds", bf_seconds, "time budget of brute force per checkpoint");
-  app.add_option("--hnsw-max", hnsw_max, "largest size measured for hnswlib/FAISS (their 1e6 builds take hours on this machine)");
+  app.add_option("--hnsw-max", hnsw_max, "largest size measured for hnswlib/FAISS on speech");
+  app.add_option("--hnsw-max-synthetic", hnsw_max_synthetic,
+                 "largest size measured for hnswlib/FAISS on synthetic (their builds on high-intrinsic-dimension data take hours at 1e6 here)");
   CLI11_PARSE(app, argc, argv);
   std::string command;
   for (int i = 0; i < argc; ++i) command += (i ? " " : "") + std::string(argv[i]);
@@ -492,7 +494,8 @@ int main(int argc, char** argv) {
       else { std::fprintf(stderr, "unknown method %s\n", mn.c_str()); return 2; }
       std::vector<size_t> msizes = sizes;
       if (mn == "hnswlib" || mn == "faiss_hnswflat") {
-        msizes.erase(std::remove_if(msizes.begin(), msizes.end(), [&](size_t s) { return s > hnsw_max; }), msizes.end());
+        const size_t cap = ds == "synthetic" ? hnsw_max_synthetic : hnsw_max;
+        msizes.erase(std::remove_if(msizes.begin(), msizes.end(), [&](size_t s) { return s > cap; }), msizes.end());
       }
       for (auto& r : RunMethod(*m, d, msizes, timed, bf_seconds)) results.push_back(r);
       std::ofstream(json_path + ".partial") << results.dump(2) << "\n";  // survives an interrupted run

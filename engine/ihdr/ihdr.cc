@@ -564,7 +564,9 @@ StatusOr<int> IhdrRegressor::UpdateInternal(uint32_t node, const float* x, const
     if (d2 < best) best = d2, j = i;
   }
   const float dy = config_.params.delta_y;
-  if (allow_new && nc < L.q && L.Y > 0 && best > dy * dy) return AddPair(node, x, y);
+  const uint64_t cap = config_.params.refit_cap;
+  const bool plastic = cap == 0 || NodeN(r) < cap;  // routing may still change
+  if (allow_new && plastic && nc < L.q && L.Y > 0 && best > dy * dy) return AddPair(node, x, y);
   uint64_t* counts = U64(r + L.count);
   const uint64_t cnt = ++counts[j];
   const AmnesicWeights w = AmnesicWeightsFor(cnt, config_.params.node_amnesic);
@@ -591,7 +593,7 @@ StatusOr<int> IhdrRegressor::UpdateInternal(uint32_t node, const float* x, const
   // The routing (MDF basis, projected means, covariances, n) is re-fitted only
   // when n reaches a power of two, and every prototype below is then re-homed,
   // so between snapshots routing is fixed and retrieval finds what was stored.
-  if ((n & (n - 1)) == 0) {
+  if ((n & (n - 1)) == 0 && (cap == 0 || n <= cap)) {
     RefreshMdf(node);
     SAIL_RETURN_IF_ERROR(Rehome(node));
   }

@@ -27,6 +27,7 @@ class Reader {
     at_ += sizeof(T);
     return true;
   }
+  size_t remaining() const { return in_.size() - at_; }
 
  private:
   std::span<const std::byte> in_;
@@ -40,6 +41,7 @@ void Fields(const ModelConfig& c, F&& f) {
   f(p.delta_x); f(p.delta_y); f(p.q); f(p.leaf_capacity); f(p.spawn_nspp); f(p.beam);
   f(p.rho2); f(p.n_s);
   for (const AmnesicParams* a : {&p.leaf_amnesic, &p.node_amnesic}) { f(a->t1); f(a->t2); f(a->c); f(a->m); }
+  f(p.refit_cap);  // format version 2
 }
 
 }  // namespace
@@ -70,6 +72,10 @@ StatusOr<ModelConfig> DecodeConfig(std::span<const std::byte> meta) {
   get(p.delta_x); get(p.delta_y); get(p.q); get(p.leaf_capacity); get(p.spawn_nspp); get(p.beam);
   get(p.rho2); get(p.n_s);
   for (AmnesicParams* a : {&p.leaf_amnesic, &p.node_amnesic}) { get(a->t1); get(a->t2); get(a->c); get(a->m); }
+  // Version 1 configs end here (an nn model of version 1 stays readable; its
+  // refit_cap is 0 = no cap, the version-1 behaviour).
+  p.refit_cap = 0;
+  if (r.remaining() > 0) get(p.refit_cap);
   if (!ok) return Status::Corruption("model config truncated");
   Status s = ValidateConfig(c);
   if (!s.ok()) return Status::Corruption("stored model config invalid: " + s.message());

@@ -38,6 +38,12 @@ struct IhdrParams {
   // discriminant statistics of a whole region; forgetting them costs accuracy
   // (docs/ihdr.md, experiment E2), so c = 0 and a slow m: nearly a plain mean.
   AmnesicParams node_amnesic{20, 200, 0, 1e6};
+  // An internal node re-fits its routing (at n = 2^k) and adds new cluster
+  // pairs only while its sample count n ≤ refit_cap; beyond it the routing is
+  // frozen (its statistics still average). Every re-fit re-homes the node's
+  // subtree, so this bounds the largest re-homing, the p99 of Learn. 0 = no
+  // cap. Chosen by experiment (docs/ihdr.md, E4).
+  uint64_t refit_cap = 16384;
 };
 
 inline constexpr uint32_t kMaxQ = 16;
