@@ -361,6 +361,7 @@ void IhdrRegressor::RefreshMdf(uint32_t node) {
   std::memcpy(r + L.cproj_live, r + L.cproj, 4ull * L.q * L.d);
   Put<uint64_t>(r + 24, NodeN(r));
   FitFactors(node);
+  ++fits_;
 }
 
 // ---- Search ---------------------------------------------------------------
@@ -915,19 +916,35 @@ StatusOr<LearnResult> IhdrRegressor::Learn(std::span<const float> x, std::span<c
   double xp[kMaxQ];
   double sc[kMaxQ];
   uint32_t leaf = 0;
+  // Until some routing changes during this call, the descent is the search's
+  // greedy (primary) path, whose projections the search already made.
+  path_to(s.primary);
+  size_t step = 0;
+  bool same_route = true;
   for (;;) {
     if (IsLeaf(ref)) {
       leaf = Index(ref);
       if (LeafCount(leaves_->record(leaf)) < L.bl) break;
       SAIL_ASSIGN_OR_RETURN(uint32_t spawned, Spawn(leaf, parent, slot));
       ref = spawned;
+      same_route = false;
     }
     const uint32_t node = Index(ref);
-    Project(node, x.data(), xp);
+    if (same_route && step < path_.size() && entries_[path_[step]].ref == ref) {
+      std::memcpy(xp, xp_.data() + size_t{path_[step]} * kMaxQ, sizeof xp);
+    } else {
+      same_route = false;
+      Project(node, x.data(), xp);
+    }
+    ++step;
+    const uint64_t fits = fits_;
     SAIL_RETURN_IF_ERROR(UpdateInternal(node, x.data(), y.data(), xp, true).status());
     // Route by the node's (possibly re-fitted) SDNLL, exactly as Retrieve will;
     // a new pair usually, but not always, wins for the sample that made it.
-    Project(node, x.data(), xp);
+    if (fits_ != fits) {
+      same_route = false;
+      Project(node, x.data(), xp);
+    }
     const uint32_t c = BestChild(node, xp, sc);
     parent = node;
     slot = c;

@@ -152,6 +152,7 @@ class IhdrRegressor final : public Regressor {
   std::vector<float> cache_x_;  // the last searched input (x_dim floats)
   SearchResult cache_;
   bool cache_valid_ = false;
+  uint64_t fits_ = 0;  // routing snapshots fitted so far (RefreshMdf calls); not state
 };
 
 }  // namespace sail::engine::ihdr
