@@ -61,6 +61,13 @@ struct Dataset {
   size_t n_query() const { return query_label.size(); }
 };
 
+std::string LoadAverage() {
+  std::ifstream f("/proc/loadavg");
+  std::string a, b, c;
+  f >> a >> b >> c;
+  return a + " " + b + " " + c;
+}
+
 uint64_t RssBytes() {
   std::ifstream f("/proc/self/statm");
   uint64_t size = 0, rss = 0;
@@ -476,6 +483,8 @@ int main(int argc, char** argv) {
   CLI11_PARSE(app, argc, argv);
   std::string command;
   for (int i = 0; i < argc; ++i) command += (i ? " " : "") + std::string(argv[i]);
+  const std::string load_start = LoadAverage();
+  const auto run0 = Clock::now();
   std::sort(sizes.begin(), sizes.end());
   const size_t n_train = sizes.back(), n_query = timed * sizes.size();
   nlohmann::json results = nlohmann::json::array();
@@ -497,7 +506,10 @@ int main(int argc, char** argv) {
         const size_t cap = ds == "synthetic" ? hnsw_max_synthetic : hnsw_max;
         msizes.erase(std::remove_if(msizes.begin(), msizes.end(), [&](size_t s) { return s > cap; }), msizes.end());
       }
-      for (auto& r : RunMethod(*m, d, msizes, timed, bf_seconds)) results.push_back(r);
+      for (auto& r : RunMethod(*m, d, msizes, timed, bf_seconds)) {
+        r["load_average"] = LoadAverage();
+        results.push_back(r);
+      }
       std::ofstream(json_path + ".partial") << results.dump(2) << "\n";  // survives an interrupted run
     }
   }
@@ -527,6 +539,9 @@ int main(int argc, char** argv) {
     r.erase("sq_err");
   }
   nlohmann::json doc = {{"command", command},
+                        {"load_average_start", load_start},
+                        {"load_average_end", LoadAverage()},
+                        {"run_seconds", std::chrono::duration<double>(Clock::now() - run0).count()},
                         {"y", {{"speech", "13 MFCCs of the newest frame 5 ticks ahead (NMSE)"},
                                {"synthetic", "one-hot label (accuracy)"}}},
                         {"results", results}};

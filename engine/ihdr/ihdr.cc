@@ -1,7 +1,6 @@
 #include "engine/ihdr/ihdr.h"
 
 #include <Eigen/Cholesky>
-#include <Eigen/Eigenvalues>
 #include <Eigen/Core>
 #include <algorithm>
 #include <cmath>
@@ -260,8 +259,9 @@ void IhdrRegressor::FitFactors(uint32_t node) {
   const double bg = std::max(2 * (n - q) / (q * q), 0.0);
   const double b = std::max(be + bm + bg, 1e-12);
   const double we = be / b, wm = bm / b, wg = bg / b;
-  // The cluster counts at fitting time weight S_w: the snapshot is a pure
-  // function of the record, so a reopened tree routes exactly as before.
+  // S_w is weighted by the current cluster counts (UpdateInternal refits the
+  // factors after every count change): the factors are a pure function of the
+  // record, so a reopened tree routes exactly as before.
   const uint64_t* counts = U64(r + L.count);
   const float* gamma = Fl(r + L.gamma);
   const int d = static_cast<int>(dim);
@@ -293,15 +293,18 @@ void IhdrRegressor::FitFactors(uint32_t node) {
       wnorm[i] = 1.0 / p.rho2;
       continue;
     }
-    const double lmin = Eigen::SelfAdjointEigenSolver<SmallMat>(w, Eigen::EigenvaluesOnly).eigenvalues()(0);
-    wnorm[i] = lmin > 0 ? 1.0 / lmin : std::numeric_limits<double>::infinity();
     const SmallMat inv = llt.matrixL().solve(SmallMat::Identity(d, d));
-    double ld = 0;
+    double ld = 0, frob = 0;
     for (int a = 0; a < d; ++a) {
       ld += std::log(llt.matrixL()(a, a));
-      for (int bb = 0; bb <= a; ++bb) li[a * L.d + bb] = inv(a, bb);
+      for (int bb = 0; bb <= a; ++bb) {
+        li[a * L.d + bb] = inv(a, bb);
+        frob += inv(a, bb) * inv(a, bb);
+      }
     }
     logdet[i] = ld;
+    // ‖W⁻¹‖₂ = ‖L⁻¹‖₂² ≤ ‖L⁻¹‖_F²: a cheap, safe bound for the beam's margin.
+    wnorm[i] = frob;
   }
 }
 
@@ -591,6 +594,9 @@ StatusOr<int> IhdrRegressor::UpdateInternal(uint32_t node, const float* x, const
       g[a * L.d + b] = static_cast<float>(w.w_old * g[a * L.d + b] + w.w_new * diff[a] * diff[b]);
   const uint64_t n = NodeN(r) + 1;
   Put<uint64_t>(r, n);
+  // S_w is weighted by the live cluster counts (as S5 and version 1 did), so
+  // the factors follow every count change; a re-fit below refits them anyway.
+  if (!((n & (n - 1)) == 0 && (cap == 0 || n <= cap))) FitFactors(node);
   // The routing (MDF basis, projected means, covariances, n) is re-fitted only
   // when n reaches a power of two, and every prototype below is then re-homed,
   // so between snapshots routing is fixed and retrieval finds what was stored.
