@@ -1,6 +1,5 @@
 #include "engine/ihdr/ihdr.h"
 
-#include <Eigen/Cholesky>
 #include <Eigen/Core>
 #include <algorithm>
 #include <cmath>
@@ -17,8 +16,6 @@ constexpr uint32_t kNoNode = 0xffffffffu;
 constexpr int kMaxDim = static_cast<int>(kMaxQ) - 1;
 constexpr int kSpawnRefine = 3;
 
-using SmallMat = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, kMaxDim, kMaxDim>;
-using SmallVec = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, kMaxDim, 1>;
 
 bool IsLeaf(uint32_t ref) { return (ref & kLeafBit) != 0; }
 uint32_t Index(uint32_t ref) { return ref & ~kLeafBit; }
@@ -262,47 +259,69 @@ void IhdrRegressor::FitFactors(uint32_t node) {
   // S_w is weighted by the current cluster counts (UpdateInternal refits the
   // factors after every count change): the factors are a pure function of the
   // record, so a reopened tree routes exactly as before.
+  // Plain loops on the stack (d ≤ 15): this runs after every count change on
+  // a learning path, and Eigen's dynamic-size LLT costs ~1 µs per call here.
   const uint64_t* counts = U64(r + L.count);
   const float* gamma = Fl(r + L.gamma);
-  const int d = static_cast<int>(dim);
-  SmallMat sw = SmallMat::Zero(d, d);
+  const uint32_t d = dim, ld = L.d;
+  double sw[kMaxDim * kMaxDim] = {};
   if (wm > 0) {
     double total = 0;
     for (uint32_t i = 0; i < nc; ++i) {
       const double c = static_cast<double>(counts[i]);
       total += c;
-      const float* g = gamma + size_t{i} * L.d * L.d;
-      for (int a = 0; a < d; ++a)
-        for (int bb = 0; bb < d; ++bb) sw(a, bb) += c * g[a * L.d + bb];
+      const float* g = gamma + size_t{i} * ld * ld;
+      for (uint32_t a = 0; a < d; ++a)
+        for (uint32_t bb = 0; bb < d; ++bb) sw[a * d + bb] += c * g[a * ld + bb];
     }
-    if (total > 0) sw /= total;
+    if (total > 0)
+      for (uint32_t a = 0; a < d * d; ++a) sw[a] /= total;
   }
+  const double diag = we * p.rho2 + 1e-9 * p.rho2;
+  double w[kMaxDim * kMaxDim];
   for (uint32_t i = 0; i < nc; ++i) {
-    double* li = linv + size_t{i} * L.d * L.d;
-    SmallMat w = SmallMat::Identity(d, d) * (we * p.rho2 + 1e-9 * p.rho2);
-    if (wm > 0) w += wm * sw;
-    if (wg > 0) {
-      const float* g = gamma + size_t{i} * L.d * L.d;
-      for (int a = 0; a < d; ++a)
-        for (int bb = 0; bb < d; ++bb) w(a, bb) += wg * g[a * L.d + bb];
+    double* li = linv + size_t{i} * ld * ld;
+    const float* g = gamma + size_t{i} * ld * ld;
+    for (uint32_t a = 0; a < d; ++a)
+      for (uint32_t bb = 0; bb < d; ++bb)
+        w[a * d + bb] = (a == bb ? diag : 0.0) + (wm > 0 ? wm * sw[a * d + bb] : 0.0) +
+                        (wg > 0 ? wg * g[a * ld + bb] : 0.0);
+    // Cholesky W = L Lᵀ in place (lower triangle).
+    bool ok = true;
+    for (uint32_t j = 0; j < d && ok; ++j) {
+      double sjj = w[j * d + j];
+      for (uint32_t k = 0; k < j; ++k) sjj -= w[j * d + k] * w[j * d + k];
+      if (!(sjj > 0)) {
+        ok = false;
+        break;
+      }
+      const double ljj = std::sqrt(sjj);
+      w[j * d + j] = ljj;
+      for (uint32_t a = j + 1; a < d; ++a) {
+        double sij = w[a * d + j];
+        for (uint32_t k = 0; k < j; ++k) sij -= w[a * d + k] * w[j * d + k];
+        w[a * d + j] = sij / ljj;
+      }
     }
-    Eigen::LLT<SmallMat> llt(w);
-    if (llt.info() != Eigen::Success) {
+    if (!ok) {
       // Degenerate metric: the Euclidean score ½|d|²/ρ².
-      for (int a = 0; a < d; ++a) li[a * L.d + a] = 1.0 / std::sqrt(p.rho2);
+      for (uint32_t a = 0; a < d; ++a) li[a * ld + a] = 1.0 / std::sqrt(p.rho2);
       wnorm[i] = 1.0 / p.rho2;
       continue;
     }
-    const SmallMat inv = llt.matrixL().solve(SmallMat::Identity(d, d));
-    double ld = 0, frob = 0;
-    for (int a = 0; a < d; ++a) {
-      ld += std::log(llt.matrixL()(a, a));
-      for (int bb = 0; bb <= a; ++bb) {
-        li[a * L.d + bb] = inv(a, bb);
-        frob += inv(a, bb) * inv(a, bb);
+    // L⁻¹ (lower) by forward substitution, ln|W|/2 = Σ ln L_aa, ‖L⁻¹‖_F².
+    double logsum = 0, frob = 0;
+    for (uint32_t a = 0; a < d; ++a) {
+      logsum += std::log(w[a * d + a]);
+      li[a * ld + a] = 1.0 / w[a * d + a];
+      for (uint32_t c = 0; c < a; ++c) {
+        double t = 0;
+        for (uint32_t k = c; k < a; ++k) t += w[a * d + k] * li[k * ld + c];
+        li[a * ld + c] = -t / w[a * d + a];
       }
+      for (uint32_t c = 0; c <= a; ++c) frob += li[a * ld + c] * li[a * ld + c];
     }
-    logdet[i] = ld;
+    logdet[i] = logsum;
     // ‖W⁻¹‖₂ = ‖L⁻¹‖₂² ≤ ‖L⁻¹‖_F²: a cheap, safe bound for the beam's margin.
     wnorm[i] = frob;
   }
