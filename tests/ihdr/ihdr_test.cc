@@ -123,6 +123,29 @@ TEST(IhdrTest, SameSamplesSameOrderSameHash) {
   EXPECT_NE(HashOf(*a), HashOf(*c));
 }
 
+// Retrieve(x) before Learn(x) (what the agent does each tick) lets Learn reuse
+// the search; the learned state must be exactly that of Learn alone, and a
+// retrieval between two Learns of the same x must not leak a stale search.
+TEST(IhdrTest, RetrieveBeforeLearnGivesTheSameState) {
+  const Stream s = Clustered(9, 3000, 64, 8, 40, 0.15f);
+  IhdrParams p;
+  p.delta_x = 2.0f;
+  auto a = Make(RegressorKind::kIhdr, {64, 8, 4}, p);
+  auto b = Make(RegressorKind::kIhdr, {64, 8, 4}, p);
+  for (size_t i = 0; i < s.x.size(); ++i) {
+    ASSERT_TRUE(a->Learn(s.x[i], s.y[i]).ok());
+    (void)b->Retrieve(s.x[i]);
+    ASSERT_TRUE(b->Learn(s.x[i], s.y[i]).ok());
+    if (i % 7 == 0) {  // the same x learned twice, with a retrieval of it in between
+      ASSERT_TRUE(a->Learn(s.x[i], s.y[i]).ok());
+      (void)b->Retrieve(s.x[i]);
+      ASSERT_TRUE(b->Learn(s.x[i], s.y[i]).ok());
+    }
+  }
+  EXPECT_EQ(HashOf(*a), HashOf(*b));
+  EXPECT_GT(a->Stats().depth, 2u);
+}
+
 // Item 3: the leaf rule against a reference model (double-precision list of
 // microclusters, create when farther than δx, else amnesic update of the
 // nearest). A tree that never spawns is a single leaf.
