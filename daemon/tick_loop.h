@@ -260,6 +260,7 @@ class TickLoop {
   bool closing_ = false;  // GUARDED_BY(mu_) (written once, at shutdown); read on the tick thread
   SnapshotBinding snap_;
   std::atomic<uint64_t> head_id_{0};
+  std::atomic<bool> timer_pending_{false};  // a "timer" snapshot is queued or being written
   std::thread writer_;             // commits the last capture
   uint64_t snapshots_taken_ = 0;   // by this process
   uint64_t snapshots_committed_ = 0;  // writer thread only (writers are joined in turn)

@@ -280,6 +280,15 @@ bool TickLoop::closing() {
 }
 
 void TickLoop::SnapshotCreate(std::string label, std::string kind, SnapshotDone done) {
+  if (kind == "timer") {
+    // A timer snapshot is skipped while the previous one is still queued or
+    // being written: a period shorter than a snapshot must not starve inputs.
+    if (timer_pending_.exchange(true)) return;
+    done = [this, done = std::move(done)](StatusOr<nlohmann::json> r) {
+      timer_pending_.store(false);
+      if (done) done(std::move(r));
+    };
+  }
   if (!PushControl([this, label = std::move(label), kind = std::move(kind), done] {
         DoSnapshotCreate(label, kind, done);
       })) {
