@@ -1,5 +1,6 @@
 #include "engine/agent/params.h"
 
+#include <cctype>
 #include <cerrno>
 #include <cmath>
 #include <cstdlib>
@@ -109,11 +110,19 @@ Status SetParam(AgentParams* p, const std::string& name, const std::string& valu
     const bool integral = !std::holds_alternative<double*>(field) && !std::holds_alternative<float*>(field);
     const double d = integral ? 0.0 : std::strtod(b, &e);
     const long long i = integral ? std::strtoll(b, &e, 10) : 0;
-    if (value.empty() || e == nullptr || *e != '\0' || errno != 0) {
-      return Status::InvalidArgument("agent parameter " + name + ": '" + value + "' is not a number of its type");
+    // strtod also takes "inf", "nan", hex floats and leading blanks; none is
+    // a parameter value (value.epsilon=inf would silently stop every action).
+    const bool plain = !value.empty() && (std::isdigit(static_cast<unsigned char>(value[0])) || value[0] == '-' ||
+                                          value[0] == '+' || value[0] == '.') &&
+                       value.find_first_of("xXnNiI") == std::string::npos;
+    if (!plain || e == nullptr || *e != '\0' || errno != 0 || !std::isfinite(d)) {
+      return Status::InvalidArgument("agent parameter " + name + ": '" + value + "' is not a finite number of its type");
     }
     if (auto* pd = std::get_if<double*>(&field)) **pd = d;
-    else if (auto* pf = std::get_if<float*>(&field)) **pf = static_cast<float>(d);
+    else if (auto* pf = std::get_if<float*>(&field)) {
+      if (std::fabs(d) > 3.0e38) return Status::InvalidArgument("agent parameter " + name + " out of range");
+      **pf = static_cast<float>(d);
+    }
     else if (auto* pi = std::get_if<int*>(&field)) {
       if (i < -1000000000LL || i > 1000000000LL) return Status::InvalidArgument("agent parameter " + name + " out of range");
       **pi = static_cast<int>(i);

@@ -241,5 +241,31 @@ TEST(CoreTest, AblationsShapeTheTrees) {
   EXPECT_EQ(small.value()->Trees()[0].second->kind(), "nn");
 }
 
+TEST(ParamsTest, SetParamByNameAndItsErrors) {
+  AgentParams p = DefaultAgentParams();
+  ASSERT_TRUE(SetParam(&p, "value.theta", "0.2").ok());
+  EXPECT_DOUBLE_EQ(p.value.theta, 0.2);
+  ASSERT_TRUE(SetParam(&p, "puq1.length", "20").ok());
+  EXPECT_EQ(p.puq1.length, 20);
+  ASSERT_TRUE(SetParam(&p, "trees.l1.delta_x", "2.5").ok());
+  EXPECT_FLOAT_EQ(p.trees.l1.delta_x, 2.5f);
+  ASSERT_TRUE(SetParam(&p, "trees.l2.beam", "4").ok());
+  EXPECT_EQ(p.trees.l2.beam, 4u);
+  const AgentParams before = p;
+  for (const char* bad : {"", "inf", "-inf", "nan", "0x10", " 1", "1 ", "1e400", "abc", "1.5.2"}) {
+    EXPECT_FALSE(SetParam(&p, "value.epsilon", bad).ok()) << "'" << bad << "'";
+  }
+  EXPECT_FALSE(SetParam(&p, "puq1.length", "2.5").ok());
+  EXPECT_FALSE(SetParam(&p, "puq1.n_cap", "-1").ok());
+  EXPECT_FALSE(SetParam(&p, "trees.l1.delta_x", "1e39").ok());
+  EXPECT_FALSE(SetParam(&p, "value.nope", "1").ok());
+  EXPECT_DOUBLE_EQ(p.value.epsilon, before.value.epsilon);  // refused values change nothing
+  // Every listed name is settable.
+  for (const std::string& n : ParamNames()) {
+    AgentParams q = DefaultAgentParams();
+    EXPECT_TRUE(SetParam(&q, n, "1").ok()) << n;
+  }
+}
+
 }  // namespace
 }  // namespace sail::engine::testing
