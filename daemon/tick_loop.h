@@ -223,6 +223,8 @@ class TickLoop {
   bool PushControl(std::function<void()> fn);  // false when closing
   void RunWriterResults();
   bool closing();
+  // Why a snapshot or rollback cannot run now (shutting down, no store), or Ok.
+  Status SnapshotRefusal();
   void DoSnapshotCreate(const std::string& label, const std::string& kind, const SnapshotDone& done);
   void DoRollback(uint64_t id, const SnapshotDone& done);
   StatusOr<std::vector<std::unique_ptr<storage::PagedFile>>> OpenLiveFiles();

@@ -332,13 +332,15 @@ void TickLoop::WaitForWriter() {
   RunWriterResults();
 }
 
+Status TickLoop::SnapshotRefusal() {
+  if (closing()) return Status::FailedPrecondition("saild is shutting down");
+  if (snap_.store == nullptr) return Status::Unsupported("this saild has no snapshot store");
+  return Status::Ok();
+}
+
 void TickLoop::DoSnapshotCreate(const std::string& label, const std::string& kind, const SnapshotDone& done) {
-  if (closing()) {
-    if (done) done(Status::FailedPrecondition("saild is shutting down"));
-    return;
-  }
-  if (snap_.store == nullptr) {
-    if (done) done(Status::Unsupported("this saild has no snapshot store"));
+  if (Status refused = SnapshotRefusal(); !refused.ok()) {
+    if (done) done(refused);
     return;
   }
   WaitForWriter();  // one capture pending at a time
@@ -432,12 +434,8 @@ void TickLoop::AfterCommit(uint64_t) {
 }
 
 void TickLoop::DoRollback(uint64_t id, const SnapshotDone& done) {
-  if (closing()) {
-    if (done) done(Status::FailedPrecondition("saild is shutting down"));
-    return;
-  }
-  if (snap_.store == nullptr) {
-    if (done) done(Status::Unsupported("this saild has no snapshot store"));
+  if (Status refused = SnapshotRefusal(); !refused.ok()) {
+    if (done) done(refused);
     return;
   }
   WaitForWriter();

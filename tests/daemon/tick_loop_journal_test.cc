@@ -12,12 +12,16 @@
 #include <numbers>
 
 #include "daemon/tick_loop.h"
+#include "tests/daemon/tick_loop_util.h"
 #include "engine/agent/agent.h"
 #include "storage/journal.h"
 #include "util/env.h"
 
 namespace sail::daemon {
 namespace {
+
+using testing::StatusOf;
+using testing::SubmitAndWait;
 
 std::unique_ptr<TickLoop> MakeLoop(ClockMode clock) {
   engine::AgentConfig cfg;
@@ -28,21 +32,6 @@ std::unique_ptr<TickLoop> MakeLoop(ClockMode clock) {
   tc.clock = clock;
   tc.rt_priority = 0;
   return std::make_unique<TickLoop>(std::move(agent).value(), tc);
-}
-
-InputResult SubmitAndWait(TickLoop& loop, Input in) {
-  auto p = std::make_shared<std::promise<InputResult>>();
-  auto f = p->get_future();
-  in.done = [p](InputResult r) { p->set_value(std::move(r)); };
-  loop.Submit(std::move(in));
-  return f.get();
-}
-
-nlohmann::json StatusOf(TickLoop& loop) {
-  auto p = std::make_shared<std::promise<nlohmann::json>>();
-  auto f = p->get_future();
-  loop.Query([p](const nlohmann::json& s) { p->set_value(s); });
-  return f.get();
 }
 
 std::vector<Input> Session() {

@@ -16,6 +16,7 @@
 #include <numbers>
 
 #include "daemon/tick_loop.h"
+#include "tests/daemon/tick_loop_util.h"
 #include "engine/agent/agent.h"
 #include "storage/journal.h"
 #include "storage/snapshot_store.h"
@@ -23,6 +24,9 @@
 
 namespace sail::daemon {
 namespace {
+
+using testing::StatusOf;
+using testing::SubmitAndWait;
 
 namespace fs = std::filesystem;
 
@@ -49,21 +53,6 @@ void Bind(TickLoop& loop, storage::SnapshotStore* store, Env* env, const std::st
   b.live_dir = live;
   b.reopen = [live] { return engine::Agent::Open(AgentCfg(live)); };
   loop.AttachSnapshots(std::move(b));
-}
-
-InputResult SubmitAndWait(TickLoop& loop, Input in) {
-  auto p = std::make_shared<std::promise<InputResult>>();
-  auto f = p->get_future();
-  in.done = [p](InputResult r) { p->set_value(std::move(r)); };
-  loop.Submit(std::move(in));
-  return f.get();
-}
-
-nlohmann::json StatusOf(TickLoop& loop) {
-  auto p = std::make_shared<std::promise<nlohmann::json>>();
-  auto f = p->get_future();
-  loop.Query([p](const nlohmann::json& s) { p->set_value(s); });
-  return f.get();
 }
 
 StatusOr<nlohmann::json> Snapshot(TickLoop& loop, const std::string& label) {

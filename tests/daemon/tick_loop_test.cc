@@ -10,10 +10,14 @@
 
 #include "daemon/idempotency.h"
 #include "daemon/tick_loop.h"
+#include "tests/daemon/tick_loop_util.h"
 #include "engine/agent/agent.h"
 
 namespace sail::daemon {
 namespace {
+
+using testing::StatusOf;
+using testing::SubmitAndWait;
 
 std::unique_ptr<TickLoop> MakeLoop(ClockMode clock) {
   engine::AgentConfig cfg;
@@ -26,21 +30,6 @@ std::unique_ptr<TickLoop> MakeLoop(ClockMode clock) {
   auto loop = std::make_unique<TickLoop>(std::move(agent).value(), tc);
   loop->Start();
   return loop;
-}
-
-InputResult SubmitAndWait(TickLoop& loop, Input in) {
-  auto p = std::make_shared<std::promise<InputResult>>();
-  auto f = p->get_future();
-  in.done = [p](InputResult r) { p->set_value(std::move(r)); };
-  loop.Submit(std::move(in));
-  return f.get();
-}
-
-nlohmann::json StatusOf(TickLoop& loop) {
-  auto p = std::make_shared<std::promise<nlohmann::json>>();
-  auto f = p->get_future();
-  loop.Query([p](const nlohmann::json& s) { p->set_value(s); });
-  return f.get();
 }
 
 Input Tone(double freq, double seconds, double amp = 0.3) {

@@ -28,16 +28,11 @@
 
 #include "client/connection.h"
 #include "tests/integration/daemon_harness.h"
-#include "tests/integration/saild_process.h"
+#include "tests/integration/session_point.h"
 
 namespace sail::testing {
 namespace {
 
-struct Step {
-  std::string cmd;
-  nlohmann::json args;
-  std::string payload;
-};
 
 // ~160 learning inputs: tone utterances, imposed actions, rewards, silences,
 // and a frozen stretch; every one with its own --id.
@@ -69,19 +64,8 @@ std::vector<Step> Script(int reps) {
   return s;
 }
 
-struct Point {
-  uint64_t tick = 0;
-  std::string hash;
-  bool operator==(const Point& o) const { return tick == o.tick && hash == o.hash; }
-};
 
-Point StatusPoint(client::Connection& c) {
-  auto r = c.Call("status");
-  if (!r.ok() || !r.value().ok) return {};
-  return {r.value().result["tick"].get<uint64_t>(), r.value().result["state_hash"].get<std::string>()};
-}
 
-std::string Describe(const Point& p) { return std::to_string(p.tick) + "/" + p.hash; }
 
 // SAIL_CRASH_KILLS (default 60) sets the number of kills; the script grows
 // with it (bench/storage/crash_bench.sh runs 1000).
@@ -104,11 +88,11 @@ TEST(CrashRecoveryTest, KillNineAtFiftyRandomMomentsRecoversExactly) {
     ASSERT_TRUE(d.Start());
     auto c = client::Connection::Open(d.socket());
     ASSERT_TRUE(c.ok()) << c.status().ToString();
-    ref.push_back(StatusPoint(*c.value()));
+    ref.push_back(At(*c.value()));
     for (const Step& s : script) {
       auto r = c.value()->Call(s.cmd, s.args, s.payload);
       ASSERT_TRUE(r.ok() && r.value().ok) << s.cmd;
-      ref.push_back(StatusPoint(*c.value()));
+      ref.push_back(At(*c.value()));
     }
     EXPECT_EQ(d.Terminate(), 0);
   }
@@ -130,11 +114,11 @@ TEST(CrashRecoveryTest, KillNineAtFiftyRandomMomentsRecoversExactly) {
     ASSERT_TRUE(c.ok()) << c.status().ToString();
     // After a restart the state is the reference after `acked` inputs, or
     // after acked + 1 if the killed one was journaled but not acknowledged.
-    const Point p = StatusPoint(*c.value());
+    const Point p = At(*c.value());
     const bool at_acked = p == ref[acked];
     const bool one_more = acked + 1 < ref.size() && p == ref[acked + 1];
-    ASSERT_TRUE(at_acked || one_more) << "after kill " << kills << ": " << Describe(p) << ", expected "
-                                      << Describe(ref[acked]) << " or " << Describe(ref[acked + 1]);
+    ASSERT_TRUE(at_acked || one_more) << "after kill " << kills << ": " << p << ", expected "
+                                      << ref[acked] << " or " << ref[acked + 1];
     if (one_more) ++lost_replies_applied;
     // Run a few inputs normally (re-sending the unacknowledged one first),
     // then kill while the next is in flight, after a random delay.
@@ -145,7 +129,7 @@ TEST(CrashRecoveryTest, KillNineAtFiftyRandomMomentsRecoversExactly) {
       ASSERT_TRUE(r.ok() && r.value().ok) << "step " << acked;
       if (r.value().result.value("duplicate", false)) ++duplicates;
       ++acked;
-      ASSERT_EQ(StatusPoint(*c.value()), ref[acked]) << "step " << acked;
+      ASSERT_EQ(At(*c.value()), ref[acked]) << "step " << acked;
       if (kill_this_round && g() % 3 == 0) {
         // A committed snapshot: later restarts start from it.
         auto sr = c.value()->Call("snapshot.create", {{"label", "calm-" + std::to_string(acked)}});
@@ -179,13 +163,13 @@ TEST(CrashRecoveryTest, KillNineAtFiftyRandomMomentsRecoversExactly) {
   ASSERT_TRUE(d.pid() > 0 || d.Start());
   auto c = client::Connection::Open(d.socket());
   ASSERT_TRUE(c.ok());
-  EXPECT_EQ(StatusPoint(*c.value()), ref.back());
+  EXPECT_EQ(At(*c.value()), ref.back());
   EXPECT_EQ(d.Terminate(), 0);
   // And once more after a clean restart.
   ASSERT_TRUE(d.Start());
   auto c2 = client::Connection::Open(d.socket());
   ASSERT_TRUE(c2.ok());
-  EXPECT_EQ(StatusPoint(*c2.value()), ref.back());
+  EXPECT_EQ(At(*c2.value()), ref.back());
   EXPECT_EQ(d.Terminate(), 0);
   EXPECT_GE(kills, std::min(50, want_kills));
   const std::string log = d.log();

@@ -54,9 +54,9 @@ std::string ReadAll(int fd) {
 
 }  // namespace
 
-Daemon::Daemon(const std::string& clock, std::vector<std::string> extra) : dir_(MakeTempDir()) {
-  std::vector<std::string> args = {SaildPath(), "--memory", memory(), "--clock", clock};
-  args.insert(args.end(), extra.begin(), extra.end());
+namespace {
+
+std::vector<std::string> KnobArgs(std::vector<std::string> args) {
   // Exploration knob: SAIL_SAILD_ABLATE=ihdr (for example) starts every test
   // daemon with --ablate ihdr, to compare the learning with the brute force.
   if (const char* a = std::getenv("SAIL_SAILD_ABLATE")) args.insert(args.end(), {"--ablate", a});
@@ -70,11 +70,23 @@ Daemon::Daemon(const std::string& clock, std::vector<std::string> extra) : dir_(
       b = e + 1;
     }
   }
-  const std::string log_path = dir_ + "/saild.log";
+  return args;
+}
+
+}  // namespace
+
+SaildProcess::SaildProcess(std::string memory, std::vector<std::string> extra, std::string clock)
+    : memory_(std::move(memory)), extra_(std::move(extra)), clock_(std::move(clock)) {}
+
+SaildProcess::~SaildProcess() { Kill(); }
+
+bool SaildProcess::Start() {
+  std::vector<std::string> args = {SaildPath(), "--memory", memory_, "--clock", clock_};
+  args.insert(args.end(), extra_.begin(), extra_.end());
   std::vector<char*> argv;
   for (auto& a : args) argv.push_back(a.data());
   argv.push_back(nullptr);
-  const int log_fd = ::open(log_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0600);
+  const int log_fd = ::open(log_path().c_str(), O_WRONLY | O_CREAT | O_APPEND | O_CLOEXEC, 0600);
   pid_ = ::fork();
   if (pid_ == 0) {
     ::dup2(log_fd, 2);
@@ -84,43 +96,54 @@ Daemon::Daemon(const std::string& clock, std::vector<std::string> extra) : dir_(
   ::close(log_fd);
   // Wait for the socket; give up only if the process is gone.
   for (;;) {
-    if (CanConnect(socket())) {
-      ready_ = true;
-      return;
-    }
-    int st;
+    if (CanConnect(socket())) return true;
+    int st = 0;
     if (::waitpid(pid_, &st, WNOHANG) == pid_) {
       pid_ = -1;
-      return;
+      exit_status_ = WIFEXITED(st) ? WEXITSTATUS(st) : -1;
+      return false;
     }
-    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
   }
 }
 
-Daemon::~Daemon() {
-  if (pid_ > 0) Terminate();
-  if (!dir_.empty() && std::getenv("SAIL_KEEP_TEST_DIRS") == nullptr) {
-    std::string cmd = "rm -rf '" + dir_ + "'";
-    if (std::system(cmd.c_str()) != 0) {
-      // Best effort.
-    }
-  }
+void SaildProcess::Kill() {
+  if (pid_ <= 0) return;
+  ::kill(pid_, SIGKILL);
+  int st = 0;
+  ::waitpid(pid_, &st, 0);
+  pid_ = -1;
 }
 
-std::string Daemon::log() const {
-  std::ifstream f(dir_ + "/saild.log");
-  std::stringstream ss;
-  ss << f.rdbuf();
-  return ss.str();
-}
-
-int Daemon::Terminate() {
+int SaildProcess::Terminate() {
   if (pid_ <= 0) return -1;
   ::kill(pid_, SIGTERM);
   int st = 0;
   ::waitpid(pid_, &st, 0);
   pid_ = -1;
   return WIFEXITED(st) ? WEXITSTATUS(st) : -1;
+}
+
+std::string SaildProcess::log() const {
+  std::ifstream f(log_path());
+  std::stringstream ss;
+  ss << f.rdbuf();
+  return ss.str();
+}
+
+Daemon::Daemon(const std::string& clock, std::vector<std::string> extra)
+    : dir_(MakeTempDir()), proc_(dir_ + "/mem", KnobArgs(std::move(extra)), clock) {
+  proc_.Start();
+}
+
+Daemon::~Daemon() {
+  proc_.Terminate();
+  if (!dir_.empty() && std::getenv("SAIL_KEEP_TEST_DIRS") == nullptr) {
+    std::string cmd = "rm -rf '" + dir_ + "'";
+    if (std::system(cmd.c_str()) != 0) {
+      // Best effort.
+    }
+  }
 }
 
 RunResult Sailctl(const std::string& socket, const std::vector<std::string>& args,

@@ -29,7 +29,7 @@
 
 #include "client/connection.h"
 #include "tests/integration/daemon_harness.h"
-#include "tests/integration/saild_process.h"
+#include "tests/integration/session_point.h"
 
 namespace sail::testing {
 namespace {
@@ -37,11 +37,6 @@ namespace {
 namespace fs = std::filesystem;
 using nlohmann::json;
 
-struct Step {
-  std::string cmd;
-  json args;
-  std::string payload;
-};
 
 // A short scripted session; `tag` makes the --id keys (and the tones) distinct.
 std::vector<Step> Part(int tag, int reps) {
@@ -74,18 +69,7 @@ std::vector<Step> Part(int tag, int reps) {
   return s;
 }
 
-struct Point {
-  uint64_t tick = 0;
-  std::string hash;
-  bool operator==(const Point& o) const { return tick == o.tick && hash == o.hash; }
-};
-std::ostream& operator<<(std::ostream& o, const Point& p) { return o << p.tick << "/" << p.hash; }
 
-Point At(client::Connection& c) {
-  auto r = c.Call("status");
-  if (!r.ok() || !r->ok) return {};
-  return {r->result["tick"].get<uint64_t>(), r->result["state_hash"].get<std::string>()};
-}
 
 void Send(client::Connection& c, const std::vector<Step>& steps) {
   for (const Step& s : steps) {

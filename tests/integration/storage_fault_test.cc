@@ -30,7 +30,7 @@
 #include "client/connection.h"
 #include "protocol/wire_error.h"
 #include "tests/integration/daemon_harness.h"
-#include "tests/integration/saild_process.h"
+#include "tests/integration/session_point.h"
 
 namespace sail::testing {
 namespace {
@@ -38,11 +38,6 @@ namespace {
 namespace fs = std::filesystem;
 using nlohmann::json;
 
-struct Step {
-  std::string cmd;
-  json args;
-  std::string payload;
-};
 
 std::vector<Step> Script(int n) {
   std::vector<Step> s;
@@ -67,18 +62,7 @@ std::vector<Step> Script(int n) {
   return s;
 }
 
-struct Point {
-  uint64_t tick = 0;
-  std::string hash;
-  bool operator==(const Point& o) const { return tick == o.tick && hash == o.hash; }
-};
-std::ostream& operator<<(std::ostream& o, const Point& p) { return o << p.tick << "/" << p.hash; }
 
-Point At(client::Connection& c) {
-  auto r = c.Call("status");
-  if (!r.ok() || !r->ok) return {};
-  return {r->result["tick"].get<uint64_t>(), r->result["state_hash"].get<std::string>()};
-}
 
 // The reference: (tick, state_hash) after each input of a clean daemon.
 std::vector<Point> Reference(const std::string& dir, const std::vector<Step>& script) {
