@@ -2,8 +2,10 @@
 // It talks to saild over the protocol only: it reads the corpus itself
 // (audio/audio_file.h), sends PCM with `say`, advances time with `silence`,
 // holds the arm with `impose`, tests under `freeze`, reads the executed
-// actions back from `telemetry`, snapshots after every epoch and draws
-// figures with `plot` and sim/teacher.h.
+// actions from the replies of `say` and `silence` ("executed": true), waits
+// for an action's end with one `silence` "until": "idle", snapshots after
+// every epoch and draws figures with `plot` and sim/teacher.h. Fewer round
+// trips per tick is what makes stepped teaching fast (issue 7 item 8).
 //
 // Requires a daemon in stepped clock mode (time must advance only by what the
 // teacher sends; otherwise the ticks it scores would not be its trial's).
@@ -52,6 +54,13 @@ struct TeachArgs {
   bool no_progress = false;
   bool trace = false;
   double silence_test = 30;  // seconds of frozen silence to count false fires
+  // Extinction (paper Fig. 21): after the other phases, the command
+  // `extinguish` is played alone; each time the agent acts the teacher presses
+  // `extinction_reward` (-1) 5 ticks into the action, or nothing (0).
+  std::string extinguish;
+  int extinction_reward = -1;
+  int extinction_trials = 40;
+  int extinction_quiet = 3;  // stopped: this many trials in a row without an action
 };
 
 // An error that ends the run: "teach: <what>".
@@ -74,35 +83,20 @@ class Teacher {
     if (payload) *payload = std::move(r->payload);
     return r->result;
   }
-  // The executed actions of ticks [first, end), from the telemetry ring.
-  void Collect(int64_t first, int64_t end, std::vector<int>* executed) {
-    if (end <= first) return;
-    const double last = static_cast<double>(end - first + 4) * kTickSeconds;
-    const auto res = Call("telemetry", {{"last", last}});
-    std::map<int64_t, int> by_tick;
-    for (const auto& row : res.at("ticks")) {
-      const int64_t t = row.at("tick").get<int64_t>();
-      if (t >= first && t < end) by_tick[t] = row.at("executed_action").get<int>();
-    }
-    if (static_cast<int64_t>(by_tick.size()) != end - first) {
-      throw TeachError{"telemetry: expected ticks " + std::to_string(first) + ".." + std::to_string(end - 1) +
-                       ", got " + std::to_string(by_tick.size()) + " of them"};
-    }
-    for (const auto& [t, a] : by_tick) executed->push_back(a);
-  }
-  // Sends audio (11025 Hz mono float); returns the ticks it ran, and appends
-  // their executed actions when `executed` is given.
+  // Sends audio (11025 Hz mono float); appends the executed actions of the
+  // ticks it ran when `executed` is given (the reply carries them).
   void Say(const std::vector<float>& pcm, std::vector<int>* executed) {
     std::string payload(pcm.size() * 4, '\0');
     std::memcpy(payload.data(), pcm.data(), payload.size());
-    const auto r = Call2("say", {{"rate", 11025}, {"channels", 1}, {"format", "f32"}, {"frames", pcm.size()}},
-                         payload);
-    Advance(r, executed);
+    nlohmann::json args = {{"rate", 11025}, {"channels", 1}, {"format", "f32"}, {"frames", pcm.size()}};
+    if (executed) args["executed"] = true;
+    Advance(Call2("say", args, payload), executed);
   }
   void Silence(int64_t samples, std::vector<int>* executed) {
     if (samples <= 0) return;
-    const auto r = Call("silence", {{"seconds", static_cast<double>(samples) / kRate}});
-    Advance(r, executed);
+    nlohmann::json args = {{"seconds", static_cast<double>(samples) / kRate}};
+    if (executed) args["executed"] = true;
+    Advance(Call("silence", args), executed);
   }
   void SilenceTicks(int ticks, std::vector<int>* executed) { Silence(static_cast<int64_t>(ticks) * kHop, executed); }
   nlohmann::json Call2(const std::string& cmd, const nlohmann::json& args, const std::string& payload) {
@@ -114,10 +108,18 @@ class Teacher {
   void Advance(const nlohmann::json& r, std::vector<int>* executed) {
     const int64_t first = r.at("first_tick").get<int64_t>();
     const int64_t tick = r.at("tick").get<int64_t>();
-    if (executed) Collect(first, tick, executed);
+    if (executed) {
+      const auto& ex = r.at("executed");
+      if (static_cast<int64_t>(ex.size()) != tick - first) {
+        throw TeachError{"the daemon reported " + std::to_string(ex.size()) + " executed actions for ticks " +
+                         std::to_string(first) + ".." + std::to_string(tick - 1)};
+      }
+      for (const auto& a : ex) executed->push_back(a.get<int>());
+    }
     ticks_ += tick - first;
   }
   void Impose(int action, int ticks) { Call("impose", {{"action", action}, {"ticks", ticks}}); }
+  void Reward(int value) { Call("reward", {{"value", value}}); }
   void Freeze(bool on) { Call(on ? "freeze" : "unfreeze", nlohmann::json::object()); }
   void Snapshot(const std::string& label);
   void Plot(const std::string& name, double seconds);
@@ -135,6 +137,7 @@ class Teacher {
   nlohmann::json BasicTest(const std::string& plot_prefix);
   std::vector<double> TransferTest(const std::string& plot_prefix);
   int SilenceTest();
+  nlohmann::json Extinction();
   void Progress(const std::string& phase, size_t step, size_t steps, double rate, bool done = false);
 
   Connection& c_;
@@ -255,17 +258,13 @@ void Teacher::BasicEpoch(int epoch) {
   Progress(phase, order.size(), order.size(), tried_ ? static_cast<double>(correct_) / tried_ : 0, true);
 }
 
-// Steps silence until the action running (or starting within max_ticks) ends.
+// Silence until the action running (or starting within max_ticks) ends: one
+// request (`silence` "until": "idle") that the daemon cuts short at the first
+// idle tick after a moving one.
 void Teacher::WaitActionEnd(int max_ticks) {
-  bool seen = false;
-  for (int t = 0; t < max_ticks; t += 2) {
-    std::vector<int> ex;
-    SilenceTicks(2, &ex);
-    for (int a : ex) {
-      if (a != 0) seen = true;
-      if (seen && a == 0) return;
-    }
-  }
+  if (max_ticks <= 0) return;
+  const double seconds = static_cast<double>(max_ticks) * kHop / kRate;
+  Advance(Call("silence", {{"seconds", seconds}, {"until", "idle"}}), nullptr);
 }
 
 void Teacher::TransferEpoch(int epoch) {
@@ -412,6 +411,84 @@ std::vector<double> Teacher::TransferTest(const std::string& plot_prefix) {
   return cr;
 }
 
+// Extinction trials (learning on): the command alone; when the agent acts,
+// the teacher presses the reward sensor once, 5 ticks after the action's
+// onset (as in the agent-level test, tests/agent/extinction_test.cc), unless
+// the reward is 0 (persistent zero reward: no press at all). Stops after
+// --extinction-quiet trials in a row without an action; trials_to_stop is
+// the first of them (null if it never stopped within --extinction-trials).
+nlohmann::json Teacher::Extinction() {
+  const sim::BasicSkill* skill = nullptr;
+  for (const auto& b : basic_) {
+    if (b.label == a_.extinguish) skill = &b;
+  }
+  struct Item {
+    std::string speaker;
+    int rep;
+  };
+  std::vector<Item> items;
+  for (const auto& sp : speakers_) {
+    for (int rep : train_reps_) items.push_back({sp, rep});
+  }
+  std::vector<size_t> order(items.size());
+  for (size_t i = 0; i < order.size(); ++i) order[i] = i;
+  sim::SeededShuffle(order, shuffle_state_);
+  constexpr int kPressAfter = 5;  // ticks after the onset
+  const int gap_ticks = static_cast<int>(gap_samples_ / kHop);
+  nlohmann::json acted_per_trial = nlohmann::json::array();
+  int run = 0, acted_total = 0, punished = 0, own_action = 0;
+  nlohmann::json trials_to_stop = nullptr;
+  for (int t = 1; t <= a_.extinction_trials; ++t) {
+    const Item& it = items[order[static_cast<size_t>(t - 1) % order.size()]];
+    std::vector<int> ex;
+    Say(Audio(Entry(skill->label, it.speaker, it.rep)), &ex);
+    bool pressed = false;
+    // Through the gap in steps of at most 5 ticks while an onset may still
+    // come, so that the press lands exactly 5 ticks after it (a reward applies
+    // at the next tick); then the rest of the gap in one request.
+    for (int left = gap_ticks; left > 0;) {
+      int step = left;
+      if (!pressed && a_.extinction_reward != 0) {
+        const auto on = sim::Onsets(ex, 0);
+        const size_t since = on.empty() ? 0 : ex.size() - on.front().index;
+        if (!on.empty() && since >= static_cast<size_t>(kPressAfter)) {
+          Reward(a_.extinction_reward);
+          pressed = true;
+          ++punished;
+          continue;
+        }
+        step = std::min(left, kPressAfter - static_cast<int>(since));
+      }
+      SilenceTicks(step, &ex);
+      left -= step;
+    }
+    const auto on = sim::Onsets(ex, 0);
+    const bool acted = !on.empty();
+    if (acted && on.front().action == skill->action) ++own_action;
+    acted_per_trial.push_back(acted);
+    acted_total += acted ? 1 : 0;
+    run = acted ? 0 : run + 1;
+    Progress("extinction", static_cast<size_t>(t), static_cast<size_t>(a_.extinction_trials),
+             static_cast<double>(acted_total) / t);
+    if (run == a_.extinction_quiet) {
+      trials_to_stop = t - a_.extinction_quiet + 1;
+      break;
+    }
+  }
+  Progress("extinction", acted_per_trial.size(), acted_per_trial.size(),
+           acted_per_trial.empty() ? 0 : static_cast<double>(acted_total) / static_cast<double>(acted_per_trial.size()),
+           true);
+  return {{"label", skill->label},
+          {"reward", a_.extinction_reward},
+          {"trials", acted_per_trial.size()},
+          {"acted", acted_total},
+          {"acted_with_its_action", own_action},
+          {"punished", punished},
+          {"quiet", a_.extinction_quiet},
+          {"trials_to_stop", trials_to_stop},
+          {"acted_per_trial", acted_per_trial}};
+}
+
 // Frozen silence: every action onset in it is a false fire.
 int Teacher::SilenceTest() {
   if (a_.silence_test <= 0) return 0;
@@ -446,6 +523,14 @@ int Teacher::Run() {
     auto comp = sim::ParseCompositeSpec(a_.composite, basic_);
     if (!comp.ok()) throw TeachError{comp.status().message()};
     composite_ = std::move(*comp);
+  }
+  if (!a_.extinguish.empty()) {
+    const bool known = std::any_of(basic_.begin(), basic_.end(), [&](const auto& b) { return b.label == a_.extinguish; });
+    if (!known) throw TeachError{"--extinguish " + a_.extinguish + " is not a --basic label"};
+    if (a_.extinction_reward != 0 && a_.extinction_reward != -1) {
+      throw TeachError{"--extinction-reward must be -1 (punish) or 0 (no reward), not " +
+                       std::to_string(a_.extinction_reward)};
+    }
   }
   auto tr = sim::ParseIntList(a_.train_reps);
   if (!tr.ok() || tr->empty()) throw TeachError{"--train-reps: " + (tr.ok() ? "empty" : tr.status().message())};
@@ -525,6 +610,10 @@ int Teacher::Run() {
     }
     out["transfer"] = {{"epochs", epochs}};
   }
+  if (!a_.extinguish.empty()) {
+    out["extinction"] = Extinction();
+    Snapshot("extinction");
+  }
   const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   out["ticks"] = ticks_;
   out["wall_seconds"] = wall;
@@ -557,6 +646,16 @@ int Teacher::Run() {
       std::printf("\n");
     }
   }
+  if (out.contains("extinction")) {
+    const auto& x = out["extinction"];
+    std::printf("extinction of %s (reward %d): ", x["label"].get<std::string>().c_str(), x["reward"].get<int>());
+    if (x["trials_to_stop"].is_null()) {
+      std::printf("still acting after %d trials", x["trials"].get<int>());
+    } else {
+      std::printf("stopped at trial %d", x["trials_to_stop"].get<int>());
+    }
+    std::printf(" (%d trials acted, %d punished)\n", x["acted"].get<int>(), x["punished"].get<int>());
+  }
   std::printf("%lld ticks in %.1f s: %.1fx real time\n", static_cast<long long>(ticks_), wall,
               out["realtime_factor"].get<double>());
   return kExitOk;
@@ -586,6 +685,15 @@ void RegisterTeachCommand(CLI::App& app, Context& ctx) {
   cmd->add_option("--silence-test", a->silence_test,
                   "seconds of frozen silence in which any action is a false fire (default 30)")
       ->check(CLI::Range(0.0, 3600.0));
+  cmd->add_option("--extinguish", a->extinguish,
+                  "after the other phases, play this basic label alone until the agent stops acting on it");
+  cmd->add_option("--extinction-reward", a->extinction_reward,
+                  "-1: press the punishment 5 ticks into each action (default); 0: never any reward");
+  cmd->add_option("--extinction-trials", a->extinction_trials, "the most extinction trials (default 40)")
+      ->check(CLI::Range(1, 100000));
+  cmd->add_option("--extinction-quiet", a->extinction_quiet,
+                  "stopped = this many trials in a row without an action (default 3)")
+      ->check(CLI::Range(1, 1000));
   cmd->add_option("--plot-dir", a->plot_dir, "write PNG figures here (test timelines, rates per epoch)");
   cmd->add_flag("--no-progress", a->no_progress, "no progress bar on stderr");
   cmd->add_flag("--trace", a->trace,

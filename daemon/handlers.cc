@@ -188,6 +188,7 @@ void HandleSay(Server& server, Session& s, Request& r, uint64_t slot) {
   Input in;
   in.kind = Input::Kind::kAudio;
   in.samples = std::move(mono);
+  in.want_executed = r.args.value("executed", false);
   in.key = Key(r);
   in.done = MakeCompletion(server, s, r, slot);
   server.loop().Submit(std::move(in));
@@ -198,6 +199,21 @@ void HandleSilence(Server& server, Session& s, Request& r, uint64_t slot) {
   Input in;
   in.kind = Input::Kind::kSilence;
   in.silence_samples = static_cast<uint64_t>(std::llround(seconds * engine::kSampleRate));
+  in.want_executed = r.args.value("executed", false);
+  if (auto u = r.args.find("until"); u != r.args.end()) {
+    if (u->get<std::string>() != "idle") {
+      ReplyError(s, r, slot, WireCode::kBadArgument,
+                 "silence: \"until\" must be \"idle\" (got \"" + u->get<std::string>() + "\")");
+      return;
+    }
+    if (server.loop().config().clock != ClockMode::kStepped) {
+      ReplyError(s, r, slot, WireCode::kFailedPrecondition,
+                 "silence: \"until\": \"idle\" needs the stepped clock (saild --clock stepped); in realtime mode "
+                 "the daemon feeds silence itself");
+      return;
+    }
+    in.until_idle = true;
+  }
   in.key = Key(r);
   in.done = MakeCompletion(server, s, r, slot);
   server.loop().Submit(std::move(in));

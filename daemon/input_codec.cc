@@ -17,6 +17,11 @@ JournalType JournalTypeOf(Input::Kind kind) noexcept {
   return JournalType::kSilence;  // unreachable: every kind is listed
 }
 
+JournalType JournalTypeOf(const Input& in) noexcept {
+  if (in.kind == Input::Kind::kSilence && in.until_idle) return JournalType::kSilenceUntilIdle;
+  return JournalTypeOf(in.kind);
+}
+
 std::string EncodeInput(const Input& in, uint64_t tick) {
   StateWriter w;
   std::string out(1, static_cast<char>(kInputPayloadVersion));
@@ -76,7 +81,9 @@ StatusOr<DecodedRecord> DecodeInput(uint8_t type, std::string_view key, std::str
       break;
     }
     case JournalType::kSilence:
+    case JournalType::kSilenceUntilIdle:
       d.input.kind = Input::Kind::kSilence;
+      d.input.until_idle = static_cast<JournalType>(type) == JournalType::kSilenceUntilIdle;
       if (!r.GetU64(&d.input.silence_samples)) return bad("short");
       break;
     case JournalType::kImpose: {

@@ -12,6 +12,7 @@
 //   ticks exactly as they did live), then by type:
 //     kAudio:   u64 n | n x f32 (bit patterns; finite, 11025 Hz mono)
 //     kSilence: u64 samples
+//     kSilenceUntilIdle: u64 samples (the most it may run; Input::until_idle)
 //     kImpose:  u32 action (0..16) | u32 ticks (1..1000000, the protocol's range)
 //     kReward:  i32 value (-1 or +1)
 //     kFreeze:  u8 frozen (0 = unfreeze, 1 = freeze)
@@ -39,13 +40,16 @@ enum class JournalType : uint8_t {
   kReward = 4,
   kFreeze = 5,
   kIdle = 6,  // realtime ticks without input (replayed as that many ticks of silence)
+  kSilenceUntilIdle = 7,  // a silence that ends when the arm goes idle (protocol "until": "idle")
 };
 
 inline constexpr uint8_t kInputPayloadVersion = 1;
 inline constexpr uint64_t kMaxJournaledSamples = 11025ull * 600;  // one input: at most 10 minutes of audio
 
-// The journal type for a live input kind.
+// The journal type for a live input kind (kSilence for a silence of either
+// form), and for an input (kSilenceUntilIdle for an "until idle" silence).
 JournalType JournalTypeOf(Input::Kind kind) noexcept;
+JournalType JournalTypeOf(const Input& in) noexcept;
 
 // The payload of `in` (kind, samples / silence_samples / value / ticks).
 // REQUIRES: `in` was validated by the handler (values in range).

@@ -215,7 +215,7 @@ void TickLoop::Apply(Input& in) {
     // Durable before applied: a crash after this line replays the input,
     // and a re-send with the same key then finds it already applied.
     const uint64_t t = agent_->tick();
-    auto seq = journal_->Append(static_cast<uint8_t>(JournalTypeOf(in.kind)), in.key, EncodeInput(in, t));
+    auto seq = journal_->Append(static_cast<uint8_t>(JournalTypeOf(in)), in.key, EncodeInput(in, t));
     if (!seq.ok()) {
       ++persist_errors_;
       ++status_version_;
@@ -252,13 +252,21 @@ void TickLoop::Apply(Input& in) {
       } else {
         n = in.silence_samples;
         seg.zeros = n;
+        seg.until_idle = in.until_idle;
       }
       if (n > 0) {
-        segments_.push_back(std::move(seg));
         buffered_ += n;
         audio_in_ += n;
+        seg.end = audio_in_;
+        segments_.push_back(std::move(seg));
       }
-      pending_audio_.push_back({audio_in_, first, std::move(in.done)});
+      PendingAudio p;
+      p.end = audio_in_;
+      p.first_tick = first;
+      p.done = std::move(in.done);
+      p.want_executed = in.want_executed;
+      p.until_idle = in.until_idle;
+      pending_audio_.push_back(std::move(p));
       break;
     }
     case Input::Kind::kImpose:
@@ -303,8 +311,36 @@ size_t TickLoop::TakeHop(float* out) {
   return got;
 }
 
+void TickLoop::EndSilenceIfIdle(int executed) {
+  if (segments_.empty()) return;
+  Segment& seg = segments_.front();
+  // pos == 0: this tick's samples all came before the silence.
+  if (!seg.until_idle || seg.pos == 0 || seg.remaining() == 0) return;
+  if (executed != 0) {
+    seg.moved = true;
+    return;
+  }
+  if (!seg.moved) return;
+  // Drop the rest of the silence as if it had never been sent: every later
+  // sample moves up by `cut`. (In stepped mode nothing is queued behind it
+  // yet: the next input is applied only once this one's hops have run.)
+  const uint64_t cut = seg.remaining();
+  const uint64_t seg_end = seg.end;
+  segments_.pop_front();
+  buffered_ -= cut;
+  audio_in_ -= cut;
+  for (Segment& later : segments_) {
+    if (later.until_idle) later.end -= cut;  // only these use end (restored segments leave it 0)
+  }
+  for (PendingAudio& p : pending_audio_) {
+    if (p.end == seg_end && p.until_idle) p.ended_idle = true;
+    if (p.end >= seg_end) p.end -= cut;
+  }
+}
+
 void TickLoop::RunTick(int64_t lateness_us) {
   const auto start = Clock::now();
+  const uint64_t tick_index = agent_->tick();
   TakeHop(hop_.data());
   engine::TickInput in;
   in.audio = hop_;
@@ -324,6 +360,10 @@ void TickLoop::RunTick(int64_t lateness_us) {
     tel.tick = agent_->tick();
   }
   const int executed = arm_.Step(s.ok() ? tel.executed_action : 0);
+  for (PendingAudio& p : pending_audio_) {
+    if (p.want_executed && tick_index >= p.first_tick) p.executed.push_back(tel.executed_action);
+  }
+  EndSilenceIfIdle(tel.executed_action);
   // Mirror of sim::Arm's petal phase, which the arm does not expose: a
   // snapshot stores it so that a restored arm continues the same petal.
   if (executed != 0) {
@@ -368,11 +408,13 @@ void TickLoop::FireAudioCompletions(bool stepped_tail) {
     if (!applied && !tail_only) break;
     if (p.done) {
       const uint64_t tick = agent_->tick();
-      p.done({Status::Ok(), false,
-              {{"first_tick", p.first_tick},
-               {"tick", tick},
-               {"ticks", tick - p.first_tick},
-               {"pending_samples", applied ? 0 : p.end - audio_out_}}});
+      nlohmann::json r = {{"first_tick", p.first_tick},
+                          {"tick", tick},
+                          {"ticks", tick - p.first_tick},
+                          {"pending_samples", applied ? 0 : p.end - audio_out_}};
+      if (p.want_executed) r["executed"] = std::move(p.executed);
+      if (p.until_idle) r["ended"] = p.ended_idle ? "idle" : "max";
+      p.done({Status::Ok(), false, std::move(r)});
     }
     pending_audio_.pop_front();
   }

@@ -103,11 +103,21 @@ struct Input {
   enum class Kind { kAudio, kSilence, kImpose, kReward, kFreeze };
   Kind kind = Kind::kAudio;
   std::vector<float> samples;  // kAudio: mono 11025 Hz, finite
-  uint64_t silence_samples = 0;  // kSilence
+  uint64_t silence_samples = 0;  // kSilence (with until_idle: the most it may run)
   int value = 0;   // kImpose: action 0..K; kReward: -1|+1; kFreeze: 1 freeze, 0 unfreeze
   int ticks = 1;   // kImpose: duration
   std::string key; // idempotency key ("" = none)
   Completion done; // may be empty
+  // kSilence: end early, after the first of its ticks at which the arm is idle
+  // (executed action 0) following one of its ticks at which the arm moved
+  // (protocol `silence` "until": "idle"). The ticks it runs depend only on the
+  // state, so a replay runs the same ones. REQUIRES the stepped clock (the
+  // handler refuses it in realtime mode): only there is such a silence never
+  // left half-consumed between two inputs, so snapshots need not store it.
+  bool until_idle = false;
+  // kAudio / kSilence: the reply lists each of its ticks' executed action
+  // ("executed"), so a teacher needs no telemetry round trip.
+  bool want_executed = false;
 };
 
 class TickLoop {
@@ -199,11 +209,18 @@ class TickLoop {
     uint64_t end = 0;         // cumulative sample index one past its last sample
     uint64_t first_tick = 0;
     Completion done;
+    bool want_executed = false;
+    bool until_idle = false;
+    bool ended_idle = false;  // until_idle: cut short because the arm went idle
+    std::vector<int> executed;  // want_executed: executed action of each tick from first_tick
   };
   struct Segment {
     std::vector<float> data;  // real audio, or empty for zeros
     uint64_t zeros = 0;
     size_t pos = 0;           // samples of this segment already consumed
+    bool until_idle = false;  // zeros of a silence "until idle" (Input::until_idle)
+    bool moved = false;       // until_idle: the arm moved at one of its ticks
+    uint64_t end = 0;         // cumulative sample index one past its last sample
     uint64_t remaining() const { return data.empty() ? zeros - pos : data.size() - pos; }
   };
 
@@ -211,6 +228,9 @@ class TickLoop {
   void Apply(Input& in);
   void RunTick(int64_t lateness_us);
   size_t TakeHop(float* out);  // fills up to kHopSamples from the buffer
+  // After a tick with executed action `executed`: cut the front "until idle"
+  // silence short if this tick ended the arm's movement.
+  void EndSilenceIfIdle(int executed);
   void FireAudioCompletions(bool stepped_tail);
   void AnswerQueries();
   nlohmann::json BuildStatus();

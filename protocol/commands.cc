@@ -35,16 +35,19 @@ constexpr std::array<ArgSpec, 2> kRewardArgs{{
     {"value", ArgType::kInt, true, -1, 1, "+1 or -1"},
     kIdArg,
 }};
-constexpr std::array<ArgSpec, 6> kSayArgs{{
+constexpr std::array<ArgSpec, 7> kSayArgs{{
     {"rate", ArgType::kInt, true, 1, 1'000'000, "sample rate of the payload in Hz"},
     {"channels", ArgType::kInt, true, 1, 64, "interleaved channels"},
     {"format", ArgType::kString, true, 3, 3, "\"f32\" (float32 LE) or \"s16\" (int16 LE)"},
     {"frames", ArgType::kInt, true, 0, 1 << 30, "sample frames in the payload"},
     {"more", ArgType::kBool, false, 0, 0, "true: another chunk of this utterance follows"},
+    {"executed", ArgType::kBool, false, 0, 0, "true: the reply lists each tick's executed action"},
     kIdArg,
 }};
-constexpr std::array<ArgSpec, 2> kSilenceArgs{{
-    {"seconds", ArgType::kNumber, true, 0, 86400, "seconds of silence (0 < s <= 86400)"},
+constexpr std::array<ArgSpec, 4> kSilenceArgs{{
+    {"seconds", ArgType::kNumber, true, 0, 86400, "seconds of silence (0 < s <= 86400; with until: the most)"},
+    {"until", ArgType::kString, false, 1, 16, "\"idle\": end once the arm, having moved, is idle (stepped clock)"},
+    {"executed", ArgType::kBool, false, 0, 0, "true: the reply lists each tick's executed action"},
     kIdArg,
 }};
 constexpr std::array<ArgSpec, 1> kSnapshotCreateArgs{{

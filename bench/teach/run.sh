@@ -1,13 +1,13 @@
 #!/usr/bin/env bash
 # The paper's experiments through `sailctl teach` against a fresh stepped saild
 # each (docs/experiments.md). One command per experiment:
-#   bash bench/teach/run.sh basic|transfer20|table1-synth|table1-fsdd|unseen|ablations [OUT]
+#   bash bench/teach/run.sh basic|transfer20|table1-synth|table1-fsdd|unseen|ablations|extinction [OUT]
 # Env: SAIL_BIN (default build/release), SAIL_FSDD (default /work/shared/fsdd/recordings),
-#      SEEDS (transfer20, default 20), EPOCHS (table1, default 20).
+#      SEEDS (transfer20, default 20; extinction, default 3), EPOCHS (table1, default 20).
 # Writes OUT/<experiment>/*.json and prints a table.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
-exp=${1:?usage: run.sh basic|transfer20|table1-synth|table1-fsdd|unseen|ablations [OUT]}
+exp=${1:?usage: run.sh basic|transfer20|table1-synth|table1-fsdd|unseen|ablations|extinction [OUT]}
 out=${2:-build/experiments}/$exp
 bin=${SAIL_BIN:-build/release}
 saild=$bin/daemon/saild
@@ -84,6 +84,27 @@ case "$exp" in
       fl=(); [ "$ab" = none ] || fl=(--ablate "$ab")
       teach "$out/$ab.json" "${fl[@]}" -- --corpus "$c" --basic one=1,two=2 --composite start=one+two \
         --train-reps 0,1,2 --test-reps 3,4,5,6,7 --transfer-epochs 3 --seed 1 --silence-test 10
+    done
+    ;;
+  extinction)
+    # Paper Fig. 21: "one" -> 1 learned (3 reps), then "one" alone; punished
+    # (-1, 5 ticks into each action) or never rewarded (0), two-level and
+    # single-level (--ablate level2) agent, one seed per row.
+    c=$(synth s1 --speakers 1 --reps 8 --words $words --seed 1)
+    printf '%-6s %-8s %-6s %-6s %-15s %-9s %s\n' agent reward seed basic trials_to_stop punished "acted per trial"
+    for s in $(seq 1 "${SEEDS:-3}"); do
+      for agent in two-level single-level; do
+        fl=(); [ "$agent" = two-level ] || fl=(--ablate level2)
+        for rw in -1 0; do
+          f="$out/$agent-r$rw-seed$s.json"
+          teach "$f" "${fl[@]}" -- --corpus "$c" --basic $basic4 --train-reps 0,1,2 --test-reps 3,4,5 \
+            --seed "$s" --silence-test 10 --extinguish one --extinction-reward "$rw" \
+            --extinction-trials "$([ "$rw" = 0 ] && echo 300 || echo 100)"
+          printf '%-6s %-8s %-6s %-6s %-15s %-9s %s\n' "${agent%%-*}" "$rw" "$s" "$(jq .basic.accuracy "$f")" \
+            "$(jq .extinction.trials_to_stop "$f")" "$(jq .extinction.punished "$f")" \
+            "$(jq -r '.extinction.acted_per_trial | map(if . then "1" else "." end) | join("")' "$f" | cut -c1-120)"
+        done
+      done
     done
     ;;
   *) echo "run.sh: unknown experiment '$exp'" >&2; exit 2 ;;

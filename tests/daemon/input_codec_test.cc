@@ -30,6 +30,10 @@ std::vector<Input> Samples() {
   s.silence_samples = 11025ull * 3600;
   s.key = "s";
   v.push_back(s);
+  Input until = s;
+  until.until_idle = true;
+  until.key = "until";
+  v.push_back(until);
   Input im;
   im.kind = Input::Kind::kImpose;
   im.value = 3;
@@ -58,7 +62,7 @@ std::vector<Input> Samples() {
 
 TEST(InputCodecTest, EveryKindRoundTripsExactly) {
   for (const Input& in : Samples()) {
-    const auto type = static_cast<uint8_t>(JournalTypeOf(in.kind));
+    const auto type = static_cast<uint8_t>(JournalTypeOf(in));
     const std::string payload = EncodeInput(in, 77);
     auto d = DecodeInput(type, in.key, payload);
     ASSERT_TRUE(d.ok()) << d.status().ToString();
@@ -68,6 +72,7 @@ TEST(InputCodecTest, EveryKindRoundTripsExactly) {
     EXPECT_EQ(out.kind, in.kind);
     EXPECT_EQ(out.key, in.key);
     EXPECT_EQ(out.silence_samples, in.silence_samples);
+    EXPECT_EQ(out.until_idle, in.until_idle);
     if (in.kind == Input::Kind::kImpose || in.kind == Input::Kind::kReward || in.kind == Input::Kind::kFreeze) {
       EXPECT_EQ(out.value, in.value);
     }
@@ -88,7 +93,7 @@ TEST(InputCodecTest, EveryKindRoundTripsExactly) {
 
 TEST(InputCodecTest, DamagedPayloadsAreCorruption) {
   for (const Input& in : Samples()) {
-    const auto type = static_cast<uint8_t>(JournalTypeOf(in.kind));
+    const auto type = static_cast<uint8_t>(JournalTypeOf(in));
     const std::string payload = EncodeInput(in, 77);
     // Every truncation and one extra byte.
     for (size_t len = 0; len < payload.size(); len += (payload.size() > 64 ? 61 : 1)) {

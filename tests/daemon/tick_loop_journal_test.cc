@@ -51,6 +51,9 @@ std::vector<Input> Session() {
     Input s;
     s.kind = Input::Kind::kSilence;
     s.silence_samples = 3000 + 17 * static_cast<uint64_t>(r);
+    // Every other silence is the teacher's "until idle" wait: the replay must
+    // cut it at the same tick.
+    s.until_idle = r % 2 == 0;
     v.push_back(s);
     Input rw;
     rw.kind = Input::Kind::kReward;

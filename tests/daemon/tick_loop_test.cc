@@ -116,6 +116,60 @@ TEST(TickLoopTest, SteppedEventAppliesAtTheExactTick) {
   }
 }
 
+Input UntilIdle(double max_seconds) {
+  Input in = Silence(max_seconds);
+  in.until_idle = true;
+  in.want_executed = true;
+  return in;
+}
+
+TEST(TickLoopTest, SilenceUntilIdleEndsAtTheFirstIdleTickAfterTheArmMoved) {
+  auto loop = MakeLoop(ClockMode::kStepped);
+  ASSERT_TRUE(SubmitAndWait(*loop, Silence(0.2)).status.ok());
+  ASSERT_TRUE(SubmitAndWait(*loop, Impose(2, 7)).status.ok());
+  const InputResult r = SubmitAndWait(*loop, UntilIdle(3.0));
+  ASSERT_TRUE(r.status.ok()) << r.status.ToString();
+  EXPECT_EQ(r.result["ended"], "idle");
+  const auto first = r.result["first_tick"].get<uint64_t>();
+  const auto tick = r.result["tick"].get<uint64_t>();
+  const auto executed = r.result["executed"].get<std::vector<int>>();
+  // The imposed action (7 ticks, perhaps continued by the agent for a few
+  // more), then the first idle tick ends it: moving ticks, one idle tick.
+  ASSERT_EQ(executed.size(), tick - first);
+  ASSERT_GE(executed.size(), 8u) << r.result.dump();
+  ASSERT_LT(executed.size(), 40u) << r.result.dump();
+  for (size_t i = 0; i < 7; ++i) EXPECT_EQ(executed[i], 2) << i;
+  for (size_t i = 7; i + 1 < executed.size(); ++i) EXPECT_NE(executed[i], 0) << i;
+  EXPECT_EQ(executed.back(), 0);
+  EXPECT_EQ(r.result["pending_samples"], 0);
+  // The reply's actions are the telemetry's, tick for tick.
+  for (const auto& rec : loop->ring().Last(100)) {
+    if (rec.t.tick >= first && rec.t.tick < tick) {
+      EXPECT_EQ(rec.t.executed_action, executed[rec.t.tick - first]);
+    }
+  }
+  // The rest of the 3 s was dropped: nothing is left buffered, and the next
+  // input starts right there.
+  EXPECT_EQ(StatusOf(*loop)["buffered_samples"], 0);
+  const InputResult next = SubmitAndWait(*loop, Silence(0.1));
+  EXPECT_EQ(next.result["first_tick"].get<uint64_t>(), tick);
+}
+
+TEST(TickLoopTest, SilenceUntilIdleRunsToItsMaximumWhenTheArmNeverMoves) {
+  auto loop = MakeLoop(ClockMode::kStepped);
+  const InputResult r = SubmitAndWait(*loop, UntilIdle(0.5));
+  ASSERT_TRUE(r.status.ok()) << r.status.ToString();
+  EXPECT_EQ(r.result["ended"], "max");
+  // 5,513 samples: 27 whole hops ticked, 113 left for the next input's first hop.
+  EXPECT_EQ(r.result["ticks"], 27);
+  EXPECT_EQ(r.result["pending_samples"], 113);
+  EXPECT_EQ(r.result["executed"].size(), 27u);
+  // A plain silence says nothing of either.
+  const InputResult plain = SubmitAndWait(*loop, Silence(0.1));
+  EXPECT_FALSE(plain.result.contains("ended"));
+  EXPECT_FALSE(plain.result.contains("executed"));
+}
+
 TEST(TickLoopTest, IdempotencyKeyIsAppliedOnce) {
   auto loop = MakeLoop(ClockMode::kStepped);
   Input a = Silence(1);

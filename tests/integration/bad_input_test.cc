@@ -126,7 +126,30 @@ TEST_F(BadInputTest, WrongArgumentTypes) {
   ExpectError(*c, WireCode::kBadArgument);
   ASSERT_TRUE(c->Send("impose", {{"action", 1}, {"ticks", 2.5}}).ok());
   ExpectError(*c, WireCode::kBadArgument);
+  ASSERT_TRUE(c->Send("silence", {{"seconds", 1}, {"until", "forever"}}).ok());
+  ExpectError(*c, WireCode::kBadArgument);
+  ASSERT_TRUE(c->Send("silence", {{"seconds", 1}, {"until", 5}}).ok());
+  ExpectError(*c, WireCode::kBadArgument);
+  ASSERT_TRUE(c->Send("silence", {{"seconds", 1}, {"executed", "yes"}}).ok());
+  ExpectError(*c, WireCode::kBadArgument);
   ExpectAlive(*c);
+}
+
+// "until": "idle" cuts a silence short at a tick the state decides; in
+// realtime mode the daemon feeds silence itself, so it is refused there.
+TEST(BadInputRealtimeTest, SilenceUntilIdleNeedsTheSteppedClock) {
+  Daemon d("realtime");
+  ASSERT_TRUE(d.ok()) << d.log();
+  auto c = Connection::Open(d.socket());
+  ASSERT_TRUE(c.ok()) << c.status().ToString();
+  auto r = c.value()->Call("silence", {{"seconds", 1}, {"until", "idle"}});
+  ASSERT_TRUE(r.ok()) << r.status().ToString();
+  EXPECT_FALSE(r->ok);
+  EXPECT_EQ(r->error.code, WireCode::kFailedPrecondition) << r->error.message;
+  EXPECT_NE(r->error.message.find("stepped"), std::string::npos) << r->error.message;
+  auto ping = c.value()->Call("ping");
+  ASSERT_TRUE(ping.ok());
+  EXPECT_TRUE(ping->ok);
 }
 
 TEST_F(BadInputTest, OutOfRangeActions) {

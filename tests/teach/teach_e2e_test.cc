@@ -6,6 +6,7 @@
 // that a regression in learning turns the suite red.
 #include <gtest/gtest.h>
 
+#include <cstdio>
 #include <filesystem>
 
 #include "tests/integration/daemon_harness.h"
@@ -104,6 +105,55 @@ TEST(TeachEndToEndTest, TransferOnTheBuiltInCorpus) {
   std::filesystem::remove_all(t.dir);
 }
 
+// Extinction through the teacher (issue 7 item 6, paper Fig. 21): "one" -> 1
+// learned with 3 repetitions, then "one" alone, punished 5 ticks into every
+// action. Measured on this corpus (docs/experiments.md §6): the two-level agent
+// stops after a few punished trials, the single-level one after about thirty.
+json RunExtinction(const std::vector<std::string>& saild_flags) {
+  const std::string dir = MakeTempDir();
+  const std::string corpus = dir + "/corpus";
+  const RunResult synth = Sailctl("", {"corpus", "synth", "--out", corpus, "--speakers", "1", "--reps", "5",
+                                       "--words", "one,two,three,four,start", "--seed", "1"});
+  EXPECT_EQ(synth.exit_code, 0) << synth.err;
+  Daemon d("stepped", saild_flags);
+  EXPECT_TRUE(d.ok()) << d.log();
+  if (!d.ok()) return json();
+  const RunResult r = Sailctl(d.socket(), {"teach", "--corpus", corpus, "--basic", "one=1,two=2,three=3,four=4",
+                                           "--train-reps", "0,1,2", "--test-reps", "3,4", "--seed", "1",
+                                           "--silence-test", "0", "--extinguish", "one", "--extinction-trials", "80",
+                                           "--json", "--no-progress"});
+  EXPECT_EQ(r.exit_code, 0) << r.err << "\n" << d.log();
+  EXPECT_EQ(d.Terminate(), 0);
+  std::filesystem::remove_all(dir);
+  json j = json::parse(r.out, nullptr, false);
+  EXPECT_TRUE(j.is_object()) << r.out;
+  return j.is_object() ? j : json();
+}
+
+TEST(TeachEndToEndTest, PunishmentExtinguishesACommandFasterWithTwoLevels) {
+  const json two = RunExtinction({});
+  const json one = RunExtinction({"--ablate", "level2"});
+  ASSERT_TRUE(two.contains("extinction") && one.contains("extinction")) << two.dump() << one.dump();
+  const json& x2 = two["extinction"];
+  const json& x1 = one["extinction"];
+  // The command was learned (it fired at the first extinction trial), then
+  // punished until it stopped.
+  EXPECT_TRUE(x2["acted_per_trial"][0].get<bool>()) << x2.dump();
+  EXPECT_TRUE(x1["acted_per_trial"][0].get<bool>()) << x1.dump();
+  ASSERT_FALSE(x2["trials_to_stop"].is_null()) << x2.dump();
+  EXPECT_GE(x2["punished"].get<int>(), 1);
+  EXPECT_EQ(x2["punished"].get<int>(), x2["acted"].get<int>()) << "one press per trial in which it acted";
+  // Fig. 21: level 2 learns the punished state at once; level 1 alone needs
+  // many more punished trials (or never stops within the 80).
+  const int stop1 = x1["trials_to_stop"].is_null() ? 81 : x1["trials_to_stop"].get<int>();
+  EXPECT_LT(x2["trials_to_stop"].get<int>(), stop1) << x2.dump() << "\n" << x1.dump();
+  EXPECT_LT(x2["punished"].get<int>(), x1["punished"].get<int>()) << x2.dump() << "\n" << x1.dump();
+  RecordProperty("two_level_punished", std::to_string(x2["punished"].get<int>()));
+  RecordProperty("single_level_punished", std::to_string(x1["punished"].get<int>()));
+  std::printf("extinction: two-level stopped at trial %d (%d punished), single-level at %d (%d punished)\n",
+              x2["trials_to_stop"].get<int>(), x2["punished"].get<int>(), stop1, x1["punished"].get<int>());
+}
+
 TEST(TeachEndToEndTest, BadArgumentsAreOneLineErrors) {
   Daemon d("stepped");
   ASSERT_TRUE(d.ok()) << d.log();
@@ -112,6 +162,8 @@ TEST(TeachEndToEndTest, BadArgumentsAreOneLineErrors) {
   EXPECT_NE(r.err.find("does not exist"), std::string::npos) << r.err;
   const RunResult r2 = Sailctl(d.socket(), {"teach", "--corpus", "/tmp", "--basic", "one=9"});
   EXPECT_NE(r2.exit_code, 0);
+  const RunResult r3 = Sailctl(d.socket(), {"teach", "--corpus", "/tmp", "--basic", "one=1", "--extinguish", "two"});
+  EXPECT_NE(r3.exit_code, 0);
   EXPECT_EQ(Status(d.socket())["tick"], 0);  // nothing was sent
 }
 
