@@ -184,10 +184,14 @@ int main(int argc, char** argv) {
   if (!store.ok()) return Die("cannot open the snapshot store " + store_dir + ": " + store.status().ToString());
   storage::JournalOptions jopt;
   jopt.max_segment_bytes = journal_segment_bytes;
+  // --rollback-to ID: start from snapshot ID with the journal position at the
+  // journal's end (as a rollback does: the inputs after ID's are not replayed;
+  // they stay in the journal until compaction). The snapshot is verified
+  // first, and the head is moved only after the restore, the load and the
+  // replay have succeeded: a start that fails leaves the head (and the journal
+  // tail it still needs) as it was.
+  std::optional<storage::Head> rollback_head;
   if (rollback_to != 0) {
-    // Make ID the head, with the journal position at its end: like a
-    // rollback, the inputs after ID's are not replayed (they stay in the
-    // journal until compaction). The snapshot is verified first.
     auto row = store.value()->Get(rollback_to);
     if (!row.ok()) return Die("--rollback-to " + std::to_string(rollback_to) + ": " + row.status().ToString());
     storage::VerifyReport rep;
@@ -200,13 +204,10 @@ int main(int argc, char** argv) {
       if (!j.ok()) return Die("cannot open the input journal " + journal_dir + ": " + j.status().ToString());
       last = std::max(last, j.value()->last_seq());
     }
-    if (Status h = store.value()->SetHead(storage::Head{rollback_to, last}); !h.ok()) {
-      return Die("--rollback-to " + std::to_string(rollback_to) + ": " + h.ToString());
-    }
-    spdlog::warn("starting from snapshot {} (--rollback-to): inputs journaled after seq {} are not replayed",
-                 rollback_to, row->journal_seq);
+    rollback_head = storage::Head{rollback_to, last};
   }
-  auto head = store.value()->GetHead();
+  StatusOr<std::optional<storage::Head>> head =
+      rollback_head ? StatusOr<std::optional<storage::Head>>(rollback_head) : store.value()->GetHead();
   if (!head.ok()) return Die("cannot read the head snapshot in " + store_dir + ": " + head.status().ToString());
   std::optional<storage::SnapshotRow> head_row;
   if (head->has_value()) {
@@ -287,6 +288,10 @@ int main(int argc, char** argv) {
   loop.AttachSnapshots(std::move(sb));
   if (head_row) {
     if (Status s = loop.LoadSnapshot(*head_row); !s.ok()) {
+      if (rollback_head) {
+        return Die("--rollback-to " + std::to_string(rollback_to) + ": cannot load the snapshot's state: " +
+                   s.ToString() + " (the head is unchanged)");
+      }
       return Die("cannot load the state of the head snapshot " + std::to_string(head_row->id) + ": " + s.ToString());
     }
     spdlog::info("restored head snapshot {} (tick {}, journal seq {})", head_row->id, head_row->tick, head_seq);
@@ -299,6 +304,13 @@ int main(int argc, char** argv) {
     }
     spdlog::info("journal: replayed {} inputs in {:.1f} s", replayed,
                  std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+  }
+  if (rollback_head) {
+    if (Status h = store.value()->SetHead(*rollback_head); !h.ok()) {
+      return Die("--rollback-to " + std::to_string(rollback_to) + ": " + h.ToString());
+    }
+    spdlog::warn("starting from snapshot {} (--rollback-to): inputs journaled after seq {} are not replayed",
+                 rollback_to, head_row->journal_seq);
   }
 
   asio::io_context io(1);

@@ -533,8 +533,26 @@ void TickLoop::Run() {
     inputs_.clear();
   }
   FailAll(batch);
+  // Audio that was applied but not played to its end: with a journal it is
+  // persisted (journaled before it was buffered; the buffer is in the loop
+  // blob of the shutdown snapshot below, and in the journal replay either
+  // way), so it plays after the restart, and its key is remembered. The reply
+  // must say so: "not applied" would make a client without --id send it
+  // again and teach it twice. Without a journal it is lost: shutting_down.
   for (auto& p : pending_audio_) {
-    if (p.done) p.done({Status::FailedPrecondition("saild is shutting down"), true, {}});
+    if (!p.done) continue;
+    if (journal_ == nullptr) {
+      p.done({Status::FailedPrecondition("saild is shutting down"), true, {}});
+      continue;
+    }
+    const uint64_t tick = agent_->tick();
+    p.done({Status::Ok(), false,
+            {{"first_tick", p.first_tick},
+             {"tick", tick},
+             {"ticks", tick > p.first_tick ? tick - p.first_tick : 0},
+             {"pending_samples", p.end > audio_out_ ? p.end - audio_out_ : 0},
+             {"persisted", true},
+             {"resumes_after_restart", true}}});
   }
   pending_audio_.clear();
   JournalIdleTicks(true);

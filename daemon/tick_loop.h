@@ -28,7 +28,11 @@
 // buffered (reported as pending_samples) until more audio completes it.
 //
 // Shutdown: Stop() lets the current tick finish, fails all unapplied inputs
-// with shutting_down, calls Agent::Flush() and ends the thread.
+// with shutting_down, answers audio that was applied (journaled) but not yet
+// played to its end with an ok reply carrying "persisted": true,
+// "resumes_after_restart": true and pending_samples > 0 (it is in the journal
+// and the shutdown snapshot and plays after the restart; without a journal it
+// is shutting_down), snapshots, calls Agent::Flush() and ends the thread.
 #ifndef SAIL_DAEMON_TICK_LOOP_H_
 #define SAIL_DAEMON_TICK_LOOP_H_
 
@@ -231,6 +235,8 @@ class TickLoop {
   std::string BuildAppMeta() const;
   storage::SnapshotMeta CurrentMeta(const std::string& label, const std::string& kind) const;
   Status LoadAppMeta(std::string_view app_meta, uint64_t expect_hash);
+  // Checks a loop blob made at tick expect_tick; applies it only if apply.
+  Status ParseLoopState(std::string_view blob, uint64_t expect_tick, bool apply);
   void AfterCommit(uint64_t head_journal_seq);
 
   storage::Journal* journal_ = nullptr;

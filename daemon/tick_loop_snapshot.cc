@@ -110,7 +110,9 @@ std::string TickLoop::SaveLoopState() const {
   return out + c.data();
 }
 
-Status TickLoop::LoadLoopState(std::string_view blob) {
+Status TickLoop::LoadLoopState(std::string_view blob) { return ParseLoopState(blob, agent_->tick(), /*apply=*/true); }
+
+Status TickLoop::ParseLoopState(std::string_view blob, uint64_t expect_tick, bool apply) {
   SAIL_ASSIGN_OR_RETURN(std::string_view body, Unseal(blob, kLoopMagic, kLoopVersion, "loop state"));
   StateReader r(body);
   uint64_t tick = 0, n = 0;
@@ -152,10 +154,11 @@ Status TickLoop::LoadLoopState(std::string_view blob) {
     segs.push_back(std::move(seg));
   }
   if (!r.ok() || r.remaining() != 0) return Status::Corruption("loop state: trailing bytes");
-  if (tick != agent_->tick()) {
+  if (tick != expect_tick) {
     return Status::FailedPrecondition("loop state is for tick " + std::to_string(tick) + " but the agent is at tick " +
-                                      std::to_string(agent_->tick()));
+                                      std::to_string(expect_tick));
   }
+  if (!apply) return Status::Ok();
   // All checked: apply.
   imposed_action_ = static_cast<int>(ia);
   imposed_left_ = static_cast<int>(il);
@@ -445,9 +448,30 @@ void TickLoop::DoRollback(uint64_t id, const SnapshotDone& done) {
     if (done) done(target.status().WithContext("rollback"));
     return;
   }
-  if (auto m = ParseAppMeta(target->app_meta); !m.ok()) {
-    if (done) done(m.status().WithContext("rollback to snapshot " + std::to_string(id)));
+  // Check everything of the target that can be checked without its trees
+  // before anything is switched: the app_meta layout, the loop blob, the
+  // idempotency keys. (The agent blob is checked below, once the current
+  // state has been captured.)
+  const std::string what = "rollback to snapshot " + std::to_string(id);
+  auto parsed = ParseAppMeta(target->app_meta);
+  if (!parsed.ok()) {
+    if (done) done(parsed.status().WithContext(what));
     return;
+  }
+  if (target->tick < 0) {
+    if (done) done(Status::Corruption(what + ": negative tick in the catalog"));
+    return;
+  }
+  if (Status s = ParseLoopState(parsed->loop, static_cast<uint64_t>(target->tick), /*apply=*/false); !s.ok()) {
+    if (done) done(s.WithContext(what));
+    return;
+  }
+  {
+    IdempotencyKeys probe(config_.idempotency_capacity);
+    if (Status s = probe.Decode(target->keys); !s.ok()) {
+      if (done) done(s.WithContext(what + ": idempotency keys"));
+      return;
+    }
   }
   if (Status s = agent_->Flush(); !s.ok()) {
     if (done) done(s.WithContext("rollback: flushing the trees"));
@@ -461,6 +485,15 @@ void TickLoop::DoRollback(uint64_t id, const SnapshotDone& done) {
   std::vector<storage::PagedFile*> ptrs;
   for (auto& f : *files) ptrs.push_back(f.get());
   const storage::SnapshotMeta current = CurrentMeta("pre-rollback-" + std::to_string(id), "pre-rollback");
+  // The agent blob: LoadState into the current agent checks magic, checksum,
+  // version, agent shape (K, ablations) and layout, and puts the current state
+  // back on any failure. Only "another state_hash" is expected here (these are
+  // the current trees, not the target's); whatever it loads is replaced below
+  // (the target's or, on failure, `current`'s blob is loaded after the reopen).
+  if (Status s = agent_->LoadState(parsed->agent); !s.ok() && s.code() != StatusCode::kFailedPrecondition) {
+    if (done) done(s.WithContext(what));
+    return;
+  }
   // Audio applied but not yet played belongs to the state being replaced.
   for (auto& p : pending_audio_) {
     if (p.done) p.done({Status::FailedPrecondition("rolled back to snapshot " + std::to_string(id) +
@@ -472,18 +505,48 @@ void TickLoop::DoRollback(uint64_t id, const SnapshotDone& done) {
   storage::RestoreStats rs;
   auto undo = snap_.store->Rollback(id, ptrs, snap_.live_dir, current, &rs);
   files->clear();
-  auto reopened = snap_.reopen();
-  if (!reopened.ok()) {
-    // The durable state is consistent (head = the target or the undo
-    // snapshot), but this process has no agent: restart recovers it.
-    spdlog::critical("rollback: cannot reopen the agent ({}); exiting so that a restart recovers the head",
-                     reopened.status().ToString());
-    std::_Exit(3);
-  }
-  agent_ = std::move(*reopened);
+  const auto reopen_or_exit = [this](const char* when) {
+    auto reopened = snap_.reopen();
+    if (!reopened.ok()) {
+      // The durable state is consistent (head = the target or the undo
+      // snapshot), but this process has no agent: restart recovers it.
+      spdlog::critical("rollback: cannot reopen the agent {} ({}); exiting so that a restart recovers the head", when,
+                       reopened.status().ToString());
+      std::_Exit(3);
+    }
+    agent_ = std::move(*reopened);
+  };
+  reopen_or_exit(undo.ok() ? "over the target's trees" : "after the failed rollback");
   Status loaded = undo.ok() ? LoadAppMeta(target->app_meta, target->state_hash)
                             : LoadAppMeta(current.app_meta, current.state_hash);
   if (loaded.ok() && undo.ok()) loaded = keys_.Decode(target->keys);
+  Status late;  // the target's trees are live but its state does not load
+  if (!loaded.ok() && undo.ok()) {
+    // Put the replaced state back, so that neither this process nor a restart
+    // is left on a head it cannot load: head = the undo snapshot (it holds
+    // exactly the replaced state; its journal_seq is the current one) first,
+    // then its files (only the pages that differ from the target's), then its
+    // blobs. A failure in between exits: the head is then the undo snapshot
+    // and a restart restores it from scratch.
+    late = loaded.WithContext(what);
+    spdlog::error("{}; restoring the replaced state (snapshot {})", late.ToString(), undo->id);
+    agent_.reset();
+    Status back = snap_.store->SetHead(storage::Head{undo->id, current.journal_seq});
+    if (!back.ok()) {
+      spdlog::critical("rollback: cannot make the undo snapshot {} the head again ({}); start with "
+                       "saild --rollback-to {}",
+                       undo->id, back.ToString(), undo->id);
+      std::_Exit(3);
+    }
+    back = snap_.store->Restore(undo->id, snap_.live_dir, /*basis=*/id);
+    if (!back.ok()) {
+      spdlog::critical("rollback: cannot restore the undo snapshot {} ({}); exiting so that a restart recovers it",
+                       undo->id, back.ToString());
+      std::_Exit(3);
+    }
+    reopen_or_exit("over the restored trees");
+    loaded = LoadAppMeta(current.app_meta, current.state_hash);
+  }
   if (!loaded.ok()) {
     spdlog::critical("rollback: cannot load the state blob ({}); exiting so that a restart recovers the head",
                      loaded.ToString());
@@ -493,9 +556,10 @@ void TickLoop::DoRollback(uint64_t id, const SnapshotDone& done) {
   if (head.ok() && head->has_value()) head_id_.store((*head)->snapshot_id);
   journaled_tick_ = agent_->tick();
   ++status_version_;
-  if (!undo.ok()) {
-    spdlog::error("rollback to snapshot {} failed, state unchanged: {}", id, undo.status().ToString());
-    if (done) done(undo.status());
+  if (!undo.ok() || !late.ok()) {
+    const Status err = undo.ok() ? late : undo.status();
+    spdlog::error("rollback to snapshot {} failed, state unchanged: {}", id, err.ToString());
+    if (done) done(err);
     return;
   }
   const double ms = MsSince(t0);

@@ -14,6 +14,7 @@
 #include <future>
 #include <memory>
 #include <numbers>
+#include <thread>
 
 #include "daemon/tick_loop.h"
 #include "tests/daemon/tick_loop_util.h"
@@ -21,6 +22,7 @@
 #include "storage/journal.h"
 #include "storage/snapshot_store.h"
 #include "util/env.h"
+#include "util/hash.h"
 
 namespace sail::daemon {
 namespace {
@@ -313,6 +315,226 @@ TEST(TickLoopSnapshotTest, FaultAtEverySnapshotSiteIsReportedAndChangesNothing) 
   std::printf("[ info ] %d snapshot fault sites (%d failed as injected), %d rollback faults refused cleanly\n", sites,
               failures, rb_failures);
   (void)loop->Stop();
+}
+
+
+// Known problem 1 (docs/storage.md): a rollback whose target's state cannot be
+// loaded over its trees (here: the agent reopened after the switch has other
+// parameters, so the state_hash differs, as for a snapshot saved under other
+// --param values) used to exit saild after the live files and the head had
+// been switched, and the restart failed on the same head. Now the replaced
+// state is put back: the reply is the error, tick and state_hash are those
+// before, the head is the undo snapshot (the same state), learning goes on,
+// and a restart from the head (restore + load) reproduces it.
+TEST(TickLoopSnapshotTest, RollbackWhoseTargetCannotLoadPutsTheReplacedStateBack) {
+  Dirs d("sail_tick_loop_snapshot_bad_target");
+  auto store = storage::SnapshotStore::Open(Env::Default(), d.Sub("store"));
+  ASSERT_TRUE(store.ok()) << store.status().ToString();
+  auto journal = storage::Journal::Open(Env::Default(), d.Sub("journal"));
+  ASSERT_TRUE(journal.ok());
+  const std::string live = d.Sub("live");
+  auto loop = MakeLoop(live);
+  loop->AttachJournal(journal.value().get());
+  auto other_params = std::make_shared<std::atomic<bool>>(false);
+  SnapshotBinding b;
+  b.store = store.value().get();
+  b.env = Env::Default();
+  b.live_dir = live;
+  b.reopen = [live, other_params] {
+    engine::AgentConfig cfg = AgentCfg(live);
+    if (other_params->exchange(false)) cfg.params.value.theta += 0.01;
+    return engine::Agent::Open(cfg);
+  };
+  loop->AttachSnapshots(std::move(b));
+  loop->Start();
+  Feed(*loop, Part(1, 3));
+  auto s1 = Snapshot(*loop, "one");
+  ASSERT_TRUE(s1.ok()) << s1.status().ToString();
+  Feed(*loop, Part(2, 3));
+  auto s2 = Snapshot(*loop, "two");
+  ASSERT_TRUE(s2.ok()) << s2.status().ToString();
+  Feed(*loop, Part(3, 2));
+  const nlohmann::json before = StatusOf(*loop);
+  other_params->store(true);
+  auto r = Rollback(*loop, std::stoull((*s1)["id"].get<std::string>()));
+  ASSERT_FALSE(r.ok());
+  EXPECT_NE(r.status().ToString().find("state_hash"), std::string::npos) << r.status().ToString();
+  const nlohmann::json after = StatusOf(*loop);
+  EXPECT_EQ(after["tick"], before["tick"]);
+  EXPECT_EQ(after["state_hash"], before["state_hash"]);
+  EXPECT_EQ(after["buffered_samples"], before["buffered_samples"]);
+  auto head = store.value()->GetHead();
+  ASSERT_TRUE(head.ok() && head->has_value());
+  auto undo = store.value()->Get((*head)->snapshot_id);
+  ASSERT_TRUE(undo.ok());
+  EXPECT_EQ(undo->kind, "pre-rollback");
+  EXPECT_EQ(HexU64(undo->state_hash), before["state_hash"].get<std::string>());
+  EXPECT_EQ(after["head"].get<std::string>(), std::to_string(undo->id));
+  // The keys stayed those of now: part 3 is a duplicate, part 1 too.
+  std::vector<Input> p3 = Part(3, 2);
+  EXPECT_TRUE(SubmitAndWait(*loop, std::move(p3[0])).result.value("duplicate", false));
+  Feed(*loop, Part(4, 2));
+  const nlohmann::json more = StatusOf(*loop);
+  // A clean rollback works afterwards, and its undo returns here exactly.
+  auto ok = Rollback(*loop, std::stoull((*s2)["id"].get<std::string>()));
+  ASSERT_TRUE(ok.ok()) << ok.status().ToString();
+  EXPECT_EQ((*ok)["state_hash"], (*s2)["state_hash"]);
+  auto back = Rollback(*loop, std::stoull((*ok)["undo"].get<std::string>()));
+  ASSERT_TRUE(back.ok()) << back.status().ToString();
+  EXPECT_EQ(StatusOf(*loop)["state_hash"], more["state_hash"]);
+  (void)loop->Stop();
+  // A restart from the head (the last undo snapshot, which holds `more`)
+  // restores and loads.
+  auto h = store.value()->GetHead();
+  ASSERT_TRUE(h.ok() && h->has_value());
+  auto row = store.value()->Get((*h)->snapshot_id);
+  ASSERT_TRUE(row.ok());
+  ASSERT_TRUE(store.value()->Restore(row->id, d.Sub("live2"), 0).ok());
+  auto rec = MakeLoop(d.Sub("live2"));
+  Status ls = rec->LoadSnapshot(*row);
+  ASSERT_TRUE(ls.ok()) << ls.ToString();
+  rec->Start();
+  EXPECT_EQ(StatusOf(*rec)["state_hash"], more["state_hash"]);
+  (void)rec->Stop();
+  storage::VerifyReport rep;
+  EXPECT_TRUE(store.value()->Verify(0, &rep).ok());
+}
+
+// Known problem 1, checked before the switch: a target whose loop blob,
+// agent blob or keys are damaged or of another agent shape is refused with
+// nothing switched (no undo snapshot, head and live files unchanged).
+TEST(TickLoopSnapshotTest, RollbackToAnUnloadableTargetIsRefusedBeforeTheSwitch) {
+  Dirs d("sail_tick_loop_snapshot_refused_target");
+  auto store = storage::SnapshotStore::Open(Env::Default(), d.Sub("store"));
+  ASSERT_TRUE(store.ok());
+  auto journal = storage::Journal::Open(Env::Default(), d.Sub("journal"));
+  ASSERT_TRUE(journal.ok());
+  // A snapshot made by a K = 2 agent, in the same store.
+  uint64_t foreign = 0;
+  {
+    engine::AgentConfig cfg = AgentCfg(d.Sub("live_k2"));
+    cfg.effectors = 2;
+    auto agent = engine::Agent::Open(cfg);
+    ASSERT_TRUE(agent.ok());
+    TickLoopConfig tc;
+    tc.clock = ClockMode::kStepped;
+    tc.rt_priority = 0;
+    TickLoop k2(std::move(agent).value(), tc);
+    SnapshotBinding b;
+    b.store = store.value().get();
+    b.env = Env::Default();
+    b.live_dir = d.Sub("live_k2");
+    b.reopen = [cfg] { return engine::Agent::Open(cfg); };
+    k2.AttachSnapshots(std::move(b));
+    k2.Start();
+    std::vector<Input> part = Part(1, 1);
+    for (Input& in : part) {
+      if (in.kind == Input::Kind::kImpose) in.value = 1;
+    }
+    Feed(k2, part);
+    auto s = Snapshot(k2, "k2");
+    ASSERT_TRUE(s.ok()) << s.status().ToString();
+    foreign = std::stoull((*s)["id"].get<std::string>());
+    (void)k2.Stop();
+  }
+  auto loop = MakeLoop(d.Sub("live"));
+  loop->AttachJournal(journal.value().get());
+  Bind(*loop, store.value().get(), Env::Default(), d.Sub("live"));
+  loop->Start();
+  Feed(*loop, Part(2, 2));
+  auto mine = Snapshot(*loop, "mine");
+  ASSERT_TRUE(mine.ok()) << mine.status().ToString();
+  Feed(*loop, Part(3, 1));
+  const nlohmann::json before = StatusOf(*loop);
+  auto list0 = store.value()->List();
+  ASSERT_TRUE(list0.ok());
+  auto r = Rollback(*loop, foreign);
+  ASSERT_FALSE(r.ok());
+  EXPECT_EQ(r.status().code(), StatusCode::kInvalidArgument) << r.status().ToString();
+  const nlohmann::json after = StatusOf(*loop);
+  EXPECT_EQ(after["tick"], before["tick"]);
+  EXPECT_EQ(after["state_hash"], before["state_hash"]);
+  EXPECT_EQ(after["head"], (*mine)["id"]);
+  auto list1 = store.value()->List();
+  ASSERT_TRUE(list1.ok());
+  EXPECT_EQ(list1->size(), list0->size());  // no undo snapshot: nothing was switched
+  Feed(*loop, Part(4, 1));
+  (void)loop->Stop();
+}
+
+// Known problem 3: audio that was journaled and applied but not yet played at
+// shutdown is persisted (journal, shutdown snapshot): the reply says so
+// (ok, "persisted", pending_samples > 0) instead of shutting_down ("not
+// applied"), and a restart plays the rest of it: the end state equals an
+// uninterrupted run's.
+TEST(TickLoopSnapshotTest, AudioUnplayedAtShutdownIsAnsweredPersistedAndPlaysAfterRestart) {
+  Dirs d("sail_tick_loop_snapshot_unplayed");
+  Input long_audio;
+  long_audio.kind = Input::Kind::kAudio;
+  long_audio.key = "long";
+  for (int i = 0; i < 11025 * 60; ++i) {
+    long_audio.samples.push_back(static_cast<float>(0.2 * std::sin(2 * std::numbers::pi * (350.0 + i % 7) * i / 11025.0)));
+  }
+  nlohmann::json want;
+  {
+    auto ref = MakeLoop("");
+    ref->Start();
+    Feed(*ref, Part(1, 1));
+    const InputResult r = SubmitAndWait(*ref, long_audio);
+    ASSERT_TRUE(r.status.ok());
+    Feed(*ref, Part(2, 1));
+    want = StatusOf(*ref);
+    (void)ref->Stop();
+  }
+  auto store = storage::SnapshotStore::Open(Env::Default(), d.Sub("store"));
+  ASSERT_TRUE(store.ok());
+  auto journal = storage::Journal::Open(Env::Default(), d.Sub("journal"));
+  ASSERT_TRUE(journal.ok());
+  InputResult reply;
+  {
+    auto loop = MakeLoop(d.Sub("live"));
+    loop->AttachJournal(journal.value().get());
+    Bind(*loop, store.value().get(), Env::Default(), d.Sub("live"));
+    loop->Start();
+    Feed(*loop, Part(1, 1));
+    const uint64_t t0 = StatusOf(*loop)["tick"].get<uint64_t>();
+    auto p = std::make_shared<std::promise<InputResult>>();
+    auto f = p->get_future();
+    Input in = long_audio;
+    in.done = [p](InputResult r) { p->set_value(std::move(r)); };
+    loop->Submit(std::move(in));
+    // Wait until it is being played (journaled and buffered), then stop.
+    while (StatusOf(*loop)["tick"].get<uint64_t>() < t0 + 20) std::this_thread::yield();
+    (void)loop->Stop();
+    reply = f.get();
+  }
+  ASSERT_TRUE(reply.status.ok()) << reply.status.ToString();
+  EXPECT_FALSE(reply.shutting_down);
+  EXPECT_TRUE(reply.result.value("persisted", false)) << reply.result.dump();
+  EXPECT_GT(reply.result.value("pending_samples", uint64_t{0}), 0u) << reply.result.dump();
+  // Restart as saild does: the shutdown snapshot is the head; the rest of the
+  // audio is in its loop blob. A re-send with the key is a duplicate.
+  auto h = store.value()->GetHead();
+  ASSERT_TRUE(h.ok() && h->has_value());
+  auto row = store.value()->Get((*h)->snapshot_id);
+  ASSERT_TRUE(row.ok());
+  EXPECT_EQ(row->kind, "shutdown");
+  EXPECT_EQ(row->journal_seq, journal.value()->last_seq());
+  ASSERT_TRUE(store.value()->Restore(row->id, d.Sub("live"), 0).ok());
+  auto rec = MakeLoop(d.Sub("live"));
+  rec->AttachJournal(journal.value().get());
+  Bind(*rec, store.value().get(), Env::Default(), d.Sub("live"));
+  ASSERT_TRUE(rec->LoadSnapshot(*row).ok());
+  uint64_t n = 0;
+  ASSERT_TRUE(rec->Replay(*journal.value(), row->journal_seq, &n).ok());
+  EXPECT_EQ(n, 0u);
+  rec->Start();
+  EXPECT_TRUE(SubmitAndWait(*rec, long_audio).result.value("duplicate", false));
+  Feed(*rec, Part(2, 1));
+  const nlohmann::json got = StatusOf(*rec);
+  EXPECT_EQ(got["tick"], want["tick"]);
+  EXPECT_EQ(got["state_hash"], want["state_hash"]);
+  (void)rec->Stop();
 }
 
 }  // namespace

@@ -320,6 +320,55 @@ TEST_F(SnapshotTest, VerifyFindsAFlippedByteAndADamagedHeadIsRefused) {
               segs.size());
 }
 
+// Known problem 2 (docs/storage.md): a `saild --rollback-to ID` that fails
+// after the verify (here: ID's state does not load, because the agent was
+// started with another --param, so the state_hash differs) used to have moved
+// the head to ID already: the next normal start came up at ID's state, the old
+// head's journal tail counted as consumed. Now the head moves only after the
+// restore, the load and the replay succeed: the next start is where it was.
+TEST_F(SnapshotTest, FailedRollbackToLeavesTheHeadAndItsJournalTail) {
+  SaildProcess d(dir_ + "/mem");
+  ASSERT_TRUE(d.Start()) << d.log();
+  json one, two, latest;
+  {
+    auto c = client::Connection::Open(d.socket());
+    ASSERT_TRUE(c.ok());
+    Send(**c, Part(40, 2));
+    one = Ok(**c, "snapshot.create", {{"label", "one"}});
+    Send(**c, Part(41, 2));
+    two = Ok(**c, "snapshot.create", {{"label", "two"}});
+    Send(**c, Part(42, 2));  // the journal tail after the head
+    latest = Ok(**c, "status");
+  }
+  d.Kill();
+  SaildProcess bad(d.memory(), {"--rollback-to", one["id"].get<std::string>(), "--param", "value.theta=0.13"});
+  EXPECT_FALSE(bad.Start());
+  EXPECT_NE(bad.exit_status(), 0);
+  EXPECT_NE(bad.log().find("the head is unchanged"), std::string::npos) << bad.log();
+  SaildProcess again(d.memory());
+  ASSERT_TRUE(again.Start()) << again.log();
+  {
+    auto c = client::Connection::Open(again.socket());
+    ASSERT_TRUE(c.ok());
+    const json st = Ok(**c, "status");
+    EXPECT_EQ(st["head"], two["id"]);
+    EXPECT_EQ(st["tick"], latest["tick"]);
+    EXPECT_EQ(st["state_hash"], latest["state_hash"]);
+    // And a --rollback-to that works still moves it (after the restart).
+  }
+  again.Kill();
+  SaildProcess good(d.memory(), {"--rollback-to", one["id"].get<std::string>()});
+  ASSERT_TRUE(good.Start()) << good.log();
+  {
+    auto c = client::Connection::Open(good.socket());
+    ASSERT_TRUE(c.ok());
+    const json st = Ok(**c, "status");
+    EXPECT_EQ(st["head"], one["id"]);
+    EXPECT_EQ(st["state_hash"], one["state_hash"]);
+  }
+  good.Kill();
+}
+
 // Realtime: ticks keep coming while snapshots are captured and written; a
 // rollback goes back in time and the clock goes on from there; a restart
 // after kill -9 starts from the head (idle ticks are in the journal).
