@@ -18,7 +18,7 @@ endif()
 # saild needs the real agent (engine/agent: sail_agent).
 if(TARGET sail_agent)
   add_executable(saild main.cc)
-  target_link_libraries(saild PRIVATE sail_daemon sail_agent CLI11::CLI11)
+  target_link_libraries(saild PRIVATE sail_daemon sail_agent sail_storage_live CLI11::CLI11)
   target_compile_definitions(saild PRIVATE SAIL_VERSION="${PROJECT_VERSION}")
   sail_warnings(saild)
   target_compile_options(saild PRIVATE -Wno-null-dereference)

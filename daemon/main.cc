@@ -41,6 +41,7 @@
 #include "engine/agent/agent.h"
 #include "protocol/commands.h"
 #include "storage/journal.h"
+#include "storage/live_file_system.h"
 #include "storage/snapshot_store.h"
 #include "util/env.h"
 
@@ -257,6 +258,9 @@ int main(int argc, char** argv) {
   engine::AgentConfig acfg;
   acfg.effectors = effectors;
   acfg.memory_dir = live_dir;
+  // The live trees are a cache of head snapshot + journal: no syncs
+  // (storage/live_file_system.h; docs/storage.md §9c).
+  acfg.fs = storage::DefaultLiveFileSystem();
   for (const auto& a : ablate) {
     if (a == "ptree") acfg.ablate.ptree = true;
     if (a == "attention") acfg.ablate.attention = true;

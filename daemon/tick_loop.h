@@ -38,6 +38,7 @@
 
 #include <atomic>
 #include <chrono>
+#include <map>
 #include <condition_variable>
 #include <cstdint>
 #include <deque>
@@ -231,7 +232,16 @@ class TickLoop {
   Status SnapshotRefusal();
   void DoSnapshotCreate(const std::string& label, const std::string& kind, const SnapshotDone& done);
   void DoRollback(uint64_t id, const SnapshotDone& done);
-  StatusOr<std::vector<std::unique_ptr<storage::PagedFile>>> OpenLiveFiles();
+  // Chunk checksums of the live IHDR arenas ("<tree>/<file>" -> the side
+  // file's table), as of the head.
+  using ArenaSums = std::map<std::string, std::vector<uint64_t>>;
+  // The live files as PagedFiles with what changed since the head marked
+  // dirty (arenas: by chunk-checksum diff against sums_base_; the rest:
+  // everything). *sums_now gets the arenas' current tables.
+  StatusOr<std::vector<std::unique_ptr<storage::PagedFile>>> OpenLiveFiles(ArenaSums* sums_now = nullptr,
+                                                                           uint64_t* arena_bytes_marked = nullptr);
+  // sums_base_ = the live arenas' tables (the live files equal the head).
+  void ResetArenaSums();
   std::string BuildAppMeta() const;
   storage::SnapshotMeta CurrentMeta(const std::string& label, const std::string& kind) const;
   Status LoadAppMeta(std::string_view app_meta, uint64_t expect_hash);
@@ -268,7 +278,8 @@ class TickLoop {
   bool closing_ = false;  // GUARDED_BY(mu_) (written once, at shutdown); read on the tick thread
   SnapshotBinding snap_;
   std::atomic<uint64_t> head_id_{0};
-  std::atomic<bool> timer_pending_{false};  // a "timer" snapshot is queued or being written
+  std::atomic<bool> timer_pending_{false};
+  ArenaSums sums_base_;            // tick thread: the arenas' chunk checksums as of the head  // a "timer" snapshot is queued or being written
   std::thread writer_;             // commits the last capture
   uint64_t snapshots_taken_ = 0;   // by this process
   uint64_t snapshots_committed_ = 0;  // writer thread only (writers are joined in turn)

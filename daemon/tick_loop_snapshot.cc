@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cstdlib>
+#include <cstring>
 #include <utility>
 
 #include <spdlog/spdlog.h>
@@ -237,33 +238,152 @@ Status TickLoop::LoadSnapshot(const storage::SnapshotRow& row) {
   SAIL_RETURN_IF_ERROR(LoadAppMeta(row.app_meta, row.state_hash).WithContext("snapshot " + std::to_string(row.id)));
   SAIL_RETURN_IF_ERROR(keys_.Decode(row.keys).WithContext("snapshot " + std::to_string(row.id)));
   head_id_.store(row.id);
+  // REQUIRES (restart recovery): the live files were restored from row.
+  ResetArenaSums();
   return Status::Ok();
 }
 
-StatusOr<std::vector<std::unique_ptr<storage::PagedFile>>> TickLoop::OpenLiveFiles() {
-  // Every regular file in live_dir and one level of subdirectories (the
-  // trees' directories), sorted. Each is marked all dirty: the store reads and
-  // checksums every page and writes only those whose checksum changed.
-  std::vector<std::unique_ptr<storage::PagedFile>> files;
-  Env* env = snap_.env;
-  SAIL_ASSIGN_OR_RETURN(std::vector<std::string> top, env->GetChildren(snap_.live_dir));
-  auto add = [&](const std::string& name) -> Status {
-    SAIL_ASSIGN_OR_RETURN(auto f, storage::PreadPagedFile::Open(env, snap_.live_dir + "/" + name, name, 4096));
-    f->MarkAllDirty();
-    files.push_back(std::move(f));
-    return Status::Ok();
-  };
+namespace {
+
+// An IHDR arena's layout, read from its file (engine/ihdr/arena.cc
+// DiskHeader, docs/ihdr.md "Formats"): the header page [0, header_bytes)
+// then records of `stride` bytes; chunk c = records [c*rpc, (c+1)*rpc).
+struct ArenaLayout {
+  uint64_t header_bytes = 0, stride = 0, count = 0, records_per_chunk = 0;
+};
+constexpr uint64_t kArenaHeaderPage = 4096;
+constexpr std::string_view kArenaSumMagic = "SAILSUM1";
+
+uint32_t U32At(const char* p) {
+  uint32_t v;
+  std::memcpy(&v, p, 4);
+  return v;
+}
+uint64_t U64At(const char* p) {
+  uint64_t v;
+  std::memcpy(&v, p, 8);
+  return v;
+}
+
+// The header of the arena at path, checked (its own checksum covers bytes
+// [0, 4088)); kCorruption if it does not parse.
+StatusOr<ArenaLayout> ReadArenaLayout(Env* env, const std::string& path) {
+  SAIL_ASSIGN_OR_RETURN(auto f, env->NewRandomAccessFile(path));
+  std::string h(kArenaHeaderPage, '\0');
+  SAIL_RETURN_IF_ERROR(f->ReadExact(0, h.size(), h.data()));
+  if (U64At(h.data() + kArenaHeaderPage - 8) != Checksum64(h.data(), kArenaHeaderPage - 8)) {
+    return Status::Corruption(path + ": arena header checksum mismatch");
+  }
+  ArenaLayout l;
+  l.header_bytes = U32At(h.data() + 16);
+  l.stride = U32At(h.data() + 20);
+  l.count = U64At(h.data() + 24);
+  l.records_per_chunk = U32At(h.data() + 40);
+  if (l.header_bytes != kArenaHeaderPage || l.stride == 0 || l.records_per_chunk == 0) {
+    return Status::Corruption(path + ": unexpected arena layout");
+  }
+  return l;
+}
+
+// The chunk checksums of an arena's side file "<arena>.sum" (format in
+// engine/ihdr/arena.cc SumFile: "SAILSUM1" | u64 chunks | chunks x u64 |
+// u64 Checksum64(all before)).
+StatusOr<std::vector<uint64_t>> ReadArenaSums(Env* env, const std::string& sum_path) {
+  std::string b;
+  SAIL_RETURN_IF_ERROR(env->ReadFileToString(sum_path, &b));
+  if (b.size() < 24 || std::string_view(b).substr(0, 8) != kArenaSumMagic ||
+      U64At(b.data() + b.size() - 8) != Checksum64(b.data(), b.size() - 8)) {
+    return Status::Corruption(sum_path + ": not an intact arena checksum table");
+  }
+  const uint64_t chunks = U64At(b.data() + 8);
+  if (b.size() != 24 + chunks * 8) return Status::Corruption(sum_path + ": wrong chunk count");
+  std::vector<uint64_t> sums(chunks);
+  if (chunks > 0) std::memcpy(sums.data(), b.data() + 16, chunks * 8);
+  return sums;
+}
+
+// The names ("<tree>/<file>" or "<file>") of the regular files in live_dir
+// and one level of subdirectories, sorted.
+StatusOr<std::vector<std::string>> LiveFileNames(Env* env, const std::string& live_dir) {
+  std::vector<std::string> names;
+  SAIL_ASSIGN_OR_RETURN(std::vector<std::string> top, env->GetChildren(live_dir));
   for (const std::string& n : top) {
-    if (auto sub = env->GetChildren(snap_.live_dir + "/" + n); sub.ok()) {
+    if (auto sub = env->GetChildren(live_dir + "/" + n); sub.ok()) {
       for (const std::string& c : *sub) {
-        if (env->GetChildren(snap_.live_dir + "/" + n + "/" + c).ok()) continue;  // deeper: not ours
-        SAIL_RETURN_IF_ERROR(add(n + "/" + c));
+        if (env->GetChildren(live_dir + "/" + n + "/" + c).ok()) continue;  // deeper: not ours
+        names.push_back(n + "/" + c);
       }
     } else {
-      SAIL_RETURN_IF_ERROR(add(n));
+      names.push_back(n);
     }
   }
+  std::sort(names.begin(), names.end());
+  return names;
+}
+
+bool IsArena(const std::vector<std::string>& names, const std::string& n) {
+  return std::binary_search(names.begin(), names.end(), n + ".sum");
+}
+
+}  // namespace
+
+StatusOr<std::vector<std::unique_ptr<storage::PagedFile>>> TickLoop::OpenLiveFiles(ArenaSums* sums_now,
+                                                                                    uint64_t* arena_bytes_marked) {
+  // Every regular file in live_dir and one level of subdirectories (the
+  // trees' directories). What is marked dirty (the store reads and checksums
+  // those pages and writes only those whose checksum differs from the head's):
+  //  - an IHDR arena whose chunk checksums are known for the head (sums_base_,
+  //    the side file "<arena>.sum" as it was at the last capture or restore):
+  //    its header page and the pages of every chunk whose checksum changed or
+  //    that is new. The side file is exact after Agent::Flush() (the arena
+  //    recomputes every chunk it touched), so this is exactly what changed,
+  //    and Capture's cost follows the changes, not the memory size;
+  //  - everything else (small files, side files, an arena without a known
+  //    base: the first snapshot after a start with no head, or a side file
+  //    that does not parse): every page.
+  std::vector<std::unique_ptr<storage::PagedFile>> files;
+  Env* env = snap_.env;
+  SAIL_ASSIGN_OR_RETURN(std::vector<std::string> names, LiveFileNames(env, snap_.live_dir));
+  for (const std::string& name : names) {
+    const std::string path = snap_.live_dir + "/" + name;
+    SAIL_ASSIGN_OR_RETURN(auto f, storage::PreadPagedFile::Open(env, path, name, 4096));
+    bool marked = false;
+    if (IsArena(names, name)) {
+      auto layout = ReadArenaLayout(env, path);
+      auto sums = ReadArenaSums(env, path + ".sum");
+      if (layout.ok() && sums.ok()) {
+        const auto base = sums_base_.find(name);
+        if (base != sums_base_.end()) {
+          const uint64_t chunk_bytes = layout->records_per_chunk * layout->stride;
+          f->MarkDirty(0, kArenaHeaderPage);
+          for (uint64_t c = 0; c < sums->size(); ++c) {
+            if (c < base->second.size() && base->second[c] == (*sums)[c]) continue;
+            f->MarkDirty(layout->header_bytes + c * chunk_bytes, chunk_bytes);
+            if (arena_bytes_marked != nullptr) *arena_bytes_marked += chunk_bytes;
+          }
+          marked = true;
+        }
+        if (sums_now != nullptr) (*sums_now)[name] = std::move(*sums);
+      }
+    }
+    if (!marked) f->MarkAllDirty();
+    files.push_back(std::move(f));
+  }
   return files;
+}
+
+void TickLoop::ResetArenaSums() {
+  // The live files equal the head now (restored, or rolled back): their side
+  // files are the base the next capture diffs against.
+  sums_base_.clear();
+  if (snap_.env == nullptr) return;
+  auto names = LiveFileNames(snap_.env, snap_.live_dir);
+  if (!names.ok()) return;
+  for (const std::string& name : *names) {
+    if (!IsArena(*names, name)) continue;
+    auto sums = ReadArenaSums(snap_.env, snap_.live_dir + "/" + name + ".sum");
+    if (sums.ok()) sums_base_[name] = std::move(*sums);
+  }
 }
 
 bool TickLoop::PushControl(std::function<void()> fn) {
@@ -358,17 +478,26 @@ void TickLoop::DoSnapshotCreate(const std::string& label, const std::string& kin
   // The arenas' headers and checksum side files must be current.
   if (Status s = agent_->Flush(); !s.ok()) return fail(s.WithContext("snapshot: flushing the trees"));
   const double flush_ms = MsSince(t0);
-  auto files = OpenLiveFiles();
+  ArenaSums sums_now;
+  uint64_t arena_bytes_marked = 0;
+  auto files = OpenLiveFiles(&sums_now, &arena_bytes_marked);
   if (!files.ok()) return fail(files.status().WithContext("snapshot: opening the live files"));
   std::vector<storage::PagedFile*> ptrs;
   for (auto& f : *files) ptrs.push_back(f.get());
+  const double files_ms = MsSince(t0) - flush_ms;
+  const auto t_meta = Clock::now();
   const storage::SnapshotMeta meta = CurrentMeta(label, kind);
+  const double meta_ms = MsSince(t_meta);
   storage::CreateStats stats;
   auto pending = snap_.store->Capture(ptrs, meta, /*set_head=*/true, &stats);
   files->clear();
   if (!pending.ok()) return fail(pending.status().WithContext("snapshot"));
+  // The capture is the new base of the diff (a failed commit's pages are
+  // carried by the store into the next snapshot).
+  sums_base_ = std::move(sums_now);
   const double capture_ms = MsSince(t0);
-  writer_ = std::thread([this, p = std::move(*pending), done, capture_ms, flush_ms, stats]() mutable {
+  writer_ = std::thread([this, p = std::move(*pending), done, capture_ms, flush_ms, files_ms, meta_ms, stats,
+                         arena_bytes_marked]() mutable {
     const auto t1 = Clock::now();
     auto row = snap_.store->Commit(std::move(p));
     const double commit_ms = MsSince(t1);
@@ -384,7 +513,8 @@ void TickLoop::DoSnapshotCreate(const std::string& label, const std::string& kin
     // Back to the tick thread for the journal and the status. Never refused:
     // the tick thread joins the writer and runs this before it closes.
     std::lock_guard lk(mu_);
-    writer_results_.push_back([this, row = std::move(row), done, capture_ms, flush_ms, commit_ms, stats, gc, gc_status] {
+    writer_results_.push_back([this, row = std::move(row), done, capture_ms, flush_ms, files_ms, meta_ms, commit_ms,
+                               stats, arena_bytes_marked, gc, gc_status] {
       if (!row.ok()) {
         ++snapshot_errors_;
         snapshot_error_ = row.status().ToString();
@@ -406,10 +536,14 @@ void TickLoop::DoSnapshotCreate(const std::string& label, const std::string& kin
                             {"journal_seq", row->journal_seq},
                             {"bytes", row->bytes},
                             {"written_bytes", row->written_bytes},
+                            {"pages_total", stats.pages_total},
                             {"pages_examined", stats.pages_examined},
+                            {"arena_bytes_marked", arena_bytes_marked},
                             {"pages_written", stats.pages_written},
                             {"capture_ms", capture_ms},
                             {"flush_ms", flush_ms},
+                            {"files_ms", files_ms},
+                            {"meta_ms", meta_ms},
                             {"commit_ms", commit_ms},
                             {"snapshots_deleted", gc.snapshots_deleted},
                             {"segments_deleted", gc.segments_deleted}});
@@ -554,6 +688,7 @@ void TickLoop::DoRollback(uint64_t id, const SnapshotDone& done) {
   }
   auto head = snap_.store->GetHead();
   if (head.ok() && head->has_value()) head_id_.store((*head)->snapshot_id);
+  ResetArenaSums();  // the live files equal the head again (whichever path got here)
   journaled_tick_ = agent_->tick();
   ++status_version_;
   if (!undo.ok() || !late.ok()) {

@@ -13,16 +13,21 @@
 
 namespace sail::engine {
 
-RegressorFactory MakeTreeFactory(const std::string& memory_dir) {
-  return [memory_dir](const TreeSpec& spec) -> StatusOr<std::unique_ptr<Regressor>> {
+namespace {
+RegressorFactory TreeFactory(const std::string& memory_dir, ihdr::FileSystem* fs) {
+  return [memory_dir, fs](const TreeSpec& spec) -> StatusOr<std::unique_ptr<Regressor>> {
     RegressorOptions o;
     o.kind = spec.brute_force ? RegressorKind::kNearestNeighbor : RegressorKind::kIhdr;
     o.shape = spec.shape;
     o.params = spec.params;
+    o.fs = fs;
     if (!memory_dir.empty()) o.directory = (std::filesystem::path(memory_dir) / spec.name).string();
     return OpenRegressor(o);
   };
 }
+}  // namespace
+
+RegressorFactory MakeTreeFactory(const std::string& memory_dir) { return TreeFactory(memory_dir, nullptr); }
 
 namespace {
 
@@ -255,7 +260,7 @@ StatusOr<std::unique_ptr<Agent>> Agent::Open(const AgentConfig& config) {
   cc.effectors = config.effectors;
   cc.ablate = config.ablate;
   cc.params = config.params;
-  SAIL_ASSIGN_OR_RETURN(auto core, TwoLevelCore::Create(cc, MakeTreeFactory(config.memory_dir)));
+  SAIL_ASSIGN_OR_RETURN(auto core, TwoLevelCore::Create(cc, TreeFactory(config.memory_dir, config.fs)));
   return std::unique_ptr<Agent>(new AgentImpl(config, std::move(core)));
 }
 

@@ -27,6 +27,10 @@
 
 namespace sail::engine {
 
+namespace ihdr {
+class FileSystem;  // engine/ihdr/file.h
+}  // namespace ihdr
+
 inline constexpr int kSampleRate = 11025;
 inline constexpr int kHopSamples = 200;  // one tick
 
@@ -43,6 +47,11 @@ struct AgentConfig {
   Ablations ablate;
   // Memory directory for the trees' files; empty = anonymous memory (tests).
   std::string memory_dir;
+  // The file system the trees' files go through (engine/ihdr/file.h);
+  // nullptr = POSIX. saild passes one whose syncs do nothing
+  // (storage/live_file_system.h): its live trees are a cache of snapshot +
+  // journal. REQUIRES: outlives the agent.
+  ihdr::FileSystem* fs = nullptr;
   // All algorithm parameters, with the defaults documented in docs/agent.md
   // (engine/agent/params.h).
   AgentParams params = DefaultAgentParams();

@@ -2,7 +2,7 @@
 if(TARGET sail_agent)
   sail_test(tick_loop_test SOURCES tick_loop_test.cc DEPS sail_daemon sail_agent)
   sail_test(tick_loop_journal_test SOURCES tick_loop_journal_test.cc DEPS sail_daemon sail_agent)
-  sail_test(tick_loop_snapshot_test SOURCES tick_loop_snapshot_test.cc DEPS sail_daemon sail_agent)
+  sail_test(tick_loop_snapshot_test SOURCES tick_loop_snapshot_test.cc DEPS sail_daemon sail_agent sail_storage_live)
 else()
   sail_register_test_source(${CMAKE_CURRENT_SOURCE_DIR}/tick_loop_test.cc)
   sail_register_test_source(${CMAKE_CURRENT_SOURCE_DIR}/tick_loop_journal_test.cc)

@@ -20,6 +20,7 @@
 #include "tests/daemon/tick_loop_util.h"
 #include "engine/agent/agent.h"
 #include "storage/journal.h"
+#include "storage/live_file_system.h"
 #include "storage/snapshot_store.h"
 #include "util/env.h"
 #include "util/hash.h"
@@ -317,6 +318,97 @@ TEST(TickLoopSnapshotTest, FaultAtEverySnapshotSiteIsReportedAndChangesNothing) 
   (void)loop->Stop();
 }
 
+
+std::string FileBytes(const std::string& path) {
+  std::string out;
+  if (Status s = Env::Default()->ReadFileToString(path, &out); !s.ok()) return "(unreadable: " + s.ToString() + ")";
+  return out;
+}
+
+// Capture marks only the arena chunks whose checksum changed since the head
+// (the side files' diff; docs/storage.md §9c), with the live trees on the
+// no-sync file system saild uses. The diff must miss nothing: after every
+// snapshot, the head restored into an empty directory equals the live files
+// byte for byte (and after a rollback and a restart-style reload too), while
+// the pages examined stay a small part of the trees once they are big.
+TEST(TickLoopSnapshotTest, CaptureReadsOnlyChangedChunksAndMissesNothing) {
+  Dirs d("sail_tick_loop_snapshot_diff");
+  auto store = storage::SnapshotStore::Open(Env::Default(), d.Sub("store"));
+  ASSERT_TRUE(store.ok());
+  auto journal = storage::Journal::Open(Env::Default(), d.Sub("journal"));
+  ASSERT_TRUE(journal.ok());
+  const std::string live = d.Sub("live");
+  engine::AgentConfig cfg = AgentCfg(live);
+  cfg.fs = storage::DefaultLiveFileSystem();
+  auto agent = engine::Agent::Open(cfg);
+  ASSERT_TRUE(agent.ok());
+  TickLoopConfig tc;
+  tc.clock = ClockMode::kStepped;
+  tc.rt_priority = 0;
+  TickLoop loop(std::move(agent).value(), tc);
+  loop.AttachJournal(journal.value().get());
+  SnapshotBinding b;
+  b.store = store.value().get();
+  b.env = Env::Default();
+  b.live_dir = live;
+  b.reopen = [cfg] { return engine::Agent::Open(cfg); };
+  loop.AttachSnapshots(std::move(b));
+  loop.Start();
+  auto same_as_head = [&](const std::string& where) {
+    auto h = store.value()->GetHead();
+    ASSERT_TRUE(h.ok() && h->has_value());
+    const std::string out = d.Sub("check");
+    fs::remove_all(out);
+    ASSERT_TRUE(store.value()->Restore((*h)->snapshot_id, out, 0).ok());
+    int files = 0;
+    for (const auto& e : fs::recursive_directory_iterator(live)) {
+      if (!e.is_regular_file()) continue;
+      const std::string rel = fs::relative(e.path(), live).string();
+      EXPECT_EQ(FileBytes(e.path().string()), FileBytes((fs::path(out) / rel).string())) << where << ": " << rel;
+      ++files;
+    }
+    EXPECT_GE(files, 6) << where;
+  };
+  uint64_t examined_late = 0, total_late = 0;
+  for (int round = 0; round < 8; ++round) {
+    Feed(loop, Part(50 + round, round == 0 ? 6 : 2));
+    auto s = Snapshot(loop, "r" + std::to_string(round));
+    ASSERT_TRUE(s.ok()) << s.status().ToString();
+    same_as_head("round " + std::to_string(round));
+    if (round >= 4) {
+      examined_late += (*s)["pages_examined"].get<uint64_t>();
+      total_late += (*s)["pages_total"].get<uint64_t>();
+    }
+    if (round == 5) {
+      // A rollback (and its undo) resets the base: the next diffs are
+      // relative to the restored files.
+      auto r = Rollback(loop, 2);
+      ASSERT_TRUE(r.ok()) << r.status().ToString();
+      Feed(loop, Part(70, 1));
+      auto s2 = Snapshot(loop, "after-rollback");
+      ASSERT_TRUE(s2.ok());
+      same_as_head("after the rollback");
+      auto u = Rollback(loop, std::stoull((*r)["undo"].get<std::string>()));
+      ASSERT_TRUE(u.ok()) << u.status().ToString();
+      same_as_head("after the undo");
+    }
+  }
+  std::printf("[ info ] rounds 4-7: %llu of %llu pages examined\n", static_cast<unsigned long long>(examined_late),
+              static_cast<unsigned long long>(total_late));
+  EXPECT_LT(examined_late, total_late);  // the diff, not every page
+  // With nothing learned since the head, only the arenas' header pages and
+  // the small files are read.
+  auto idle = Snapshot(loop, "idle");
+  ASSERT_TRUE(idle.ok());
+  same_as_head("idle");
+  std::printf("[ info ] idle snapshot: %llu of %llu pages examined, %llu written\n",
+              static_cast<unsigned long long>((*idle)["pages_examined"].get<uint64_t>()),
+              static_cast<unsigned long long>((*idle)["pages_total"].get<uint64_t>()),
+              static_cast<unsigned long long>((*idle)["pages_written"].get<uint64_t>()));
+  EXPECT_LT((*idle)["pages_examined"].get<uint64_t>() * 10, (*idle)["pages_total"].get<uint64_t>());
+  EXPECT_EQ((*idle)["arena_bytes_marked"].get<uint64_t>(), 0u);
+  (void)loop.Stop();
+}
 
 // Known problem 1 (docs/storage.md): a rollback whose target's state cannot be
 // loaded over its trees (here: the agent reopened after the switch has other
