@@ -242,7 +242,8 @@ class TickLoop {
                                                                            uint64_t* arena_bytes_marked = nullptr);
   // sums_base_ = the live arenas' tables (the live files equal the head).
   void ResetArenaSums();
-  std::string BuildAppMeta() const;
+  // *state_hash = Agent::StateHash() (read from the agent blob).
+  std::string BuildAppMeta(uint64_t* state_hash) const;
   storage::SnapshotMeta CurrentMeta(const std::string& label, const std::string& kind) const;
   Status LoadAppMeta(std::string_view app_meta, uint64_t expect_hash);
   // Checks a loop blob made at tick expect_tick; applies it only if apply.

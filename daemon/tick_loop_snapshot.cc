@@ -71,6 +71,16 @@ StatusOr<AppMeta> ParseAppMeta(std::string_view blob) {
   return m;
 }
 
+// The StateHash() an agent blob was saved at (Agent::SaveState, "SAILAGS1"
+// | u32 version | u32 K | u8 ablations | u64 state_hash ...; docs/storage.md
+// §9a). false if the blob is too short or of another kind.
+bool AgentBlobHash(std::string_view blob, uint64_t* hash) {
+  constexpr size_t kHashAt = 8 + 4 + 4 + 1;
+  if (blob.size() < kHashAt + 8 || blob.substr(0, 8) != "SAILAGS1") return false;
+  std::memcpy(hash, blob.data() + kHashAt, 8);
+  return true;
+}
+
 }  // namespace
 
 nlohmann::json SnapshotTreesJson(std::string_view app_meta) {
@@ -188,7 +198,7 @@ Status TickLoop::ParseLoopState(std::string_view blob, uint64_t expect_tick, boo
   return Status::Ok();
 }
 
-std::string TickLoop::BuildAppMeta() const {
+std::string TickLoop::BuildAppMeta(uint64_t* state_hash) const {
   nlohmann::json trees = nlohmann::json::array();
   for (const auto& t : agent_->Trees()) {
     trees.push_back({{"name", t.name},
@@ -199,10 +209,16 @@ std::string TickLoop::BuildAppMeta() const {
                      {"prototypes_per_depth", t.stats.prototypes_per_depth},
                      {"memory_bytes", t.stats.memory_bytes}});
   }
+  const std::string agent_blob = agent_->SaveState();
+  // The blob carries the StateHash() it was saved at ("SAILAGS1" | u32
+  // version | u32 K | u8 ablations | u64 state_hash ..., docs/storage.md
+  // §9a): reading it there saves a second hash over every tree record (about
+  // 100 ms per GB of trees, on the tick thread).
+  if (!AgentBlobHash(agent_blob, state_hash)) *state_hash = agent_->StateHash();
   std::string out(kMetaMagic);
   StateWriter w;
   w.PutU32(kMetaVersion);
-  w.PutBytes(agent_->SaveState());
+  w.PutBytes(agent_blob);
   w.PutBytes(SaveLoopState());
   w.PutBytes(trees.dump());
   out += w.data();
@@ -216,21 +232,25 @@ storage::SnapshotMeta TickLoop::CurrentMeta(const std::string& label, const std:
   m.label = label;
   m.kind = kind;
   m.tick = static_cast<int64_t>(agent_->tick());
-  m.state_hash = agent_->StateHash();
   m.journal_seq = journal_ != nullptr ? journal_->last_seq() : 0;
   m.keys = keys_.Encode();
-  m.app_meta = BuildAppMeta();
+  m.app_meta = BuildAppMeta(&m.state_hash);
   return m;
 }
 
 Status TickLoop::LoadAppMeta(std::string_view app_meta, uint64_t expect_hash) {
   SAIL_ASSIGN_OR_RETURN(AppMeta m, ParseAppMeta(app_meta));
+  // LoadState succeeds only if StateHash() then equals the hash saved in the
+  // blob, so comparing that one with the row's proves the same without
+  // hashing the trees again (about 100 ms per GB).
+  uint64_t saved = 0;
+  if (!AgentBlobHash(m.agent, &saved)) return Status::Corruption("snapshot state: the agent blob is not a SAILAGS1 blob");
+  if (saved != expect_hash) {
+    return Status::FailedPrecondition("the agent blob's state_hash " + HexU64(saved) + " differs from the snapshot's " +
+                                      HexU64(expect_hash));
+  }
   SAIL_RETURN_IF_ERROR(agent_->LoadState(m.agent));
   SAIL_RETURN_IF_ERROR(LoadLoopState(m.loop));
-  if (agent_->StateHash() != expect_hash) {
-    return Status::FailedPrecondition("the restored state_hash " + HexU64(agent_->StateHash()) +
-                                      " differs from the snapshot's " + HexU64(expect_hash));
-  }
   return Status::Ok();
 }
 
@@ -619,14 +639,28 @@ void TickLoop::DoRollback(uint64_t id, const SnapshotDone& done) {
   std::vector<storage::PagedFile*> ptrs;
   for (auto& f : *files) ptrs.push_back(f.get());
   const storage::SnapshotMeta current = CurrentMeta("pre-rollback-" + std::to_string(id), "pre-rollback");
-  // The agent blob: LoadState into the current agent checks magic, checksum,
-  // version, agent shape (K, ablations) and layout, and puts the current state
-  // back on any failure. Only "another state_hash" is expected here (these are
-  // the current trees, not the target's); whatever it loads is replaced below
-  // (the target's or, on failure, `current`'s blob is loaded after the reopen).
-  if (Status s = agent_->LoadState(parsed->agent); !s.ok() && s.code() != StatusCode::kFailedPrecondition) {
-    if (done) done(s.WithContext(what));
-    return;
+  // The agent blob: intact (its checksum) and of this agent's version and
+  // shape (K, ablations: the header bytes before the state hash equal those
+  // of the blob just saved for `current`). Whether it fits the target's trees
+  // (its state_hash) can only be known once they are live: that late failure
+  // puts the replaced state back (below).
+  {
+    auto cur = ParseAppMeta(current.app_meta);
+    const std::string_view ta = parsed->agent;
+    constexpr size_t kHeader = 8 + 4 + 4 + 1;  // magic, version, K, ablation bits
+    uint64_t sum = 0;
+    if (ta.size() >= kHeader + 16) std::memcpy(&sum, ta.data() + ta.size() - 8, 8);
+    if (ta.size() < kHeader + 16 || sum != Checksum64(ta.data(), ta.size() - 8)) {
+      if (done) done(Status::Corruption(what + ": the agent state blob is damaged"));
+      return;
+    }
+    if (!cur.ok() || cur->agent.size() < kHeader || ta.substr(0, kHeader) != std::string_view(cur->agent).substr(0, kHeader)) {
+      if (done) {
+        done(Status::InvalidArgument(what + ": its agent state was saved by an agent of another version or shape "
+                                            "(effectors, ablations) than this saild's"));
+      }
+      return;
+    }
   }
   // Audio applied but not yet played belongs to the state being replaced.
   for (auto& p : pending_audio_) {
@@ -704,7 +738,7 @@ void TickLoop::DoRollback(uint64_t id, const SnapshotDone& done) {
     done(nlohmann::json{{"snapshot", std::to_string(id)},
                         {"undo", std::to_string(undo->id)},
                         {"tick", agent_->tick()},
-                        {"state_hash", HexU64(agent_->StateHash())},
+                        {"state_hash", HexU64(target->state_hash)},  // == StateHash() (LoadAppMeta checked)
                         {"pages_written", rs.pages_written},
                         {"ms", ms}});
   }

@@ -1,0 +1,177 @@
+// prefill_trees: makes a saild memory directory whose trees hold >= N MiB, so
+// that snapshot and rollback costs can be measured through saild at that size
+// (issue 6 items 2 and 3; bench/storage/daemon_gb_bench.sh drives it).
+//
+// What it does, in the order saild would see it:
+//  1. opens the agent once over DIR/live (as saild does: the no-sync live file
+//     system), which creates the trees with their real shapes and parameters;
+//  2. closes it and pre-fills each tree by direct Learn() calls (as
+//     bench/agent/agent_bench does) with synthetic clustered vectors of the
+//     trees' own dimensions, round-robin over the trees, until the trees'
+//     files hold --memory-mb MiB (sum of Stats().memory_bytes);
+//  3. reopens the agent over them (every chunk verified), builds the real
+//     TickLoop with the journal and the snapshot store bound exactly as
+//     daemon/main.cc binds them, and takes snapshot "base" through
+//     TickLoop::SnapshotCreate. saild --memory DIR then starts from it.
+// The prefill is not learning the agent did; only the sizes matter here.
+//
+//   build/release/bench/storage/prefill_trees --memory DIR --memory-mb 1024
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <future>
+#include <memory>
+#include <random>
+#include <string>
+#include <vector>
+
+#include <CLI/CLI.hpp>
+
+#include "daemon/tick_loop.h"
+#include "engine/agent/agent.h"
+#include "engine/ihdr/open_regressor.h"
+#include "storage/journal.h"
+#include "storage/live_file_system.h"
+#include "storage/snapshot_store.h"
+#include "util/env.h"
+
+namespace sail {
+namespace {
+
+namespace fs = std::filesystem;
+using Clock = std::chrono::steady_clock;
+
+double Seconds(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
+
+int Fail(const std::string& what, const Status& s) {
+  std::fprintf(stderr, "prefill_trees: %s: %s\n", what.c_str(), s.ToString().c_str());
+  return 1;
+}
+
+int Run(const std::string& memory, uint64_t memory_mb, int effectors, uint64_t seed) {
+  const std::string live = memory + "/live";
+  if (fs::exists(memory)) {
+    std::fprintf(stderr, "prefill_trees: %s exists; give a new directory\n", memory.c_str());
+    return 1;
+  }
+  engine::AgentConfig cfg;
+  cfg.effectors = effectors;
+  cfg.memory_dir = live;
+  cfg.fs = storage::DefaultLiveFileSystem();
+  {
+    auto a = engine::Agent::Open(cfg);
+    if (!a.ok()) return Fail("creating the agent", a.status());
+    if (Status s = (*a)->Flush(); !s.ok()) return Fail("flushing the new trees", s);
+  }
+  std::vector<std::unique_ptr<engine::Regressor>> trees;
+  std::vector<std::string> names;
+  for (const auto& e : fs::directory_iterator(live)) {
+    if (!e.is_directory()) continue;
+    engine::RegressorOptions o;
+    o.kind = engine::RegressorKind::kAny;
+    o.directory = e.path().string();
+    o.fs = cfg.fs;
+    auto r = engine::OpenRegressor(o);
+    if (!r.ok()) return Fail("opening " + o.directory, r.status());
+    names.push_back(e.path().filename().string());
+    trees.push_back(std::move(r).value());
+  }
+  // Clustered data: 4096 centres per tree, unit-variance noise around them
+  // (so leaves split as with real contexts, and almost every sample is new).
+  std::mt19937_64 g(seed);
+  std::normal_distribution<float> nd(0.0f, 1.0f);
+  std::vector<std::vector<std::vector<float>>> centres(trees.size());
+  for (size_t t = 0; t < trees.size(); ++t) {
+    centres[t].resize(4096);
+    for (auto& c : centres[t]) {
+      c.resize(trees[t]->shape().x_dim);
+      for (float& v : c) v = 4.0f * nd(g);
+    }
+  }
+  const uint64_t target = memory_mb << 20;
+  const auto t0 = Clock::now();
+  uint64_t bytes = 0, samples = 0;
+  std::vector<float> x, y;
+  while (bytes < target) {
+    for (size_t t = 0; t < trees.size(); ++t) {
+      const auto& sh = trees[t]->shape();
+      const auto& c = centres[t][g() % centres[t].size()];
+      x.resize(sh.x_dim);
+      for (size_t i = 0; i < x.size(); ++i) x[i] = c[i] + nd(g);
+      y.assign(sh.y_dim, 0.0f);
+      if (!y.empty()) y[g() % y.size()] = 1.0f;
+      auto r = trees[t]->Learn(x, y);
+      if (!r.ok()) return Fail("learning into " + names[t], r.status());
+    }
+    ++samples;
+    if (samples % 2000 == 0) {
+      bytes = 0;
+      for (const auto& tr : trees) bytes += tr->Stats().memory_bytes;
+      if (samples % 20000 == 0) {
+        std::fprintf(stderr, "prefill_trees: %llu samples per tree, %.0f MiB, %.0f s\n",
+                     static_cast<unsigned long long>(samples), static_cast<double>(bytes) / (1 << 20), Seconds(t0));
+      }
+    }
+  }
+  for (size_t t = 0; t < trees.size(); ++t) {
+    if (Status s = trees[t]->Flush(); !s.ok()) return Fail("flushing " + names[t], s);
+    const engine::TreeStats st = trees[t]->Stats();
+    std::printf("prefill_trees: %s: %llu prototypes, %llu nodes, depth %u, %.1f MiB\n", names[t].c_str(),
+                static_cast<unsigned long long>(st.prototypes), static_cast<unsigned long long>(st.nodes), st.depth,
+                static_cast<double>(st.memory_bytes) / (1 << 20));
+  }
+  trees.clear();
+  std::printf("prefill_trees: %llu samples per tree, %.1f MiB in %.1f s\n", static_cast<unsigned long long>(samples),
+              static_cast<double>(bytes) / (1 << 20), Seconds(t0));
+
+  // The base snapshot, through the daemon's own code (TickLoop), bound as
+  // daemon/main.cc binds it.
+  Env* env = Env::Default();
+  auto store = storage::SnapshotStore::Open(env, memory + "/store");
+  if (!store.ok()) return Fail("opening the store", store.status());
+  auto journal = storage::Journal::Open(env, memory + "/journal", {}, nullptr, 1);
+  if (!journal.ok()) return Fail("opening the journal", journal.status());
+  const auto t1 = Clock::now();
+  auto agent = engine::Agent::Open(cfg);
+  if (!agent.ok()) return Fail("reopening the agent", agent.status());
+  std::printf("prefill_trees: reopened the agent (every chunk verified) in %.2f s\n", Seconds(t1));
+  daemon::TickLoopConfig tc;
+  tc.clock = daemon::ClockMode::kStepped;
+  tc.rt_priority = 0;
+  daemon::TickLoop loop(std::move(agent).value(), tc);
+  loop.AttachJournal(journal.value().get());
+  daemon::SnapshotBinding sb;
+  sb.store = store.value().get();
+  sb.env = env;
+  sb.live_dir = live;
+  sb.reopen = [cfg] { return engine::Agent::Open(cfg); };
+  loop.AttachSnapshots(std::move(sb));
+  loop.Start();
+  auto p = std::make_shared<std::promise<StatusOr<nlohmann::json>>>();
+  auto f = p->get_future();
+  const auto t2 = Clock::now();
+  loop.SnapshotCreate("base", "manual", [p](StatusOr<nlohmann::json> r) { p->set_value(std::move(r)); });
+  StatusOr<nlohmann::json> r = f.get();
+  if (!r.ok()) return Fail("base snapshot", r.status());
+  std::printf("prefill_trees: base snapshot in %.1f s: %s\n", Seconds(t2), r->dump().c_str());
+  if (Status s = loop.Stop(); !s.ok()) return Fail("stopping", s);
+  return 0;
+}
+
+}  // namespace
+}  // namespace sail
+
+int main(int argc, char** argv) {
+  CLI::App app{"prefill_trees: a saild memory directory with big trees (docs/storage.md §8c)"};
+  std::string memory;
+  uint64_t memory_mb = 1024;
+  int effectors = 4;
+  uint64_t seed = 1;
+  app.add_option("--memory", memory, "new saild --memory directory")->required();
+  app.add_option("--memory-mb", memory_mb, "MiB the trees' files hold at least");
+  app.add_option("--effectors", effectors, "K (saild's default is 4)");
+  app.add_option("--seed", seed, "RNG seed of the synthetic data");
+  CLI11_PARSE(app, argc, argv);
+  return sail::Run(memory, memory_mb, effectors, seed);
+}
