@@ -5,6 +5,7 @@
 #include <cstdio>
 #include <cstring>
 #include <set>
+#include <thread>
 #include <utility>
 
 #include "storage/coding.h"
@@ -594,7 +595,7 @@ void SnapshotStore::StartBuilt(Built* b) {
 
 StatusOr<SnapshotRow> SnapshotStore::Create(std::span<PagedFile* const> files, const SnapshotMeta& meta,
                                             bool set_head, CreateStats* stats_out) {
-  std::lock_guard<std::recursive_mutex> lock(mu_);
+  auto lock = Lock();
   if (pending_) return Status::FailedPrecondition("snapshot create: a captured snapshot is still being committed");
   Built b;
   StartBuilt(&b);
@@ -624,7 +625,7 @@ PendingSnapshot::~PendingSnapshot() {
 }
 
 void SnapshotStore::Abandon(PendingSnapshot* p) {
-  std::lock_guard<std::recursive_mutex> lock(mu_);
+  auto lock = Lock();
   for (const auto& [name, pages] : p->built_.examined) {
     std::vector<uint64_t>& c = carry_[name];
     c.insert(c.end(), pages.begin(), pages.end());
@@ -636,7 +637,7 @@ void SnapshotStore::Abandon(PendingSnapshot* p) {
 StatusOr<std::unique_ptr<PendingSnapshot>> SnapshotStore::Capture(std::span<PagedFile* const> files,
                                                                   const SnapshotMeta& meta, bool set_head,
                                                                   CreateStats* stats_out) {
-  std::lock_guard<std::recursive_mutex> lock(mu_);
+  auto lock = Lock();
   if (pending_) return Status::FailedPrecondition("snapshot capture: a captured snapshot is still being committed");
   std::unique_ptr<PendingSnapshot> p(new PendingSnapshot(this));
   StartBuilt(&p->built_);
@@ -665,7 +666,7 @@ StatusOr<SnapshotRow> SnapshotStore::Commit(std::unique_ptr<PendingSnapshot> p) 
     SAIL_RETURN_IF_ERROR(wf->Sync());
     return wf->Close();
   }();
-  std::lock_guard<std::recursive_mutex> lock(mu_);
+  auto lock = Lock();
   if (p->bytes_.capacity() > spare_.capacity()) spare_ = std::move(p->bytes_);  // reused by the next Capture
   if (s.ok()) s = Publish(&p->built_);
   if (!s.ok()) {
@@ -679,24 +680,24 @@ StatusOr<SnapshotRow> SnapshotStore::Commit(std::unique_ptr<PendingSnapshot> p) 
 }
 
 StatusOr<std::vector<SnapshotRow>> SnapshotStore::List() {
-  std::lock_guard<std::recursive_mutex> lock(mu_);
+  auto lock = Lock();
   return catalog_->ListSnapshots(false);
 }
 StatusOr<SnapshotRow> SnapshotStore::Get(uint64_t id) {
-  std::lock_guard<std::recursive_mutex> lock(mu_);
+  auto lock = Lock();
   return catalog_->GetSnapshot(id);
 }
 StatusOr<std::optional<Head>> SnapshotStore::GetHead() {
-  std::lock_guard<std::recursive_mutex> lock(mu_);
+  auto lock = Lock();
   return catalog_->GetHead();
 }
 Status SnapshotStore::SetHead(const Head& head) {
-  std::lock_guard<std::recursive_mutex> lock(mu_);
+  auto lock = Lock();
   return catalog_->SetHead(head);
 }
 
 StatusOr<std::vector<SnapshotFileInfo>> SnapshotStore::Files(uint64_t id) {
-  std::lock_guard<std::recursive_mutex> lock(mu_);
+  auto lock = Lock();
   SAIL_ASSIGN_OR_RETURN(std::shared_ptr<const Index> index, LoadIndex(id));
   std::vector<SnapshotFileInfo> out;
   for (const FileIndex& f : index->files) {
@@ -708,7 +709,7 @@ StatusOr<std::vector<SnapshotFileInfo>> SnapshotStore::Files(uint64_t id) {
 }
 
 StatusOr<std::string> SnapshotStore::ReadFileContent(uint64_t id, const std::string& name) {
-  std::lock_guard<std::recursive_mutex> lock(mu_);
+  auto lock = Lock();
   SAIL_ASSIGN_OR_RETURN(std::shared_ptr<const Index> index, LoadIndex(id));
   const FileIndex* f = index->Find(name);
   if (f == nullptr) return Status::NotFound("snapshot " + std::to_string(id) + " has no file " + name);
@@ -723,7 +724,7 @@ StatusOr<std::string> SnapshotStore::ReadFileContent(uint64_t id, const std::str
 }
 
 Status SnapshotStore::Restore(uint64_t id, const std::string& live_dir, uint64_t basis, RestoreStats* stats_out) {
-  std::lock_guard<std::recursive_mutex> lock(mu_);
+  auto lock = Lock();
   RestoreStats stats;
   SAIL_ASSIGN_OR_RETURN(std::shared_ptr<const Index> target, LoadIndex(id));
   std::shared_ptr<const Index> base;
@@ -866,7 +867,7 @@ Status SnapshotStore::Restore(uint64_t id, const std::string& live_dir, uint64_t
 StatusOr<SnapshotRow> SnapshotStore::Rollback(uint64_t id, std::span<PagedFile* const> files,
                                               const std::string& live_dir, const SnapshotMeta& current,
                                               RestoreStats* stats) {
-  std::lock_guard<std::recursive_mutex> lock(mu_);
+  auto lock = Lock();
   {
     auto target = LoadIndex(id);  // refuse early if the target is unreadable
     if (!target.ok()) return target.status().WithContext("rollback");
@@ -894,7 +895,28 @@ StatusOr<SnapshotRow> SnapshotStore::Rollback(uint64_t id, std::span<PagedFile* 
 }
 
 Status SnapshotStore::Verify(uint64_t id, VerifyReport* report) {
-  std::lock_guard<std::recursive_mutex> lock(mu_);
+  auto lock = Lock();
+  // Verify reads every stored page (seconds at 1 GB). It gives the mutex up
+  // every kVerifyStride pages, and waits there while another thread wants it
+  // (the tick thread's Capture, the I/O thread's List/Get), so those never
+  // wait for a whole verify. What it uses across those windows is its own:
+  // the rows and indexes it loaded (immutable shared_ptrs), and the segment
+  // files, which garbage collection does not unlink while a verify runs
+  // (verifiers_; deferred_unlinks_).
+  ++verifiers_;
+  struct Unpin {
+    SnapshotStore* s;
+    ~Unpin() { --s->verifiers_; }
+  } unpin{this};
+  uint64_t since_yield = 0;
+  auto window = [&] {
+    if (++since_yield < kVerifyStride) return;
+    since_yield = 0;
+    lock.unlock();
+    if (verify_hook_) verify_hook_(report->pages_checked);
+    while (waiting_.load() > 0) std::this_thread::yield();
+    lock.lock();
+  };
   *report = VerifyReport{};
   std::vector<SnapshotRow> rows;
   if (id != 0) {
@@ -937,6 +959,7 @@ Status SnapshotStore::Verify(uint64_t id, VerifyReport* report) {
         auto key = std::make_pair(e.segment, e.slot);
         auto it = checked.find(key);
         if (it == checked.end()) {
+          window();
           Status s = ReadStoredPage(e, f.page_size, page.data());
           ++report->pages_checked;
           report->bytes_checked += f.page_size;
@@ -1000,7 +1023,7 @@ Status SnapshotStore::Verify(uint64_t id, VerifyReport* report) {
 }
 
 Status SnapshotStore::Retain(size_t keep, GcStats* stats) {
-  std::lock_guard<std::recursive_mutex> lock(mu_);
+  auto lock = Lock();
   if (keep == 0) return Status::InvalidArgument("retain: --keep must be at least 1");
   SAIL_ASSIGN_OR_RETURN(std::vector<SnapshotRow> rows, catalog_->ListSnapshots(false));
   SAIL_ASSIGN_OR_RETURN(std::optional<Head> head, catalog_->GetHead());
@@ -1019,7 +1042,7 @@ Status SnapshotStore::Retain(size_t keep, GcStats* stats) {
 }
 
 Status SnapshotStore::CollectGarbage(GcStats* stats_out) {
-  std::lock_guard<std::recursive_mutex> lock(mu_);
+  auto lock = Lock();
   GcStats stats;
   SAIL_ASSIGN_OR_RETURN(std::vector<SnapshotRow> rows, catalog_->ListSnapshots(false));
   std::set<uint32_t> referenced;
@@ -1052,11 +1075,18 @@ Status SnapshotStore::CollectGarbage(GcStats* stats_out) {
     // Catalog first: a crash after it leaves only unreferenced files, which
     // Open() deletes; the reverse order could leave rows pointing at nothing.
     SAIL_RETURN_IF_ERROR(catalog_->DeleteSegments(doomed).WithContext("garbage collection"));
-    for (uint32_t id : doomed) {
+  }
+  // A verify running (it reads segment files between its lock windows)
+  // keeps them: they are unlinked by a later collection, or by Open's sweep
+  // (unknown files) after a restart.
+  deferred_unlinks_.insert(doomed.begin(), doomed.end());
+  if (verifiers_ == 0 && !deferred_unlinks_.empty()) {
+    for (uint32_t id : deferred_unlinks_) {
       segments_.erase(id);
       Status s = env_->RemoveFile(SegmentPath(id));
       if (!s.ok() && s.code() != StatusCode::kNotFound) return s.WithContext("garbage collection");
     }
+    deferred_unlinks_.clear();
     SAIL_RETURN_IF_ERROR(env_->SyncDir(dir_ + "/segments"));
   }
   stats.segments_deleted = doomed.size();
@@ -1065,7 +1095,7 @@ Status SnapshotStore::CollectGarbage(GcStats* stats_out) {
 }
 
 Status SnapshotStore::Compact(double max_live_fraction, CompactStats* stats_out) {
-  std::lock_guard<std::recursive_mutex> lock(mu_);
+  auto lock = Lock();
   CompactStats stats;
   if (!(max_live_fraction > 0 && max_live_fraction <= 1)) {
     return Status::InvalidArgument("compact: live fraction must be in (0, 1]");

@@ -36,11 +36,14 @@
 #ifndef SAIL_STORAGE_SNAPSHOT_STORE_H_
 #define SAIL_STORAGE_SNAPSHOT_STORE_H_
 
+#include <atomic>
 #include <cstdint>
+#include <functional>
 #include <map>
 #include <memory>
 #include <mutex>
 #include <optional>
+#include <set>
 #include <span>
 #include <string>
 #include <utility>
@@ -220,6 +223,10 @@ class SnapshotStore {
   // REQUIRES: 0 < max_live_fraction <= 1.
   Status Compact(double max_live_fraction, CompactStats* stats = nullptr);
 
+  // Tests: called by Verify in each window where it does not hold the
+  // store's mutex, with the pages checked so far. Set before use.
+  void SetVerifyHookForTest(std::function<void(uint64_t pages_checked)> fn) { verify_hook_ = std::move(fn); }
+
   const std::string& dir() const { return dir_; }
   Catalog* catalog() { return catalog_.get(); }
 
@@ -286,7 +293,20 @@ class SnapshotStore {
   std::map<uint32_t, std::unique_ptr<RandomAccessFile>> segments_;       // open readers
   std::map<uint64_t, std::shared_ptr<const Index>> index_cache_;         // small, by snapshot id
   std::map<uint32_t, uint64_t> zero_checksums_;                          // by page size
+  // Locks mu_, counting the caller in waiting_ while it waits (a running
+  // Verify lets waiters in at its next window).
+  std::unique_lock<std::recursive_mutex> Lock() {
+    ++waiting_;
+    std::unique_lock<std::recursive_mutex> l(mu_);
+    --waiting_;
+    return l;
+  }
+  static constexpr uint64_t kVerifyStride = 256;  // pages read between Verify's lock windows
   std::recursive_mutex mu_;  // guards everything above and below
+  std::atomic<int> waiting_{0};
+  int verifiers_ = 0;                  // Verify calls running (they hold segment files open across windows)
+  std::set<uint32_t> deferred_unlinks_;  // segments deleted from the catalog while a verify ran
+  std::function<void(uint64_t)> verify_hook_;
   bool pending_ = false;     // a Capture awaits its Commit
   std::map<std::string, std::vector<uint64_t>> carry_;  // pages of failed captures, by file
   std::string spare_;        // the last capture's buffer, reused (already faulted in)

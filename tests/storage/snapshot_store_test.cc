@@ -2,6 +2,8 @@
 
 #include <gtest/gtest.h>
 
+#include <future>
+
 #include <cerrno>
 #include <map>
 #include <memory>
@@ -579,6 +581,71 @@ TEST_F(SnapshotStoreTest, RetentionCollectsUnreferencedSegments) {
   list = store->List();
   ASSERT_TRUE(list.ok());
   EXPECT_EQ(list->size(), 2u);
+}
+
+// Known problem 4 (docs/storage.md): Verify held the store's mutex for its
+// whole run (seconds at 1 GB), so the tick thread's Capture and the I/O
+// thread's List/Get waited for it. Now it lets them in between strides of
+// pages: here, inside one verify, another thread lists, creates a snapshot and
+// retains only it (deleting the snapshots being verified from the catalog);
+// the verify still reads every segment it started with (garbage collection
+// keeps their files while a verify runs) and passes; a later collection
+// unlinks them.
+TEST_F(SnapshotStoreTest, VerifyLetsOtherCallsInAndGcKeepsItsFiles) {
+  auto store = OpenStore();
+  ASSERT_SAIL_OK(live_->Get("r_tree.nodes")->Resize(4096 * 2000));
+  // Every snapshot rewrites every byte: no segment is shared, so retaining
+  // only the last one makes the others garbage.
+  auto rewrite = [&](uint64_t seed) {
+    for (auto& f : live_->files()) f->Write(0, Bytes(seed++, f->size()));
+  };
+  rewrite(61);
+  Snap(store.get(), 1);
+  rewrite(71);
+  Snap(store.get(), 2);
+  std::promise<void> in_window, go_on;
+  std::shared_future<void> go = go_on.get_future().share();
+  int windows = 0;
+  store->SetVerifyHookForTest([&](uint64_t) {
+    if (windows++ == 0) {
+      in_window.set_value();
+      go.wait();
+    }
+  });
+  Status verified;
+  VerifyReport rep;
+  std::thread verifier([&] { verified = store->Verify(0, &rep); });
+  in_window.get_future().wait();
+  // Inside the verify:
+  auto list = store->List();
+  ASSERT_TRUE(list.ok());
+  EXPECT_EQ(list->size(), 2u);
+  rewrite(81);
+  SnapshotRow third = Snap(store.get(), 3);
+  GcStats gc;
+  ASSERT_SAIL_OK(store->Retain(1, &gc));
+  EXPECT_EQ(gc.snapshots_deleted, 2u);
+  EXPECT_EQ(gc.segments_deleted, 2u);
+  go_on.set_value();
+  verifier.join();
+  EXPECT_SAIL_OK(verified);
+  EXPECT_GT(windows, 1);
+  EXPECT_EQ(rep.snapshots_checked, 2u);
+  EXPECT_EQ(rep.intact.size(), 2u);
+  // The deleted segments' files outlived the verify; the next collection
+  // removes them, and what is retained is intact and exact.
+  auto segs = Env::Default()->GetChildren(dir_.Sub("store/segments"));
+  ASSERT_TRUE(segs.ok());
+  EXPECT_GT(segs->size(), gc.segments_live);
+  store->SetVerifyHookForTest({});
+  GcStats gc2;
+  ASSERT_SAIL_OK(store->CollectGarbage(&gc2));
+  segs = Env::Default()->GetChildren(dir_.Sub("store/segments"));
+  ASSERT_TRUE(segs.ok());
+  EXPECT_EQ(segs->size(), gc2.segments_live);
+  EXPECT_EQ(SnapshotContent(store.get(), third.id), live_->Read());
+  VerifyReport rep2;
+  EXPECT_SAIL_OK(store->Verify(0, &rep2));
 }
 
 uint64_t SegmentBytes(const std::string& dir) {
