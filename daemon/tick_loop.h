@@ -28,12 +28,17 @@
 // buffered (reported as pending_samples) until more audio completes it.
 //
 // Shutdown: Stop() lets the current tick finish, fails all unapplied inputs
-// with shutting_down, calls Agent::Flush() and ends the thread.
+// with shutting_down, answers audio that was applied (journaled) but not yet
+// played to its end with an ok reply carrying "persisted": true,
+// "resumes_after_restart": true and pending_samples > 0 (it is in the journal
+// and the shutdown snapshot and plays after the restart; without a journal it
+// is shutting_down), snapshots, calls Agent::Flush() and ends the thread.
 #ifndef SAIL_DAEMON_TICK_LOOP_H_
 #define SAIL_DAEMON_TICK_LOOP_H_
 
 #include <atomic>
 #include <chrono>
+#include <map>
 #include <condition_variable>
 #include <cstdint>
 #include <deque>
@@ -247,10 +252,22 @@ class TickLoop {
   Status SnapshotRefusal();
   void DoSnapshotCreate(const std::string& label, const std::string& kind, const SnapshotDone& done);
   void DoRollback(uint64_t id, const SnapshotDone& done);
-  StatusOr<std::vector<std::unique_ptr<storage::PagedFile>>> OpenLiveFiles();
-  std::string BuildAppMeta() const;
+  // Chunk checksums of the live IHDR arenas ("<tree>/<file>" -> the side
+  // file's table), as of the head.
+  using ArenaSums = std::map<std::string, std::vector<uint64_t>>;
+  // The live files as PagedFiles with what changed since the head marked
+  // dirty (arenas: by chunk-checksum diff against sums_base_; the rest:
+  // everything). *sums_now gets the arenas' current tables.
+  StatusOr<std::vector<std::unique_ptr<storage::PagedFile>>> OpenLiveFiles(ArenaSums* sums_now = nullptr,
+                                                                           uint64_t* arena_bytes_marked = nullptr);
+  // sums_base_ = the live arenas' tables (the live files equal the head).
+  void ResetArenaSums();
+  // *state_hash = Agent::StateHash() (read from the agent blob).
+  std::string BuildAppMeta(uint64_t* state_hash) const;
   storage::SnapshotMeta CurrentMeta(const std::string& label, const std::string& kind) const;
   Status LoadAppMeta(std::string_view app_meta, uint64_t expect_hash);
+  // Checks a loop blob made at tick expect_tick; applies it only if apply.
+  Status ParseLoopState(std::string_view blob, uint64_t expect_tick, bool apply);
   void AfterCommit(uint64_t head_journal_seq);
 
   storage::Journal* journal_ = nullptr;
@@ -282,7 +299,8 @@ class TickLoop {
   bool closing_ = false;  // GUARDED_BY(mu_) (written once, at shutdown); read on the tick thread
   SnapshotBinding snap_;
   std::atomic<uint64_t> head_id_{0};
-  std::atomic<bool> timer_pending_{false};  // a "timer" snapshot is queued or being written
+  std::atomic<bool> timer_pending_{false};
+  ArenaSums sums_base_;            // tick thread: the arenas' chunk checksums as of the head  // a "timer" snapshot is queued or being written
   std::thread writer_;             // commits the last capture
   uint64_t snapshots_taken_ = 0;   // by this process
   uint64_t snapshots_committed_ = 0;  // writer thread only (writers are joined in turn)

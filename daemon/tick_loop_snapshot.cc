@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cstdlib>
+#include <cstring>
 #include <utility>
 
 #include <spdlog/spdlog.h>
@@ -70,6 +71,16 @@ StatusOr<AppMeta> ParseAppMeta(std::string_view blob) {
   return m;
 }
 
+// The StateHash() an agent blob was saved at (Agent::SaveState, "SAILAGS1"
+// | u32 version | u32 K | u8 ablations | u64 state_hash ...; docs/storage.md
+// §9a). false if the blob is too short or of another kind.
+bool AgentBlobHash(std::string_view blob, uint64_t* hash) {
+  constexpr size_t kHashAt = 8 + 4 + 4 + 1;
+  if (blob.size() < kHashAt + 8 || blob.substr(0, 8) != "SAILAGS1") return false;
+  std::memcpy(hash, blob.data() + kHashAt, 8);
+  return true;
+}
+
 }  // namespace
 
 nlohmann::json SnapshotTreesJson(std::string_view app_meta) {
@@ -110,7 +121,9 @@ std::string TickLoop::SaveLoopState() const {
   return out + c.data();
 }
 
-Status TickLoop::LoadLoopState(std::string_view blob) {
+Status TickLoop::LoadLoopState(std::string_view blob) { return ParseLoopState(blob, agent_->tick(), /*apply=*/true); }
+
+Status TickLoop::ParseLoopState(std::string_view blob, uint64_t expect_tick, bool apply) {
   SAIL_ASSIGN_OR_RETURN(std::string_view body, Unseal(blob, kLoopMagic, kLoopVersion, "loop state"));
   StateReader r(body);
   uint64_t tick = 0, n = 0;
@@ -152,10 +165,11 @@ Status TickLoop::LoadLoopState(std::string_view blob) {
     segs.push_back(std::move(seg));
   }
   if (!r.ok() || r.remaining() != 0) return Status::Corruption("loop state: trailing bytes");
-  if (tick != agent_->tick()) {
+  if (tick != expect_tick) {
     return Status::FailedPrecondition("loop state is for tick " + std::to_string(tick) + " but the agent is at tick " +
-                                      std::to_string(agent_->tick()));
+                                      std::to_string(expect_tick));
   }
+  if (!apply) return Status::Ok();
   // All checked: apply.
   imposed_action_ = static_cast<int>(ia);
   imposed_left_ = static_cast<int>(il);
@@ -184,7 +198,7 @@ Status TickLoop::LoadLoopState(std::string_view blob) {
   return Status::Ok();
 }
 
-std::string TickLoop::BuildAppMeta() const {
+std::string TickLoop::BuildAppMeta(uint64_t* state_hash) const {
   nlohmann::json trees = nlohmann::json::array();
   for (const auto& t : agent_->Trees()) {
     trees.push_back({{"name", t.name},
@@ -195,10 +209,16 @@ std::string TickLoop::BuildAppMeta() const {
                      {"prototypes_per_depth", t.stats.prototypes_per_depth},
                      {"memory_bytes", t.stats.memory_bytes}});
   }
+  const std::string agent_blob = agent_->SaveState();
+  // The blob carries the StateHash() it was saved at ("SAILAGS1" | u32
+  // version | u32 K | u8 ablations | u64 state_hash ..., docs/storage.md
+  // §9a): reading it there saves a second hash over every tree record (about
+  // 100 ms per GB of trees, on the tick thread).
+  if (!AgentBlobHash(agent_blob, state_hash)) *state_hash = agent_->StateHash();
   std::string out(kMetaMagic);
   StateWriter w;
   w.PutU32(kMetaVersion);
-  w.PutBytes(agent_->SaveState());
+  w.PutBytes(agent_blob);
   w.PutBytes(SaveLoopState());
   w.PutBytes(trees.dump());
   out += w.data();
@@ -212,21 +232,25 @@ storage::SnapshotMeta TickLoop::CurrentMeta(const std::string& label, const std:
   m.label = label;
   m.kind = kind;
   m.tick = static_cast<int64_t>(agent_->tick());
-  m.state_hash = agent_->StateHash();
   m.journal_seq = journal_ != nullptr ? journal_->last_seq() : 0;
   m.keys = keys_.Encode();
-  m.app_meta = BuildAppMeta();
+  m.app_meta = BuildAppMeta(&m.state_hash);
   return m;
 }
 
 Status TickLoop::LoadAppMeta(std::string_view app_meta, uint64_t expect_hash) {
   SAIL_ASSIGN_OR_RETURN(AppMeta m, ParseAppMeta(app_meta));
+  // LoadState succeeds only if StateHash() then equals the hash saved in the
+  // blob, so comparing that one with the row's proves the same without
+  // hashing the trees again (about 100 ms per GB).
+  uint64_t saved = 0;
+  if (!AgentBlobHash(m.agent, &saved)) return Status::Corruption("snapshot state: the agent blob is not a SAILAGS1 blob");
+  if (saved != expect_hash) {
+    return Status::FailedPrecondition("the agent blob's state_hash " + HexU64(saved) + " differs from the snapshot's " +
+                                      HexU64(expect_hash));
+  }
   SAIL_RETURN_IF_ERROR(agent_->LoadState(m.agent));
   SAIL_RETURN_IF_ERROR(LoadLoopState(m.loop));
-  if (agent_->StateHash() != expect_hash) {
-    return Status::FailedPrecondition("the restored state_hash " + HexU64(agent_->StateHash()) +
-                                      " differs from the snapshot's " + HexU64(expect_hash));
-  }
   return Status::Ok();
 }
 
@@ -234,33 +258,152 @@ Status TickLoop::LoadSnapshot(const storage::SnapshotRow& row) {
   SAIL_RETURN_IF_ERROR(LoadAppMeta(row.app_meta, row.state_hash).WithContext("snapshot " + std::to_string(row.id)));
   SAIL_RETURN_IF_ERROR(keys_.Decode(row.keys).WithContext("snapshot " + std::to_string(row.id)));
   head_id_.store(row.id);
+  // REQUIRES (restart recovery): the live files were restored from row.
+  ResetArenaSums();
   return Status::Ok();
 }
 
-StatusOr<std::vector<std::unique_ptr<storage::PagedFile>>> TickLoop::OpenLiveFiles() {
-  // Every regular file in live_dir and one level of subdirectories (the
-  // trees' directories), sorted. Each is marked all dirty: the store reads and
-  // checksums every page and writes only those whose checksum changed.
-  std::vector<std::unique_ptr<storage::PagedFile>> files;
-  Env* env = snap_.env;
-  SAIL_ASSIGN_OR_RETURN(std::vector<std::string> top, env->GetChildren(snap_.live_dir));
-  auto add = [&](const std::string& name) -> Status {
-    SAIL_ASSIGN_OR_RETURN(auto f, storage::PreadPagedFile::Open(env, snap_.live_dir + "/" + name, name, 4096));
-    f->MarkAllDirty();
-    files.push_back(std::move(f));
-    return Status::Ok();
-  };
+namespace {
+
+// An IHDR arena's layout, read from its file (engine/ihdr/arena.cc
+// DiskHeader, docs/ihdr.md "Formats"): the header page [0, header_bytes)
+// then records of `stride` bytes; chunk c = records [c*rpc, (c+1)*rpc).
+struct ArenaLayout {
+  uint64_t header_bytes = 0, stride = 0, count = 0, records_per_chunk = 0;
+};
+constexpr uint64_t kArenaHeaderPage = 4096;
+constexpr std::string_view kArenaSumMagic = "SAILSUM1";
+
+uint32_t U32At(const char* p) {
+  uint32_t v;
+  std::memcpy(&v, p, 4);
+  return v;
+}
+uint64_t U64At(const char* p) {
+  uint64_t v;
+  std::memcpy(&v, p, 8);
+  return v;
+}
+
+// The header of the arena at path, checked (its own checksum covers bytes
+// [0, 4088)); kCorruption if it does not parse.
+StatusOr<ArenaLayout> ReadArenaLayout(Env* env, const std::string& path) {
+  SAIL_ASSIGN_OR_RETURN(auto f, env->NewRandomAccessFile(path));
+  std::string h(kArenaHeaderPage, '\0');
+  SAIL_RETURN_IF_ERROR(f->ReadExact(0, h.size(), h.data()));
+  if (U64At(h.data() + kArenaHeaderPage - 8) != Checksum64(h.data(), kArenaHeaderPage - 8)) {
+    return Status::Corruption(path + ": arena header checksum mismatch");
+  }
+  ArenaLayout l;
+  l.header_bytes = U32At(h.data() + 16);
+  l.stride = U32At(h.data() + 20);
+  l.count = U64At(h.data() + 24);
+  l.records_per_chunk = U32At(h.data() + 40);
+  if (l.header_bytes != kArenaHeaderPage || l.stride == 0 || l.records_per_chunk == 0) {
+    return Status::Corruption(path + ": unexpected arena layout");
+  }
+  return l;
+}
+
+// The chunk checksums of an arena's side file "<arena>.sum" (format in
+// engine/ihdr/arena.cc SumFile: "SAILSUM1" | u64 chunks | chunks x u64 |
+// u64 Checksum64(all before)).
+StatusOr<std::vector<uint64_t>> ReadArenaSums(Env* env, const std::string& sum_path) {
+  std::string b;
+  SAIL_RETURN_IF_ERROR(env->ReadFileToString(sum_path, &b));
+  if (b.size() < 24 || std::string_view(b).substr(0, 8) != kArenaSumMagic ||
+      U64At(b.data() + b.size() - 8) != Checksum64(b.data(), b.size() - 8)) {
+    return Status::Corruption(sum_path + ": not an intact arena checksum table");
+  }
+  const uint64_t chunks = U64At(b.data() + 8);
+  if (b.size() != 24 + chunks * 8) return Status::Corruption(sum_path + ": wrong chunk count");
+  std::vector<uint64_t> sums(chunks);
+  if (chunks > 0) std::memcpy(sums.data(), b.data() + 16, chunks * 8);
+  return sums;
+}
+
+// The names ("<tree>/<file>" or "<file>") of the regular files in live_dir
+// and one level of subdirectories, sorted.
+StatusOr<std::vector<std::string>> LiveFileNames(Env* env, const std::string& live_dir) {
+  std::vector<std::string> names;
+  SAIL_ASSIGN_OR_RETURN(std::vector<std::string> top, env->GetChildren(live_dir));
   for (const std::string& n : top) {
-    if (auto sub = env->GetChildren(snap_.live_dir + "/" + n); sub.ok()) {
+    if (auto sub = env->GetChildren(live_dir + "/" + n); sub.ok()) {
       for (const std::string& c : *sub) {
-        if (env->GetChildren(snap_.live_dir + "/" + n + "/" + c).ok()) continue;  // deeper: not ours
-        SAIL_RETURN_IF_ERROR(add(n + "/" + c));
+        if (env->GetChildren(live_dir + "/" + n + "/" + c).ok()) continue;  // deeper: not ours
+        names.push_back(n + "/" + c);
       }
     } else {
-      SAIL_RETURN_IF_ERROR(add(n));
+      names.push_back(n);
     }
   }
+  std::sort(names.begin(), names.end());
+  return names;
+}
+
+bool IsArena(const std::vector<std::string>& names, const std::string& n) {
+  return std::binary_search(names.begin(), names.end(), n + ".sum");
+}
+
+}  // namespace
+
+StatusOr<std::vector<std::unique_ptr<storage::PagedFile>>> TickLoop::OpenLiveFiles(ArenaSums* sums_now,
+                                                                                    uint64_t* arena_bytes_marked) {
+  // Every regular file in live_dir and one level of subdirectories (the
+  // trees' directories). What is marked dirty (the store reads and checksums
+  // those pages and writes only those whose checksum differs from the head's):
+  //  - an IHDR arena whose chunk checksums are known for the head (sums_base_,
+  //    the side file "<arena>.sum" as it was at the last capture or restore):
+  //    its header page and the pages of every chunk whose checksum changed or
+  //    that is new. The side file is exact after Agent::Flush() (the arena
+  //    recomputes every chunk it touched), so this is exactly what changed,
+  //    and Capture's cost follows the changes, not the memory size;
+  //  - everything else (small files, side files, an arena without a known
+  //    base: the first snapshot after a start with no head, or a side file
+  //    that does not parse): every page.
+  std::vector<std::unique_ptr<storage::PagedFile>> files;
+  Env* env = snap_.env;
+  SAIL_ASSIGN_OR_RETURN(std::vector<std::string> names, LiveFileNames(env, snap_.live_dir));
+  for (const std::string& name : names) {
+    const std::string path = snap_.live_dir + "/" + name;
+    SAIL_ASSIGN_OR_RETURN(auto f, storage::PreadPagedFile::Open(env, path, name, 4096));
+    bool marked = false;
+    if (IsArena(names, name)) {
+      auto layout = ReadArenaLayout(env, path);
+      auto sums = ReadArenaSums(env, path + ".sum");
+      if (layout.ok() && sums.ok()) {
+        const auto base = sums_base_.find(name);
+        if (base != sums_base_.end()) {
+          const uint64_t chunk_bytes = layout->records_per_chunk * layout->stride;
+          f->MarkDirty(0, kArenaHeaderPage);
+          for (uint64_t c = 0; c < sums->size(); ++c) {
+            if (c < base->second.size() && base->second[c] == (*sums)[c]) continue;
+            f->MarkDirty(layout->header_bytes + c * chunk_bytes, chunk_bytes);
+            if (arena_bytes_marked != nullptr) *arena_bytes_marked += chunk_bytes;
+          }
+          marked = true;
+        }
+        if (sums_now != nullptr) (*sums_now)[name] = std::move(*sums);
+      }
+    }
+    if (!marked) f->MarkAllDirty();
+    files.push_back(std::move(f));
+  }
   return files;
+}
+
+void TickLoop::ResetArenaSums() {
+  // The live files equal the head now (restored, or rolled back): their side
+  // files are the base the next capture diffs against.
+  sums_base_.clear();
+  if (snap_.env == nullptr) return;
+  auto names = LiveFileNames(snap_.env, snap_.live_dir);
+  if (!names.ok()) return;
+  for (const std::string& name : *names) {
+    if (!IsArena(*names, name)) continue;
+    auto sums = ReadArenaSums(snap_.env, snap_.live_dir + "/" + name + ".sum");
+    if (sums.ok()) sums_base_[name] = std::move(*sums);
+  }
 }
 
 bool TickLoop::PushControl(std::function<void()> fn) {
@@ -355,17 +498,26 @@ void TickLoop::DoSnapshotCreate(const std::string& label, const std::string& kin
   // The arenas' headers and checksum side files must be current.
   if (Status s = agent_->Flush(); !s.ok()) return fail(s.WithContext("snapshot: flushing the trees"));
   const double flush_ms = MsSince(t0);
-  auto files = OpenLiveFiles();
+  ArenaSums sums_now;
+  uint64_t arena_bytes_marked = 0;
+  auto files = OpenLiveFiles(&sums_now, &arena_bytes_marked);
   if (!files.ok()) return fail(files.status().WithContext("snapshot: opening the live files"));
   std::vector<storage::PagedFile*> ptrs;
   for (auto& f : *files) ptrs.push_back(f.get());
+  const double files_ms = MsSince(t0) - flush_ms;
+  const auto t_meta = Clock::now();
   const storage::SnapshotMeta meta = CurrentMeta(label, kind);
+  const double meta_ms = MsSince(t_meta);
   storage::CreateStats stats;
   auto pending = snap_.store->Capture(ptrs, meta, /*set_head=*/true, &stats);
   files->clear();
   if (!pending.ok()) return fail(pending.status().WithContext("snapshot"));
+  // The capture is the new base of the diff (a failed commit's pages are
+  // carried by the store into the next snapshot).
+  sums_base_ = std::move(sums_now);
   const double capture_ms = MsSince(t0);
-  writer_ = std::thread([this, p = std::move(*pending), done, capture_ms, flush_ms, stats]() mutable {
+  writer_ = std::thread([this, p = std::move(*pending), done, capture_ms, flush_ms, files_ms, meta_ms, stats,
+                         arena_bytes_marked]() mutable {
     const auto t1 = Clock::now();
     auto row = snap_.store->Commit(std::move(p));
     const double commit_ms = MsSince(t1);
@@ -381,7 +533,8 @@ void TickLoop::DoSnapshotCreate(const std::string& label, const std::string& kin
     // Back to the tick thread for the journal and the status. Never refused:
     // the tick thread joins the writer and runs this before it closes.
     std::lock_guard lk(mu_);
-    writer_results_.push_back([this, row = std::move(row), done, capture_ms, flush_ms, commit_ms, stats, gc, gc_status] {
+    writer_results_.push_back([this, row = std::move(row), done, capture_ms, flush_ms, files_ms, meta_ms, commit_ms,
+                               stats, arena_bytes_marked, gc, gc_status] {
       if (!row.ok()) {
         ++snapshot_errors_;
         snapshot_error_ = row.status().ToString();
@@ -403,10 +556,14 @@ void TickLoop::DoSnapshotCreate(const std::string& label, const std::string& kin
                             {"journal_seq", row->journal_seq},
                             {"bytes", row->bytes},
                             {"written_bytes", row->written_bytes},
+                            {"pages_total", stats.pages_total},
                             {"pages_examined", stats.pages_examined},
+                            {"arena_bytes_marked", arena_bytes_marked},
                             {"pages_written", stats.pages_written},
                             {"capture_ms", capture_ms},
                             {"flush_ms", flush_ms},
+                            {"files_ms", files_ms},
+                            {"meta_ms", meta_ms},
                             {"commit_ms", commit_ms},
                             {"snapshots_deleted", gc.snapshots_deleted},
                             {"segments_deleted", gc.segments_deleted}});
@@ -445,9 +602,30 @@ void TickLoop::DoRollback(uint64_t id, const SnapshotDone& done) {
     if (done) done(target.status().WithContext("rollback"));
     return;
   }
-  if (auto m = ParseAppMeta(target->app_meta); !m.ok()) {
-    if (done) done(m.status().WithContext("rollback to snapshot " + std::to_string(id)));
+  // Check everything of the target that can be checked without its trees
+  // before anything is switched: the app_meta layout, the loop blob, the
+  // idempotency keys. (The agent blob is checked below, once the current
+  // state has been captured.)
+  const std::string what = "rollback to snapshot " + std::to_string(id);
+  auto parsed = ParseAppMeta(target->app_meta);
+  if (!parsed.ok()) {
+    if (done) done(parsed.status().WithContext(what));
     return;
+  }
+  if (target->tick < 0) {
+    if (done) done(Status::Corruption(what + ": negative tick in the catalog"));
+    return;
+  }
+  if (Status s = ParseLoopState(parsed->loop, static_cast<uint64_t>(target->tick), /*apply=*/false); !s.ok()) {
+    if (done) done(s.WithContext(what));
+    return;
+  }
+  {
+    IdempotencyKeys probe(config_.idempotency_capacity);
+    if (Status s = probe.Decode(target->keys); !s.ok()) {
+      if (done) done(s.WithContext(what + ": idempotency keys"));
+      return;
+    }
   }
   if (Status s = agent_->Flush(); !s.ok()) {
     if (done) done(s.WithContext("rollback: flushing the trees"));
@@ -461,6 +639,29 @@ void TickLoop::DoRollback(uint64_t id, const SnapshotDone& done) {
   std::vector<storage::PagedFile*> ptrs;
   for (auto& f : *files) ptrs.push_back(f.get());
   const storage::SnapshotMeta current = CurrentMeta("pre-rollback-" + std::to_string(id), "pre-rollback");
+  // The agent blob: intact (its checksum) and of this agent's version and
+  // shape (K, ablations: the header bytes before the state hash equal those
+  // of the blob just saved for `current`). Whether it fits the target's trees
+  // (its state_hash) can only be known once they are live: that late failure
+  // puts the replaced state back (below).
+  {
+    auto cur = ParseAppMeta(current.app_meta);
+    const std::string_view ta = parsed->agent;
+    constexpr size_t kHeader = 8 + 4 + 4 + 1;  // magic, version, K, ablation bits
+    uint64_t sum = 0;
+    if (ta.size() >= kHeader + 16) std::memcpy(&sum, ta.data() + ta.size() - 8, 8);
+    if (ta.size() < kHeader + 16 || sum != Checksum64(ta.data(), ta.size() - 8)) {
+      if (done) done(Status::Corruption(what + ": the agent state blob is damaged"));
+      return;
+    }
+    if (!cur.ok() || cur->agent.size() < kHeader || ta.substr(0, kHeader) != std::string_view(cur->agent).substr(0, kHeader)) {
+      if (done) {
+        done(Status::InvalidArgument(what + ": its agent state was saved by an agent of another version or shape "
+                                            "(effectors, ablations) than this saild's"));
+      }
+      return;
+    }
+  }
   // Audio applied but not yet played belongs to the state being replaced.
   for (auto& p : pending_audio_) {
     if (p.done) p.done({Status::FailedPrecondition("rolled back to snapshot " + std::to_string(id) +
@@ -472,18 +673,48 @@ void TickLoop::DoRollback(uint64_t id, const SnapshotDone& done) {
   storage::RestoreStats rs;
   auto undo = snap_.store->Rollback(id, ptrs, snap_.live_dir, current, &rs);
   files->clear();
-  auto reopened = snap_.reopen();
-  if (!reopened.ok()) {
-    // The durable state is consistent (head = the target or the undo
-    // snapshot), but this process has no agent: restart recovers it.
-    spdlog::critical("rollback: cannot reopen the agent ({}); exiting so that a restart recovers the head",
-                     reopened.status().ToString());
-    std::_Exit(3);
-  }
-  agent_ = std::move(*reopened);
+  const auto reopen_or_exit = [this](const char* when) {
+    auto reopened = snap_.reopen();
+    if (!reopened.ok()) {
+      // The durable state is consistent (head = the target or the undo
+      // snapshot), but this process has no agent: restart recovers it.
+      spdlog::critical("rollback: cannot reopen the agent {} ({}); exiting so that a restart recovers the head", when,
+                       reopened.status().ToString());
+      std::_Exit(3);
+    }
+    agent_ = std::move(*reopened);
+  };
+  reopen_or_exit(undo.ok() ? "over the target's trees" : "after the failed rollback");
   Status loaded = undo.ok() ? LoadAppMeta(target->app_meta, target->state_hash)
                             : LoadAppMeta(current.app_meta, current.state_hash);
   if (loaded.ok() && undo.ok()) loaded = keys_.Decode(target->keys);
+  Status late;  // the target's trees are live but its state does not load
+  if (!loaded.ok() && undo.ok()) {
+    // Put the replaced state back, so that neither this process nor a restart
+    // is left on a head it cannot load: head = the undo snapshot (it holds
+    // exactly the replaced state; its journal_seq is the current one) first,
+    // then its files (only the pages that differ from the target's), then its
+    // blobs. A failure in between exits: the head is then the undo snapshot
+    // and a restart restores it from scratch.
+    late = loaded.WithContext(what);
+    spdlog::error("{}; restoring the replaced state (snapshot {})", late.ToString(), undo->id);
+    agent_.reset();
+    Status back = snap_.store->SetHead(storage::Head{undo->id, current.journal_seq});
+    if (!back.ok()) {
+      spdlog::critical("rollback: cannot make the undo snapshot {} the head again ({}); start with "
+                       "saild --rollback-to {}",
+                       undo->id, back.ToString(), undo->id);
+      std::_Exit(3);
+    }
+    back = snap_.store->Restore(undo->id, snap_.live_dir, /*basis=*/id);
+    if (!back.ok()) {
+      spdlog::critical("rollback: cannot restore the undo snapshot {} ({}); exiting so that a restart recovers it",
+                       undo->id, back.ToString());
+      std::_Exit(3);
+    }
+    reopen_or_exit("over the restored trees");
+    loaded = LoadAppMeta(current.app_meta, current.state_hash);
+  }
   if (!loaded.ok()) {
     spdlog::critical("rollback: cannot load the state blob ({}); exiting so that a restart recovers the head",
                      loaded.ToString());
@@ -491,11 +722,13 @@ void TickLoop::DoRollback(uint64_t id, const SnapshotDone& done) {
   }
   auto head = snap_.store->GetHead();
   if (head.ok() && head->has_value()) head_id_.store((*head)->snapshot_id);
+  ResetArenaSums();  // the live files equal the head again (whichever path got here)
   journaled_tick_ = agent_->tick();
   ++status_version_;
-  if (!undo.ok()) {
-    spdlog::error("rollback to snapshot {} failed, state unchanged: {}", id, undo.status().ToString());
-    if (done) done(undo.status());
+  if (!undo.ok() || !late.ok()) {
+    const Status err = undo.ok() ? late : undo.status();
+    spdlog::error("rollback to snapshot {} failed, state unchanged: {}", id, err.ToString());
+    if (done) done(err);
     return;
   }
   const double ms = MsSince(t0);
@@ -505,7 +738,7 @@ void TickLoop::DoRollback(uint64_t id, const SnapshotDone& done) {
     done(nlohmann::json{{"snapshot", std::to_string(id)},
                         {"undo", std::to_string(undo->id)},
                         {"tick", agent_->tick()},
-                        {"state_hash", HexU64(agent_->StateHash())},
+                        {"state_hash", HexU64(target->state_hash)},  // == StateHash() (LoadAppMeta checked)
                         {"pages_written", rs.pages_written},
                         {"ms", ms}});
   }
