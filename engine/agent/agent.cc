@@ -30,7 +30,8 @@ namespace {
 //   "SAILAGS1" | u32 version | u32 effectors | u8 ablation bits |
 //   u64 StateHash at save | u64 body length | body | u64 Checksum64(all before)
 constexpr std::string_view kStateMagic = "SAILAGS1";
-constexpr uint32_t kStateVersion = 1;
+// v2: PUQ items carry the R-tree support (value.r_support).
+constexpr uint32_t kStateVersion = 2;
 constexpr size_t kStateHeaderBytes = 8 + 4 + 4 + 1 + 8 + 8;
 
 uint8_t AblationBits(const Ablations& a) {

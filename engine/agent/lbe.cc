@@ -116,8 +116,10 @@ StatusOr<Lbe::Ref> Lbe::LearnTree(Regressor* tree, bool is_p, const LbeLearnInpu
   PrimedList list(tree->Payload(res.prototype), layout_);
   auto [slot, dist] = list.Nearest(in.executed);
   if (slot < 0 || dist > params_.primed.action_match) {
-    // Birth (§III-C): value 1 if the action was imposed, else 0.
-    slot = list.Add(in.executed, in.imposed ? 1.0f : 0.0f, in.sensation);
+    // Birth (§III-C): value 1 if the action was imposed, else 0 (or, for the
+    // agent's own action, value.self_birth times the proposing entry's value).
+    const float born = in.imposed ? 1.0f : static_cast<float>(params_.value.self_birth * in.proposed_value);
+    slot = list.Add(in.executed, born, in.sensation);
   } else {
     PrimedEntry e = list.at(slot);
     const uint32_t visits = e.visits() == UINT32_MAX ? UINT32_MAX : e.visits() + 1;
@@ -134,7 +136,8 @@ StatusOr<Lbe::Ref> Lbe::LearnTree(Regressor* tree, bool is_p, const LbeLearnInpu
     }
   }
   PrimedEntry e = list.at(slot);
-  if (in.internal && !in.imposed) {
+  if (in.internal && !in.imposed &&
+      (is_p || (params_.value.internal_rtree != 0 && in.internal_value < params_.value.internal_below))) {
     const double w = params_.value.internal_weight;
     e.set_value(static_cast<float>((1.0 - w) * e.value() + w * in.internal_value));
   }
@@ -156,7 +159,8 @@ void Lbe::Sweep() {
     const double g = puq_params_.gamma;
     PuqBlend(ea.action(), eb.action(), g, w);
     PuqBlend(ea.sensation(), eb.sensation(), g, w);
-    ea.set_value(static_cast<float>((1.0 - w) * ea.value() + w * (a.reward + g * eb.value())));
+    const double next = params_.value.r_support != 0 ? std::max<double>(eb.value(), b.support) : eb.value();
+    ea.set_value(static_cast<float>((1.0 - w) * ea.value() + w * (a.reward + g * next)));
   }
 }
 
@@ -180,7 +184,10 @@ Status Lbe::Learn(const LbeLearnInput& in) {
   }
   if (ptree_ != nullptr) {
     SAIL_ASSIGN_OR_RETURN(pending_p_, LearnTree(ptree_.get(), true, in));
-    puq_.Push(PuqItem{pending_p_.prototype, pending_p_.slot, pending_p_.stamp, 0.0f, in.action_start});
+    float support = in.support;
+    if (rtree_ != nullptr && Resolve(rtree_.get(), pending_r_, &e)) support = e.value();
+    last_support_ = support;
+    puq_.Push(PuqItem{pending_p_.prototype, pending_p_.slot, pending_p_.stamp, 0.0f, in.action_start, support});
     if (in.reward != 0) {
       const int idx = puq_.CreditActionStart(in.reward);
       if (idx >= 0) {

@@ -44,6 +44,10 @@ Status ValidateParams(const AgentParams& p) {
   if (!(v.credit_weight >= 0 && v.credit_weight <= 1)) return bad("value.credit_weight");
   if (!(v.internal_weight >= 0 && v.internal_weight <= 1)) return bad("value.internal_weight");
   if (!(v.r_action_floor >= 0 && v.r_action_floor <= 1)) return bad("value.r_action_floor");
+  if (!std::isfinite(v.internal_below)) return bad("value.internal_below");
+  if (!(v.self_birth >= 0 && v.self_birth <= 1)) return bad("value.self_birth");
+  if (v.internal_rtree != 0 && v.internal_rtree != 1) return bad("value.internal_rtree");
+  if (v.r_support != 0 && v.r_support != 1) return bad("value.r_support");
   if (!(p.attention.beta > 0 && p.attention.beta <= 1)) return bad("attention.beta");
   if (!(p.attention.beta_mean > 0 && p.attention.beta_mean <= 1)) return bad("attention.beta_mean");
   if (!(p.attention.audio_scale > 0)) return bad("attention.audio_scale");
@@ -78,6 +82,10 @@ std::vector<std::pair<std::string, FieldPtr>> Fields(AgentParams& p) {
   f.emplace_back("value.gate", &p.value.gate);
   f.emplace_back("value.credit_weight", &p.value.credit_weight);
   f.emplace_back("value.internal_weight", &p.value.internal_weight);
+  f.emplace_back("value.internal_below", &p.value.internal_below);
+  f.emplace_back("value.self_birth", &p.value.self_birth);
+  f.emplace_back("value.internal_rtree", &p.value.internal_rtree);
+  f.emplace_back("value.r_support", &p.value.r_support);
   f.emplace_back("value.r_action_floor", &p.value.r_action_floor);
   f.emplace_back("attention.beta", &p.attention.beta);
   f.emplace_back("attention.beta_mean", &p.attention.beta_mean);
@@ -169,12 +177,14 @@ void HashParams(const AgentParams& p, Hasher& h) {
     h.UpdateF64(q->mu);
     h.UpdateU64(q->n_cap);
   }
+  h.UpdateI64(p.value.internal_rtree);
+  h.UpdateI64(p.value.r_support);
   h.UpdateI64(p.primed.capacity);
   h.UpdateI64(p.primed.sensation_blocks);
   h.UpdateF64(p.primed.action_match);
   h.UpdateF64(p.primed.sensation_floor);
   for (double d : {p.value.epsilon, p.value.theta, p.value.action_min, p.value.gate, p.value.credit_weight,
-                   p.value.internal_weight, p.value.r_action_floor, p.attention.beta, p.attention.beta_mean, p.attention.audio_scale,
+                   p.value.internal_weight, p.value.internal_below, p.value.self_birth, p.value.r_action_floor, p.attention.beta, p.attention.beta_mean, p.attention.audio_scale,
                    p.attention.action_scale, p.context.audio_gain, p.context.reward_gain, p.context.action_gain,
                    p.context.attention_gain, p.context.mfcc_scale}) {
     h.UpdateF64(d);

@@ -29,7 +29,7 @@ int Puq::CreditActionStart(float r) noexcept {
 }
 
 void Puq::HashState(Hasher& h) const {
-  h.UpdateString("puq.v1");
+  h.UpdateString("puq.v2");
   h.UpdateU64(static_cast<uint64_t>(size_));
   for (int i = 0; i < size_; ++i) {
     const PuqItem& it = at(i);
@@ -38,6 +38,7 @@ void Puq::HashState(Hasher& h) const {
     h.UpdateU64(it.stamp);
     h.Update(&it.reward, sizeof it.reward);
     h.UpdateU64(it.action_start ? 1 : 0);
+    h.Update(&it.support, sizeof it.support);
   }
 }
 
@@ -50,6 +51,7 @@ void Puq::SaveState(StateWriter& w) const {
     w.PutU32(it.stamp);
     w.PutF32(it.reward);
     w.PutBool(it.action_start);
+    w.PutF32(it.support);
   }
 }
 
@@ -61,7 +63,7 @@ bool Puq::LoadState(StateReader& r) {
   for (PuqItem& it : items) {
     int64_t slot = 0;
     if (!r.GetU32(&it.prototype) || !r.GetI64(&slot) || !r.GetU32(&it.stamp) || !r.GetF32(&it.reward) ||
-        !r.GetBool(&it.action_start)) {
+        !r.GetBool(&it.action_start) || !r.GetF32(&it.support)) {
       return false;
     }
     if (slot < INT32_MIN || slot > INT32_MAX) return r.Fail();

@@ -31,6 +31,9 @@ struct PuqItem {
   uint32_t stamp = 0;         // the entry's stamp when pushed (stale if it changed)
   float reward = 0;           // reward credited to this item
   bool action_start = false;  // an action began on this tick
+  // The value of the R-tree entry learned on this tick (level 1 only): what the
+  // immediate mapping says the executed action is worth in this context.
+  float support = 0;
 };
 
 class Puq {
