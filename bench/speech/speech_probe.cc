@@ -79,6 +79,8 @@ int main(int argc, char** argv) {
   std::string composite_spec;
   int transfer_epochs = 0;
   double hint_pause = 0;
+  int hint_wait = 0;
+  int hints_skipped = 0;
   std::string corpus_dir, basic_spec, train_list = "0,1,2", test_list = "3,4,5", speakers_list, csv_path;
   std::vector<std::string> params, ablate;
   int epochs = 1, action_ticks = 20;
@@ -89,6 +91,9 @@ int main(int argc, char** argv) {
   app.add_option("--composite", composite_spec);
   app.add_option("--transfer-epochs", transfer_epochs);
   app.add_option("--hint-pause", hint_pause, "seconds of silence between the composite command and its first hint");
+  app.add_option("--hint-wait", hint_wait,
+                 "ticks the teacher waits for the agent to begin a hint's action on its own before speaking the hint "
+                 "(0: always speak it)");
   app.add_option("--train-reps", train_list);
   app.add_option("--test-reps", test_list);
   app.add_option("--speakers", speakers_list);
@@ -225,9 +230,24 @@ int main(int argc, char** argv) {
       probe.label = c.label;
       ++probe.trial;
       probe.Say(audio(c.label, s, rep));
+      probe.executed.clear();
       probe.Silence(static_cast<int>(hint_pause * kSampleRate / kHopSamples));
-      for (const auto& h : c.hints) {
-        probe.Say(audio(h, s, rep));
+      for (size_t hi = 0; hi < c.hints.size(); ++hi) {
+        const std::string& h = c.hints[hi];
+        // --hint-wait: the paper's step 2)/4) teacher does not speak a hint
+        // whose action the agent already began on its own (at the end of the
+        // previous action, or after the command).
+        bool skip = false;
+        if (hint_wait > 0) {
+          const int want = c.chain[hi];
+          skip = !probe.executed.empty() && probe.executed.back() == want;
+          for (int t = 0; t < hint_wait && !skip; ++t) {
+            probe.Silence(1);
+            skip = probe.executed.back() == want;
+          }
+        }
+        if (skip) ++hints_skipped;
+        else probe.Say(audio(h, s, rep));
         // The next hint as soon as the running action ends (cmd_teach's WaitActionEnd).
         bool seen = false;
         for (int t = 0; t < gap_ticks; ++t) {
@@ -262,6 +282,8 @@ int main(int argc, char** argv) {
         }
       }
     }
+    if (hint_wait > 0) std::printf(" hints skipped %d", hints_skipped);
+    hints_skipped = 0;
     std::printf(" C.R. %.2f %.2f %.2f %.2f\n", 1.0 * holds[0] / n, 1.0 * holds[1] / n, 1.0 * holds[2] / n,
                 1.0 * holds[3] / n);
   }

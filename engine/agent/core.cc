@@ -142,6 +142,12 @@ Status TwoLevelCore::Tick(const CoreInput& in, CoreTelemetry* out) {
     audio::ZeroChannel(window_.layout(), x1_,
                        winner == IntermodalAttention::kAction ? audio::Channel::kAudition
                                                               : audio::Channel::kAction);
+    if (winner != IntermodalAttention::kAction && params_.context.attention_in_action != 0) {
+      const audio::ContextLayout& cl = window_.layout();
+      for (int f = 0; f < audio::ContextLayout::kFrames; ++f) {
+        x1_[static_cast<size_t>(f * cl.frame_dim() + cl.attention_offset())] = 0.0f;
+      }
+    }
   }
 
   // 3. Level 1.

@@ -30,6 +30,7 @@ Status ValidateParams(const AgentParams& p) {
     if (!(q->gamma > 0 && q->gamma <= 1)) return bad("puq.gamma");
     if (!(q->mu >= 0 && q->mu < 100)) return bad("puq.mu");
     if (q->n_cap < 1) return bad("puq.n_cap");
+    if (q->count_visits != 0 && q->count_visits != 1) return bad("puq.count_visits");
   }
   if (p.primed.capacity < 1 || p.primed.capacity > 64) return bad("primed.capacity");
   const int b = p.primed.sensation_blocks;
@@ -48,6 +49,7 @@ Status ValidateParams(const AgentParams& p) {
   if (!(v.self_birth >= 0 && v.self_birth <= 1)) return bad("value.self_birth");
   if (v.internal_rtree != 0 && v.internal_rtree != 1) return bad("value.internal_rtree");
   if (v.r_support != 0 && v.r_support != 1) return bad("value.r_support");
+  if (p.context.attention_in_action != 0 && p.context.attention_in_action != 1) return bad("context.attention_in_action");
   if (!(p.attention.beta > 0 && p.attention.beta <= 1)) return bad("attention.beta");
   if (!(p.attention.beta_mean > 0 && p.attention.beta_mean <= 1)) return bad("attention.beta_mean");
   if (!(p.attention.audio_scale > 0)) return bad("attention.audio_scale");
@@ -71,6 +73,7 @@ std::vector<std::pair<std::string, FieldPtr>> Fields(AgentParams& p) {
     f.emplace_back(std::string(pre) + "gamma", &q->gamma);
     f.emplace_back(std::string(pre) + "mu", &q->mu);
     f.emplace_back(std::string(pre) + "n_cap", &q->n_cap);
+    f.emplace_back(std::string(pre) + "count_visits", &q->count_visits);
   }
   f.emplace_back("primed.capacity", &p.primed.capacity);
   f.emplace_back("primed.sensation_blocks", &p.primed.sensation_blocks);
@@ -95,6 +98,7 @@ std::vector<std::pair<std::string, FieldPtr>> Fields(AgentParams& p) {
   f.emplace_back("context.reward_gain", &p.context.reward_gain);
   f.emplace_back("context.action_gain", &p.context.action_gain);
   f.emplace_back("context.attention_gain", &p.context.attention_gain);
+  f.emplace_back("context.attention_in_action", &p.context.attention_in_action);
   f.emplace_back("context.mfcc_scale", &p.context.mfcc_scale);
   for (auto [pre, t] : {std::pair{"trees.l1.", &p.trees.l1}, std::pair{"trees.l2.", &p.trees.l2}}) {
     f.emplace_back(std::string(pre) + "delta_x", &t->delta_x);
@@ -176,9 +180,11 @@ void HashParams(const AgentParams& p, Hasher& h) {
     h.UpdateF64(q->gamma);
     h.UpdateF64(q->mu);
     h.UpdateU64(q->n_cap);
+    h.UpdateI64(q->count_visits);
   }
   h.UpdateI64(p.value.internal_rtree);
   h.UpdateI64(p.value.r_support);
+  h.UpdateI64(p.context.attention_in_action);
   h.UpdateI64(p.primed.capacity);
   h.UpdateI64(p.primed.sensation_blocks);
   h.UpdateF64(p.primed.action_match);

@@ -27,6 +27,10 @@ struct PuqParams {
   // least (1 + μ)/n_cap (the amnesic mean's "plasticity floor"); without it an
   // entry updated thousands of times could never be re-taught or extinguished.
   uint32_t n_cap = 60;
+  // 0: n counts the entry's sweep updates (≈ 29 per pass through the queue);
+  // 1: n counts its visits (the ticks it was learned), so w stays high for an
+  // entry seen in few passes (docs/agent.md "Open problem: task transfer").
+  int count_visits = 0;
 };
 
 // Each prototype's list of primed contexts (its payload).
@@ -57,8 +61,8 @@ struct ValueParams {
   // The R-tree is pulled only when v(p2) is below this (values lie in [-1, 1],
   // so 2 = always; 0 = only towards level 2's punished states).
   double internal_below = 2.0;
-  // A new entry for an action the agent executed on its own is born with this
-  // times the value of the recalled entry that proposed it (the paper: 0).
+  // A new R-tree entry for an action the agent executed on its own is born with
+  // this times the value of the recalled entry that proposed it (the paper: 0).
   double self_birth = 0.0;
   // 1: the PUQ's value target is γ·max(v(next P entry), support(next)), where
   // support is the value of the R-tree entry learned on that tick (level 2:
@@ -85,6 +89,9 @@ struct ContextParams {
   double reward_gain = 1.0;
   double action_gain = 3.0;     // one frame of action sensation moves the context by 3
   double attention_gain = 1.0;
+  // 1: the attention component (the internal effector's sensation) belongs to
+  // the action channel and is zeroed with it when audition wins; 0: never zeroed.
+  int attention_in_action = 0;
   // The agent (audio-facing wrapper) multiplies normalised MFCC by this before
   // the core sees them (normalised c0 spans ~[-40, 5]).
   double mfcc_scale = 0.1;
