@@ -179,8 +179,6 @@ Status TwoLevelCore::Tick(const CoreInput& in, CoreTelemetry* out) {
     li.executed = onehot_;
     li.imposed = in.imposed_action > 0;
     li.action_start = action_start;
-    const bool self_executed = in.imposed_action == 0 && executed != 0;
-    li.proposed_value = self_executed ? static_cast<float>(rec1_.winner == 1 ? rec1_.p.value : rec1_.r.value) : 0.0f;
     if (l2_ != nullptr) {
       li.internal = true;
       li.internal_value = l2_->PValueNearest(rec2_, onehot_);
@@ -195,7 +193,6 @@ Status TwoLevelCore::Tick(const CoreInput& in, CoreTelemetry* out) {
       l2i.executed = onehot_;
       l2i.imposed = li.imposed;
       l2i.action_start = action_start;
-      l2i.proposed_value = self_executed ? static_cast<float>(v2) : 0.0f;
       l2i.support = l1_->last_support();
       l2i.reward = static_cast<float>(in.reward);
       SAIL_RETURN_IF_ERROR(l2_->Learn(l2i));

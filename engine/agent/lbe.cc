@@ -116,11 +116,8 @@ StatusOr<Lbe::Ref> Lbe::LearnTree(Regressor* tree, bool is_p, const LbeLearnInpu
   PrimedList list(tree->Payload(res.prototype), layout_);
   auto [slot, dist] = list.Nearest(in.executed);
   if (slot < 0 || dist > params_.primed.action_match) {
-    // Birth (§III-C): value 1 if the action was imposed, else 0 (or, for the
-    // agent's own action in the R-tree, value.self_birth times the proposing
-    // entry's value: the immediate mapping keeps what the agent went on doing).
-    const float born = in.imposed ? 1.0f : is_p ? 0.0f : static_cast<float>(params_.value.self_birth * in.proposed_value);
-    slot = list.Add(in.executed, born, in.sensation);
+    // Birth (§III-C): value 1 if the action was imposed, else 0.
+    slot = list.Add(in.executed, in.imposed ? 1.0f : 0.0f, in.sensation);
   } else {
     PrimedEntry e = list.at(slot);
     const uint32_t visits = e.visits() == UINT32_MAX ? UINT32_MAX : e.visits() + 1;
@@ -138,7 +135,7 @@ StatusOr<Lbe::Ref> Lbe::LearnTree(Regressor* tree, bool is_p, const LbeLearnInpu
   }
   PrimedEntry e = list.at(slot);
   if (in.internal && !in.imposed &&
-      (is_p || (params_.value.internal_rtree != 0 && in.internal_value < params_.value.internal_below))) {
+      (is_p || params_.value.internal_rtree != 0)) {
     const double w = params_.value.internal_weight;
     e.set_value(static_cast<float>((1.0 - w) * e.value() + w * in.internal_value));
   }
@@ -154,15 +151,8 @@ void Lbe::Sweep() {
     PrimedEntry ea(nullptr, layout_), eb(nullptr, layout_);
     if (!Resolve(ptree_.get(), Ref{a.prototype, a.slot, a.stamp}, &ea)) continue;
     if (!Resolve(ptree_.get(), Ref{b.prototype, b.slot, b.stamp}, &eb)) continue;
-    uint32_t n;
-    if (puq_params_.count_visits != 0) {
-      // n = how often the entry was learned (visited), not swept: an entry
-      // seen in few passes keeps a high rate through all of its sweeps.
-      n = std::min(std::max<uint32_t>(ea.visits(), 1), puq_params_.n_cap);
-    } else {
-      n = std::min(ea.n() + 1, puq_params_.n_cap);
-      ea.set_n(n);
-    }
+    const uint32_t n = std::min(ea.n() + 1, puq_params_.n_cap);
+    ea.set_n(n);
     const double w = PuqWeight(n, puq_params_);
     const double g = puq_params_.gamma;
     PuqBlend(ea.action(), eb.action(), g, w);

@@ -59,10 +59,6 @@ struct LbeLearnInput {
   float reward = 0;                  // external reward to credit to this level (0 = none)
   bool internal = false;             // apply the internal reward below
   float internal_value = 0;          // v(p2) from level 2 (two-level agent)
-  // The value of the recalled entry that proposed the executed action (0 if
-  // the agent did not act on its own); a self-executed entry is born with
-  // value.self_birth times this.
-  float proposed_value = 0;
   // Level 2 has no R-tree: with value.r_support its PUQ items carry this (level
   // 1's R-tree support of the same tick) instead.
   float support = 0;
@@ -90,7 +86,9 @@ class Lbe {
 
   // Forgets the PUQ and the pending deferred writes (after a frozen spell the
   // queue's time chain is broken).
-  // The R-tree support pushed with the newest PUQ item (0 before any Learn).
+  // The R-tree support pushed with the newest PUQ item (0 before any Learn);
+  // read by the core within the same tick (level 2 learns after level 1), so
+  // it is not part of the saved state.
   float last_support() const noexcept { return last_support_; }
   void ResetChains();
 

@@ -30,7 +30,6 @@ Status ValidateParams(const AgentParams& p) {
     if (!(q->gamma > 0 && q->gamma <= 1)) return bad("puq.gamma");
     if (!(q->mu >= 0 && q->mu < 100)) return bad("puq.mu");
     if (q->n_cap < 1) return bad("puq.n_cap");
-    if (q->count_visits != 0 && q->count_visits != 1) return bad("puq.count_visits");
   }
   if (p.primed.capacity < 1 || p.primed.capacity > 64) return bad("primed.capacity");
   const int b = p.primed.sensation_blocks;
@@ -45,8 +44,6 @@ Status ValidateParams(const AgentParams& p) {
   if (!(v.credit_weight >= 0 && v.credit_weight <= 1)) return bad("value.credit_weight");
   if (!(v.internal_weight >= 0 && v.internal_weight <= 1)) return bad("value.internal_weight");
   if (!(v.r_action_floor >= 0 && v.r_action_floor <= 1)) return bad("value.r_action_floor");
-  if (!std::isfinite(v.internal_below)) return bad("value.internal_below");
-  if (!(v.self_birth >= 0 && v.self_birth <= 1)) return bad("value.self_birth");
   if (v.internal_rtree != 0 && v.internal_rtree != 1) return bad("value.internal_rtree");
   if (v.r_support != 0 && v.r_support != 1) return bad("value.r_support");
   if (p.context.attention_in_action != 0 && p.context.attention_in_action != 1) return bad("context.attention_in_action");
@@ -73,7 +70,6 @@ std::vector<std::pair<std::string, FieldPtr>> Fields(AgentParams& p) {
     f.emplace_back(std::string(pre) + "gamma", &q->gamma);
     f.emplace_back(std::string(pre) + "mu", &q->mu);
     f.emplace_back(std::string(pre) + "n_cap", &q->n_cap);
-    f.emplace_back(std::string(pre) + "count_visits", &q->count_visits);
   }
   f.emplace_back("primed.capacity", &p.primed.capacity);
   f.emplace_back("primed.sensation_blocks", &p.primed.sensation_blocks);
@@ -85,8 +81,6 @@ std::vector<std::pair<std::string, FieldPtr>> Fields(AgentParams& p) {
   f.emplace_back("value.gate", &p.value.gate);
   f.emplace_back("value.credit_weight", &p.value.credit_weight);
   f.emplace_back("value.internal_weight", &p.value.internal_weight);
-  f.emplace_back("value.internal_below", &p.value.internal_below);
-  f.emplace_back("value.self_birth", &p.value.self_birth);
   f.emplace_back("value.internal_rtree", &p.value.internal_rtree);
   f.emplace_back("value.r_support", &p.value.r_support);
   f.emplace_back("value.r_action_floor", &p.value.r_action_floor);
@@ -180,7 +174,6 @@ void HashParams(const AgentParams& p, Hasher& h) {
     h.UpdateF64(q->gamma);
     h.UpdateF64(q->mu);
     h.UpdateU64(q->n_cap);
-    h.UpdateI64(q->count_visits);
   }
   h.UpdateI64(p.value.internal_rtree);
   h.UpdateI64(p.value.r_support);
@@ -190,7 +183,7 @@ void HashParams(const AgentParams& p, Hasher& h) {
   h.UpdateF64(p.primed.action_match);
   h.UpdateF64(p.primed.sensation_floor);
   for (double d : {p.value.epsilon, p.value.theta, p.value.action_min, p.value.gate, p.value.credit_weight,
-                   p.value.internal_weight, p.value.internal_below, p.value.self_birth, p.value.r_action_floor, p.attention.beta, p.attention.beta_mean, p.attention.audio_scale,
+                   p.value.internal_weight, p.value.r_action_floor, p.attention.beta, p.attention.beta_mean, p.attention.audio_scale,
                    p.attention.action_scale, p.context.audio_gain, p.context.reward_gain, p.context.action_gain,
                    p.context.attention_gain, p.context.mfcc_scale}) {
     h.UpdateF64(d);

@@ -27,10 +27,6 @@ struct PuqParams {
   // least (1 + μ)/n_cap (the amnesic mean's "plasticity floor"); without it an
   // entry updated thousands of times could never be re-taught or extinguished.
   uint32_t n_cap = 60;
-  // 0: n counts the entry's sweep updates (≈ 29 per pass through the queue);
-  // 1: n counts its visits (the ticks it was learned), so w stays high for an
-  // entry seen in few passes (docs/agent.md "Open problem: task transfer").
-  int count_visits = 0;
 };
 
 // Each prototype's list of primed contexts (its payload).
@@ -53,17 +49,11 @@ struct ValueParams {
   // Two-level: weight with which v(p2) (level 2's value) pulls the value of the
   // entry level 1 learns this tick ("internal reward").
   double internal_weight = 0.2;
-  // The following four were added for the speech-transfer experiments
-  // (docs/agent.md "Open problem: task transfer on speech"); the defaults keep
-  // the behaviour every test was measured with.
+  // The next two were added for the speech-transfer experiments (docs/agent.md
+  // "Open problem: task transfer on speech"); the defaults keep the behaviour
+  // every test was measured with.
   // 1: the internal reward also pulls level 1's R-tree entries; 0: only the P-tree's.
   int internal_rtree = 1;
-  // The R-tree is pulled only when v(p2) is below this (values lie in [-1, 1],
-  // so 2 = always; 0 = only towards level 2's punished states).
-  double internal_below = 2.0;
-  // A new R-tree entry for an action the agent executed on its own is born with
-  // this times the value of the recalled entry that proposed it (the paper: 0).
-  double self_birth = 0.0;
   // 1: the PUQ's value target is γ·max(v(next P entry), support(next)), where
   // support is the value of the R-tree entry learned on that tick (level 2:
   // level 1's support of the same tick). 0: γ·v(next P entry), eq. (13).
