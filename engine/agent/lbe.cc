@@ -81,6 +81,8 @@ void Lbe::RecallTree(Regressor* tree, std::span<const float> x, TreeRecall* out,
 void Lbe::Recall(std::span<const float> x, LbeRecall* out) {
   RecallTree(rtree_.get(), x, &out->r, &sens_r_);
   RecallTree(ptree_.get(), x, &out->p, &sens_p_);
+  last_r_ = out->r;
+  last_p_ = out->p;
   out->winner = -1;
   out->confidence = 0;
   out->action = 0;
@@ -114,6 +116,22 @@ StatusOr<Lbe::Ref> Lbe::LearnTree(Regressor* tree, bool is_p, const LbeLearnInpu
   std::copy(in.sensation.begin(), in.sensation.end(), y_.begin() + static_cast<std::ptrdiff_t>(k));
   SAIL_ASSIGN_OR_RETURN(const LearnResult res, tree->Learn(in.x, y_));
   PrimedList list(tree->Payload(res.prototype), layout_);
+  const TreeRecall& recalled = is_p ? last_p_ : last_r_;
+  if (res.created && recalled.found && (params_.value.inherit == 2 || (params_.value.inherit == 1 && !is_p)) &&
+      recalled.prototype != res.prototype && recalled.prototype < tree->prototype_count()) {
+    // A new prototype starts from the list of the prototype this context was
+    // recalled as, each value scaled by ε/(d + ε): recalled at d ≈ 0, it gives
+    // the confidence v/(d + ε) that the old match gave, so creating a
+    // prototype never makes the agent less sure of what it was doing.
+    const std::span<std::byte> src = tree->Payload(recalled.prototype);
+    inherit_.assign(src.begin(), src.end());
+    const PrimedList from(std::span<std::byte>(inherit_), layout_);
+    const double scale = params_.value.epsilon / (static_cast<double>(recalled.distance) + params_.value.epsilon);
+    for (int j = 0; j < from.size(); ++j) {
+      const PrimedEntry f = from.at(j);
+      list.Add(f.action(), static_cast<float>(f.value() * scale), f.sensation());
+    }
+  }
   auto [slot, dist] = list.Nearest(in.executed);
   if (slot < 0 || dist > params_.primed.action_match) {
     // Birth (§III-C): value 1 if the action was imposed, else 0.

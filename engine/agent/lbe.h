@@ -124,6 +124,9 @@ class Lbe {
   PuqParams puq_params_;
   std::unique_ptr<Regressor> rtree_, ptree_;
   float last_support_ = 0;
+  // This tick's recall per tree (value.inherit), and a scratch copy of a payload.
+  TreeRecall last_r_, last_p_;
+  std::vector<std::byte> inherit_;
   Puq puq_;
   Ref pending_r_, pending_p_;     // deferred primed-sensation writes
   Ref r_action_start_;            // R-tree entry where the latest action began

@@ -46,6 +46,7 @@ Status ValidateParams(const AgentParams& p) {
   if (!(v.r_action_floor >= 0 && v.r_action_floor <= 1)) return bad("value.r_action_floor");
   if (v.internal_rtree != 0 && v.internal_rtree != 1) return bad("value.internal_rtree");
   if (v.r_support != 0 && v.r_support != 1) return bad("value.r_support");
+  if (v.inherit < 0 || v.inherit > 2) return bad("value.inherit");
   if (p.context.attention_in_action != 0 && p.context.attention_in_action != 1) return bad("context.attention_in_action");
   if (!(p.attention.beta > 0 && p.attention.beta <= 1)) return bad("attention.beta");
   if (!(p.attention.beta_mean > 0 && p.attention.beta_mean <= 1)) return bad("attention.beta_mean");
@@ -83,6 +84,7 @@ std::vector<std::pair<std::string, FieldPtr>> Fields(AgentParams& p) {
   f.emplace_back("value.internal_weight", &p.value.internal_weight);
   f.emplace_back("value.internal_rtree", &p.value.internal_rtree);
   f.emplace_back("value.r_support", &p.value.r_support);
+  f.emplace_back("value.inherit", &p.value.inherit);
   f.emplace_back("value.r_action_floor", &p.value.r_action_floor);
   f.emplace_back("attention.beta", &p.attention.beta);
   f.emplace_back("attention.beta_mean", &p.attention.beta_mean);
@@ -177,6 +179,7 @@ void HashParams(const AgentParams& p, Hasher& h) {
   }
   h.UpdateI64(p.value.internal_rtree);
   h.UpdateI64(p.value.r_support);
+  h.UpdateI64(p.value.inherit);
   h.UpdateI64(p.context.attention_in_action);
   h.UpdateI64(p.primed.capacity);
   h.UpdateI64(p.primed.sensation_blocks);

@@ -58,6 +58,10 @@ struct ValueParams {
   // support is the value of the R-tree entry learned on that tick (level 2:
   // level 1's support of the same tick). 0: γ·v(next P entry), eq. (13).
   int r_support = 0;
+  // A prototype a tree creates starts with a copy of the list of the prototype
+  // the context was recalled as, values × ε/(d + ε). 0: off (the paper: an
+  // empty list), 1: the R-tree, 2: both trees.
+  int inherit = 0;
   // Weight of the R-tree's pull towards the executed action (its amnesic floor).
   double r_action_floor = 0.1;
 };
