@@ -59,6 +59,9 @@ struct LbeLearnInput {
   float reward = 0;                  // external reward to credit to this level (0 = none)
   bool internal = false;             // apply the internal reward below
   float internal_value = 0;          // v(p2) from level 2 (two-level agent)
+  // Level 2 has no R-tree: with value.r_support its PUQ items carry this (level
+  // 1's R-tree support of the same tick) instead.
+  float support = 0;
 };
 
 class Lbe {
@@ -83,6 +86,10 @@ class Lbe {
 
   // Forgets the PUQ and the pending deferred writes (after a frozen spell the
   // queue's time chain is broken).
+  // The R-tree support pushed with the newest PUQ item (0 before any Learn);
+  // read by the core within the same tick (level 2 learns after level 1), so
+  // it is not part of the saved state.
+  float last_support() const noexcept { return last_support_; }
   void ResetChains();
 
   const std::string& name() const noexcept { return name_; }
@@ -116,6 +123,10 @@ class Lbe {
   AgentParams params_;
   PuqParams puq_params_;
   std::unique_ptr<Regressor> rtree_, ptree_;
+  float last_support_ = 0;
+  // This tick's recall per tree (value.inherit), and a scratch copy of a payload.
+  TreeRecall last_r_, last_p_;
+  std::vector<std::byte> inherit_;
   Puq puq_;
   Ref pending_r_, pending_p_;     // deferred primed-sensation writes
   Ref r_action_start_;            // R-tree entry where the latest action began

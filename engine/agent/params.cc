@@ -44,6 +44,10 @@ Status ValidateParams(const AgentParams& p) {
   if (!(v.credit_weight >= 0 && v.credit_weight <= 1)) return bad("value.credit_weight");
   if (!(v.internal_weight >= 0 && v.internal_weight <= 1)) return bad("value.internal_weight");
   if (!(v.r_action_floor >= 0 && v.r_action_floor <= 1)) return bad("value.r_action_floor");
+  if (v.internal_rtree != 0 && v.internal_rtree != 1) return bad("value.internal_rtree");
+  if (v.r_support != 0 && v.r_support != 1) return bad("value.r_support");
+  if (v.inherit < 0 || v.inherit > 2) return bad("value.inherit");
+  if (p.context.attention_in_action != 0 && p.context.attention_in_action != 1) return bad("context.attention_in_action");
   if (!(p.attention.beta > 0 && p.attention.beta <= 1)) return bad("attention.beta");
   if (!(p.attention.beta_mean > 0 && p.attention.beta_mean <= 1)) return bad("attention.beta_mean");
   if (!(p.attention.audio_scale > 0)) return bad("attention.audio_scale");
@@ -78,6 +82,9 @@ std::vector<std::pair<std::string, FieldPtr>> Fields(AgentParams& p) {
   f.emplace_back("value.gate", &p.value.gate);
   f.emplace_back("value.credit_weight", &p.value.credit_weight);
   f.emplace_back("value.internal_weight", &p.value.internal_weight);
+  f.emplace_back("value.internal_rtree", &p.value.internal_rtree);
+  f.emplace_back("value.r_support", &p.value.r_support);
+  f.emplace_back("value.inherit", &p.value.inherit);
   f.emplace_back("value.r_action_floor", &p.value.r_action_floor);
   f.emplace_back("attention.beta", &p.attention.beta);
   f.emplace_back("attention.beta_mean", &p.attention.beta_mean);
@@ -87,6 +94,7 @@ std::vector<std::pair<std::string, FieldPtr>> Fields(AgentParams& p) {
   f.emplace_back("context.reward_gain", &p.context.reward_gain);
   f.emplace_back("context.action_gain", &p.context.action_gain);
   f.emplace_back("context.attention_gain", &p.context.attention_gain);
+  f.emplace_back("context.attention_in_action", &p.context.attention_in_action);
   f.emplace_back("context.mfcc_scale", &p.context.mfcc_scale);
   for (auto [pre, t] : {std::pair{"trees.l1.", &p.trees.l1}, std::pair{"trees.l2.", &p.trees.l2}}) {
     f.emplace_back(std::string(pre) + "delta_x", &t->delta_x);
@@ -169,6 +177,10 @@ void HashParams(const AgentParams& p, Hasher& h) {
     h.UpdateF64(q->mu);
     h.UpdateU64(q->n_cap);
   }
+  h.UpdateI64(p.value.internal_rtree);
+  h.UpdateI64(p.value.r_support);
+  h.UpdateI64(p.value.inherit);
+  h.UpdateI64(p.context.attention_in_action);
   h.UpdateI64(p.primed.capacity);
   h.UpdateI64(p.primed.sensation_blocks);
   h.UpdateF64(p.primed.action_match);

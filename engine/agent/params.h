@@ -49,6 +49,19 @@ struct ValueParams {
   // Two-level: weight with which v(p2) (level 2's value) pulls the value of the
   // entry level 1 learns this tick ("internal reward").
   double internal_weight = 0.2;
+  // The next two were added for the speech-transfer experiments (docs/agent.md
+  // "Open problem: task transfer on speech"); the defaults keep the behaviour
+  // every test was measured with.
+  // 1: the internal reward also pulls level 1's R-tree entries; 0: only the P-tree's.
+  int internal_rtree = 1;
+  // 1: the PUQ's value target is γ·max(v(next P entry), support(next)), where
+  // support is the value of the R-tree entry learned on that tick (level 2:
+  // level 1's support of the same tick). 0: γ·v(next P entry), eq. (13).
+  int r_support = 0;
+  // A prototype a tree creates starts with a copy of the list of the prototype
+  // the context was recalled as, values × ε/(d + ε). 0: off (the paper: an
+  // empty list), 1: the R-tree, 2: both trees.
+  int inherit = 0;
   // Weight of the R-tree's pull towards the executed action (its amnesic floor).
   double r_action_floor = 0.1;
 };
@@ -70,6 +83,9 @@ struct ContextParams {
   double reward_gain = 1.0;
   double action_gain = 3.0;     // one frame of action sensation moves the context by 3
   double attention_gain = 1.0;
+  // 1: the attention component (the internal effector's sensation) belongs to
+  // the action channel and is zeroed with it when audition wins; 0: never zeroed.
+  int attention_in_action = 0;
   // The agent (audio-facing wrapper) multiplies normalised MFCC by this before
   // the core sees them (normalised c0 spans ~[-40, 5]).
   double mfcc_scale = 0.1;
