@@ -47,6 +47,7 @@ struct TeachArgs {
   int transfer_epochs = 1;
   double gap = 3.5;
   double hint_pause = 0.3;  // silence between a composite command and its first hint
+  double hint_wait = 0;     // seconds to let the agent begin a hint's action itself (0: always speak it)
   int action_ticks = 20;
   uint64_t seed = 1;
   std::string plot_dir;
@@ -133,7 +134,7 @@ class Teacher {
   }
   void BasicEpoch(int epoch);
   void TransferEpoch(int epoch);
-  void WaitActionEnd(int max_ticks);
+  void WaitActionEnd(int max_ticks, std::vector<int>* executed = nullptr);
   nlohmann::json BasicTest(const std::string& plot_prefix);
   std::vector<double> TransferTest(const std::string& plot_prefix);
   int SilenceTest();
@@ -160,6 +161,7 @@ class Teacher {
   std::vector<double> basic_epoch_accuracy_;
   std::vector<nlohmann::json> transfer_epochs_;
   int wrong_actions_ = 0;
+  int hints_spoken_ = 0, hints_skipped_ = 0;  // this transfer epoch (--hint-wait skips)
   nlohmann::json trials_ = nlohmann::json::array();  // --trace: the last test's trials
   static nlohmann::json TrialJson(const char* kind, const std::string& label, const std::string& speaker, int rep,
                                   const std::vector<int>& ex) {
@@ -261,10 +263,12 @@ void Teacher::BasicEpoch(int epoch) {
 // Silence until the action running (or starting within max_ticks) ends: one
 // request (`silence` "until": "idle") that the daemon cuts short at the first
 // idle tick after a moving one.
-void Teacher::WaitActionEnd(int max_ticks) {
+void Teacher::WaitActionEnd(int max_ticks, std::vector<int>* executed) {
   if (max_ticks <= 0) return;
   const double seconds = static_cast<double>(max_ticks) * kHop / kRate;
-  Advance(Call("silence", {{"seconds", seconds}, {"until", "idle"}}), nullptr);
+  nlohmann::json args = {{"seconds", seconds}, {"until", "idle"}};
+  if (executed) args["executed"] = true;
+  Advance(Call("silence", args), executed);
 }
 
 void Teacher::TransferEpoch(int epoch) {
@@ -283,6 +287,7 @@ void Teacher::TransferEpoch(int epoch) {
   for (size_t i = 0; i < order.size(); ++i) order[i] = i;
   sim::SeededShuffle(order, shuffle_state_);
   correct_ = tried_ = 0;
+  hints_spoken_ = hints_skipped_ = 0;
   const std::string phase = "transfer " + std::to_string(epoch) + "/" + std::to_string(a_.transfer_epochs);
   const int wait = static_cast<int>(std::lround(a_.gap / kTickSeconds));
   for (size_t k = 0; k < order.size(); ++k) {
@@ -295,9 +300,28 @@ void Teacher::TransferEpoch(int epoch) {
     // elicits nothing (docs/experiments.md "The teacher").
     SilenceTicks(static_cast<int>(std::lround(a_.hint_pause / kTickSeconds)), &ex);
     // No imposed action: each hint as soon as the previous action ends.
-    for (const auto& h : it.c->hints) {
-      Say(Audio(Entry(h, it.speaker, it.rep)), nullptr);
-      WaitActionEnd(wait);
+    // --hint-wait (the paper's Step 2, items 2 and 4: "at the end of action
+    // one, do not speak 'two'"): a hint whose action the agent has begun on
+    // its own, or begins within the wait, is not spoken.
+    std::vector<int> trial = ex;
+    const int hint_wait = static_cast<int>(std::lround(a_.hint_wait / kTickSeconds));
+    for (size_t i = 0; i < it.c->hints.size(); ++i) {
+      if (hint_wait > 0) {
+        const int want = it.c->chain[i];
+        bool began = !trial.empty() && trial.back() == want;
+        for (int t = 0; t < hint_wait && !began; ++t) {
+          SilenceTicks(1, &trial);
+          began = trial.back() == want;
+        }
+        if (began) {
+          ++hints_skipped_;
+          WaitActionEnd(wait, &trial);
+          continue;
+        }
+      }
+      ++hints_spoken_;
+      Say(Audio(Entry(it.c->hints[i], it.speaker, it.rep)), &trial);
+      WaitActionEnd(wait, &trial);
     }
     ++tried_;
     if (sim::FirstOnsetAction(ex, 0) == it.c->chain.front()) ++correct_;
@@ -601,7 +625,7 @@ int Teacher::Run() {
     for (int e = 1; e <= a_.transfer_epochs; ++e) {
       TransferEpoch(e);
       const auto cr = TransferTest(e == a_.transfer_epochs ? "transfer-test" : "");
-      epochs.push_back({{"epoch", e}, {"cr", cr}});
+      epochs.push_back({{"epoch", e}, {"cr", cr}, {"hints_spoken", hints_spoken_}, {"hints_skipped", hints_skipped_}});
       if (series.size() < cr.size()) {
         for (size_t i = series.size(); i < cr.size(); ++i) series.push_back({"C.R." + std::to_string(i + 1), {}});
       }
@@ -677,6 +701,10 @@ void RegisterTeachCommand(CLI::App& app, Context& ctx) {
   cmd->add_option("--transfer-epochs", a->transfer_epochs, "transfer epochs (default 1; only with --composite)")->check(CLI::Range(0, 1000));
   cmd->add_option("--hint-pause", a->hint_pause,
                   "seconds of silence between a composite command and its first hint (default 0.3)")
+      ->check(CLI::Range(0.0, 10.0));
+  cmd->add_option("--hint-wait", a->hint_wait,
+                  "transfer training: a hint whose action the agent begins on its own within this many seconds is "
+                  "not spoken (the paper's Step 2; default 0: always speak it)")
       ->check(CLI::Range(0.0, 10.0));
   cmd->add_option("--gap", a->gap, "seconds of silence after each trial (default 3.5)")->check(CLI::Range(0.5, 60.0));
   cmd->add_option("--action-ticks", a->action_ticks, "ticks an imposed action is held (default 20)")
