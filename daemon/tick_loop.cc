@@ -329,9 +329,7 @@ void TickLoop::EndSilenceIfIdle(int executed) {
   segments_.pop_front();
   buffered_ -= cut;
   audio_in_ -= cut;
-  for (Segment& later : segments_) {
-    if (later.until_idle) later.end -= cut;  // only these use end (restored segments leave it 0)
-  }
+  for (Segment& later : segments_) later.end -= cut;
   for (PendingAudio& p : pending_audio_) {
     if (p.end == seg_end && p.until_idle) p.ended_idle = true;
     if (p.end >= seg_end) p.end -= cut;

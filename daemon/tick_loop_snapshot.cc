@@ -27,18 +27,25 @@ double MsSince(Clock::time_point t0) {
 //   "SAILLOP1" | u32 version | u64 tick | i32 imposed action | i32 imposed
 //   ticks left | i32 pending reward | f64 x3 arm joints | i32 arm last action |
 //   i32 arm last primitive | i32 petal phase | u64 n | n x {u64 zeros,
-//   u64 pos, f32s data} (buffered audio) | u64 Checksum64(all before)
+//   u64 pos, [version 2: bool until idle, bool the arm moved in it],
+//   f32s data} (buffered audio) | u64 Checksum64(all before)
+// Version 2 added the flags: a silence "until idle" that a shutdown left
+// half-played must still end at the same tick after the restart. Version 1
+// blobs are read (no flags).
 constexpr std::string_view kLoopMagic = "SAILLOP1";
-constexpr uint32_t kLoopVersion = 1;
+constexpr uint32_t kLoopVersion = 2;
+constexpr uint32_t kLoopMinVersion = 1;
 // The snapshot's app_meta (BuildAppMeta):
 //   "SAILDSN1" | u32 version | bytes agent blob (Agent::SaveState) |
 //   bytes loop blob | bytes trees JSON (for `snapshot show`) | u64 Checksum64
 constexpr std::string_view kMetaMagic = "SAILDSN1";
 constexpr uint32_t kMetaVersion = 1;
 
-// Checks magic, checksum and version; returns the body after the version.
+// Checks magic, checksum and version (min_version..version); returns the
+// body after the version, and the version in *got if given.
 StatusOr<std::string_view> Unseal(std::string_view blob, std::string_view magic, uint32_t version,
-                                  const char* what) {
+                                  const char* what, uint32_t min_version = 0, uint32_t* got = nullptr) {
+  if (min_version == 0) min_version = version;
   if (blob.size() < magic.size() + 4 + 8 || blob.substr(0, magic.size()) != magic) {
     return Status::Corruption(std::string(what) + ": not a " + std::string(magic) + " blob");
   }
@@ -50,10 +57,12 @@ StatusOr<std::string_view> Unseal(std::string_view blob, std::string_view magic,
   StateReader r(body.substr(magic.size()));
   uint32_t v = 0;
   r.GetU32(&v);
-  if (v != version) {
+  if (v < min_version || v > version) {
     return Status::InvalidArgument(std::string(what) + ": format version " + std::to_string(v) + " (this saild reads " +
+                                   (min_version == version ? "" : std::to_string(min_version) + "..") +
                                    std::to_string(version) + ")");
   }
+  if (got != nullptr) *got = v;
   return body.substr(magic.size() + 4);
 }
 
@@ -113,6 +122,8 @@ std::string TickLoop::SaveLoopState() const {
   for (const Segment& seg : segments_) {
     s.PutU64(seg.zeros);
     s.PutU64(seg.pos);
+    s.PutBool(seg.until_idle);
+    s.PutBool(seg.moved);
     s.PutF32s(seg.data);
   }
   out += s.data();
@@ -124,7 +135,9 @@ std::string TickLoop::SaveLoopState() const {
 Status TickLoop::LoadLoopState(std::string_view blob) { return ParseLoopState(blob, agent_->tick(), /*apply=*/true); }
 
 Status TickLoop::ParseLoopState(std::string_view blob, uint64_t expect_tick, bool apply) {
-  SAIL_ASSIGN_OR_RETURN(std::string_view body, Unseal(blob, kLoopMagic, kLoopVersion, "loop state"));
+  uint32_t version = 0;
+  SAIL_ASSIGN_OR_RETURN(std::string_view body,
+                        Unseal(blob, kLoopMagic, kLoopVersion, "loop state", kLoopMinVersion, &version));
   StateReader r(body);
   uint64_t tick = 0, n = 0;
   uint32_t ia = 0, il = 0, rw = 0, la = 0, lp = 0, ph = 0;
@@ -152,12 +165,16 @@ Status TickLoop::ParseLoopState(std::string_view blob, uint64_t expect_tick, boo
     Segment seg;
     uint64_t len = 0;
     if (!r.GetU64(&seg.zeros) || !r.GetU64(&seg.pos)) return Status::Corruption("loop state: truncated audio");
+    if (version >= 2 && (!r.GetBool(&seg.until_idle) || !r.GetBool(&seg.moved))) {
+      return Status::Corruption("loop state: bad audio segment flags");
+    }
     // GetF32s wants the length up front: peek it.
     StateReader peek = r;
     if (!peek.GetU64(&len) || len > body.size()) return Status::Corruption("loop state: bad audio length");
     seg.data.resize(static_cast<size_t>(len));
     if (!r.GetF32s(seg.data)) return Status::Corruption("loop state: truncated audio");
-    if ((seg.data.empty() && seg.pos > seg.zeros) || (!seg.data.empty() && (seg.zeros != 0 || seg.pos > len))) {
+    if ((seg.data.empty() && seg.pos > seg.zeros) || (!seg.data.empty() && (seg.zeros != 0 || seg.pos > len)) ||
+        (seg.until_idle && !seg.data.empty())) {
       return Status::Corruption("loop state: bad audio segment");
     }
     buffered += seg.remaining();
@@ -193,6 +210,11 @@ Status TickLoop::ParseLoopState(std::string_view blob, uint64_t expect_tick, boo
   buffered_ = buffered;
   audio_out_ = audio_in_;
   audio_in_ += buffered;
+  uint64_t end = audio_out_;  // the segments' cumulative ends (EndSilenceIfIdle uses them)
+  for (Segment& seg : segments_) {
+    end += seg.remaining();
+    seg.end = end;
+  }
   journaled_tick_ = agent_->tick();
   ++status_version_;
   return Status::Ok();

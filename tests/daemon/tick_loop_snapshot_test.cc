@@ -631,3 +631,87 @@ TEST(TickLoopSnapshotTest, AudioUnplayedAtShutdownIsAnsweredPersistedAndPlaysAft
 
 }  // namespace
 }  // namespace sail::daemon
+
+namespace sail::daemon {
+namespace {
+
+// A silence "until idle" (protocol `silence` "until": "idle") that a shutdown
+// left half-played: its flags travel in the loop blob (version 2), so after
+// the restart it still ends at the first idle tick, as the uninterrupted run's
+// did. Without them the rest of its 60 s would play and the ticks would differ.
+TEST(TickLoopSnapshotTest, SilenceUntilIdleHalfPlayedAtShutdownEndsAtTheSameTickAfterRestart) {
+  Dirs d("sail_tick_loop_snapshot_until_idle");
+  auto impose = [] {
+    Input in;
+    in.kind = Input::Kind::kImpose;
+    in.value = 2;
+    in.ticks = 300;
+    return in;
+  };
+  auto until_idle = [] {
+    Input in;
+    in.kind = Input::Kind::kSilence;
+    in.silence_samples = 11025 * 60;
+    in.until_idle = true;
+    in.key = "wait";
+    return in;
+  };
+  nlohmann::json want;
+  {
+    auto ref = MakeLoop("");
+    ref->Start();
+    Feed(*ref, Part(1, 1));
+    ASSERT_TRUE(SubmitAndWait(*ref, impose()).status.ok());
+    const InputResult r = SubmitAndWait(*ref, until_idle());
+    ASSERT_TRUE(r.status.ok());
+    ASSERT_EQ(r.result["ended"], "idle") << r.result.dump();
+    Feed(*ref, Part(2, 1));
+    want = StatusOf(*ref);
+    (void)ref->Stop();
+  }
+  auto store = storage::SnapshotStore::Open(Env::Default(), d.Sub("store"));
+  ASSERT_TRUE(store.ok());
+  auto journal = storage::Journal::Open(Env::Default(), d.Sub("journal"));
+  ASSERT_TRUE(journal.ok());
+  {
+    auto loop = MakeLoop(d.Sub("live"));
+    loop->AttachJournal(journal.value().get());
+    Bind(*loop, store.value().get(), Env::Default(), d.Sub("live"));
+    loop->Start();
+    Feed(*loop, Part(1, 1));
+    ASSERT_TRUE(SubmitAndWait(*loop, impose()).status.ok());
+    const uint64_t t0 = StatusOf(*loop)["tick"].get<uint64_t>();
+    auto p = std::make_shared<std::promise<InputResult>>();
+    auto f = p->get_future();
+    Input in = until_idle();
+    in.done = [p](InputResult r) { p->set_value(std::move(r)); };
+    loop->Submit(std::move(in));
+    // Stop while the arm still moves (the imposed action lasts 300 ticks).
+    while (StatusOf(*loop)["tick"].get<uint64_t>() < t0 + 20) std::this_thread::yield();
+    (void)loop->Stop();
+    const InputResult reply = f.get();
+    ASSERT_TRUE(reply.status.ok()) << reply.status.ToString();
+    ASSERT_GT(reply.result.value("pending_samples", uint64_t{0}), 0u) << reply.result.dump();
+  }
+  auto h = store.value()->GetHead();
+  ASSERT_TRUE(h.ok() && h->has_value());
+  auto row = store.value()->Get((*h)->snapshot_id);
+  ASSERT_TRUE(row.ok());
+  ASSERT_EQ(row->kind, "shutdown");
+  ASSERT_TRUE(store.value()->Restore(row->id, d.Sub("live"), 0).ok());
+  auto rec = MakeLoop(d.Sub("live"));
+  rec->AttachJournal(journal.value().get());
+  Bind(*rec, store.value().get(), Env::Default(), d.Sub("live"));
+  ASSERT_TRUE(rec->LoadSnapshot(*row).ok());
+  uint64_t n = 0;
+  ASSERT_TRUE(rec->Replay(*journal.value(), row->journal_seq, &n).ok());
+  rec->Start();
+  Feed(*rec, Part(2, 1));
+  const nlohmann::json got = StatusOf(*rec);
+  EXPECT_EQ(got["tick"], want["tick"]);
+  EXPECT_EQ(got["state_hash"], want["state_hash"]);
+  (void)rec->Stop();
+}
+
+}  // namespace
+}  // namespace sail::daemon
