@@ -116,9 +116,10 @@ struct Input {
   // kSilence: end early, after the first of its ticks at which the arm is idle
   // (executed action 0) following one of its ticks at which the arm moved
   // (protocol `silence` "until": "idle"). The ticks it runs depend only on the
-  // state, so a replay runs the same ones. REQUIRES the stepped clock (the
-  // handler refuses it in realtime mode): only there is such a silence never
-  // left half-consumed between two inputs, so snapshots need not store it.
+  // state, so a replay runs the same ones; a snapshot keeps the flags of one
+  // that a shutdown left half-played (loop blob v2). REQUIRES the stepped
+  // clock (the handler refuses it in realtime mode, where the loop feeds
+  // silence itself and nothing else may be queued behind it).
   bool until_idle = false;
   // kAudio / kSilence: the reply lists each of its ticks' executed action
   // ("executed"), so a teacher needs no telemetry round trip.
