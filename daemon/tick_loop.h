@@ -155,8 +155,11 @@ class TickLoop {
   // Queues a snapshot of the whole state (trees, agent blob, loop state,
   // idempotency keys, journal position), captured between two ticks on the
   // tick thread and written by a writer thread; done gets
-  // {id, label, tick, state_hash, bytes, written_bytes, capture_ms,
-  // commit_ms}. Thread-safe.
+  // {id, label, kind, tick, state_hash, journal_seq, bytes, written_bytes,
+  // pages_total, pages_examined, pages_written, arena_bytes_marked,
+  // capture_ms (the tick thread was held that long; flush_ms, files_ms and
+  // meta_ms are parts of it), commit_ms, snapshots_deleted,
+  // segments_deleted}. Thread-safe.
   void SnapshotCreate(std::string label, std::string kind, SnapshotDone done);
   // Queues a rollback to snapshot id: the current state is snapshotted first
   // (kind "pre-rollback", label "pre-rollback-<id>"), then the snapshot's
