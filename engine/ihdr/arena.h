@@ -82,6 +82,12 @@ class Arena {
   // Makes room for at least n records without remapping until then.
   Status Reserve(uint64_t n);
 
+  // Relabels the file's versions (written at the next Flush()), for an owner
+  // that upgrades an older file it opened by writing the newer layout.
+  void SetVersion(uint32_t format_version, uint32_t oldest_readable) noexcept {
+    version_ = format_version;
+    oldest_ = oldest_readable;
+  }
   std::span<const std::byte> meta() const noexcept { return {meta_.data(), meta_.size()}; }
   // REQUIRES: m.size() <= kArenaMetaBytes. Written to the file at Flush().
   void SetMeta(std::span<const std::byte> m);

@@ -15,6 +15,16 @@ constexpr uint32_t kLeafBit = 0x80000000u;
 constexpr uint32_t kNoNode = 0xffffffffu;
 constexpr int kMaxDim = static_cast<int>(kMaxQ) - 1;
 constexpr int kSpawnRefine = 3;
+// Incremental re-homing (docs/ihdr.md "Incremental re-homing"): a subtree of at
+// most kSyncRehome prototypes is re-homed at once; larger ones migrate, about
+// kMigrateBudget prototypes per Learn call, one migration at a time.
+constexpr uint64_t kSyncRehome = 192;
+constexpr uint32_t kMigrateBudget = 160;
+constexpr size_t kMaxCursor = 256;
+constexpr size_t kMaxQueue = 512;
+// Internal-node header flags (u32 at byte 20; 0 in version-2 files).
+constexpr uint32_t kFlagNoPrune = 1;  // some prototype below is not where routing sends it
+constexpr uint32_t kFlagShadow = 2;   // the migration's shadow record, not a tree node
 
 
 bool IsLeaf(uint32_t ref) { return (ref & kLeafBit) != 0; }
@@ -22,12 +32,16 @@ uint32_t Index(uint32_t ref) { return ref & ~kLeafBit; }
 
 size_t Align8(size_t v) { return (v + 7) / 8 * 8; }
 
-// Tree metadata stored in the internal arena's metadata.
+// Tree metadata stored in the internal arena's metadata. Version 2: exactly
+// these 16 bytes (version = 0). Version 3 (version = 3) appends the migration
+// state: active u32, shadow u32, cursor_len u32, queue_len u32,
+// cursor u8[cursor_len], queue u32[queue_len].
 struct TreeMeta {
   uint32_t root;
-  uint32_t reserved;
+  uint32_t version;
   uint64_t samples;
 };
+constexpr uint32_t kTreeMetaVersion = 3;
 
 }  // namespace
 
@@ -95,6 +109,7 @@ inline uint64_t NodeN(const std::byte* r) { return Get<uint64_t>(r); }
 inline uint32_t NodeNc(const std::byte* r) { return Get<uint32_t>(r + 8); }
 inline uint32_t NodeDim(const std::byte* r) { return Get<uint32_t>(r + 12); }
 inline uint32_t NodeDepth(const std::byte* r) { return Get<uint32_t>(r + 16); }
+inline uint32_t NodeFlags(const std::byte* r) { return Get<uint32_t>(r + 20); }
 // Leaf fields: n u64, n_mc u32, depth u32, ids[bl] u32.
 inline uint64_t LeafN(const std::byte* r) { return Get<uint64_t>(r); }
 inline uint32_t LeafCount(const std::byte* r) { return Get<uint32_t>(r + 8); }
@@ -136,7 +151,7 @@ StatusOr<std::unique_ptr<IhdrRegressor>> IhdrRegressor::Create(FileSystem* fs, c
   in.oldest_readable = lf.oldest_readable = kModelFormatVersion;
   in.stride = static_cast<uint32_t>(layout.stride);
   lf.stride = static_cast<uint32_t>(layout.leaf_stride);
-  TreeMeta meta{kLeafBit | 0u, 0, 0};
+  TreeMeta meta{kLeafBit | 0u, kTreeMetaVersion, 0};
   const std::span<const std::byte> mb(reinterpret_cast<const std::byte*>(&meta), sizeof meta);
   auto path = [&](const char* f) { return dir.empty() ? std::string() : dir + "/" + f; };
   SAIL_ASSIGN_OR_RETURN(std::unique_ptr<Arena> internal, Arena::Create(fs, path(kInternalFile), in, mb));
@@ -166,20 +181,58 @@ StatusOr<std::unique_ptr<IhdrRegressor>> IhdrRegressor::Open(FileSystem* fs, con
   if (internal->stride() != layout.stride || leaves->stride() != layout.leaf_stride) {
     return Status::Corruption(dir + ": tree record strides do not match the stored shape");
   }
-  if (internal->meta().size() != sizeof(TreeMeta)) return Status::Corruption(dir + ": tree metadata missing");
+  const std::span<const std::byte> mb = internal->meta();
+  if (mb.size() < sizeof(TreeMeta)) return Status::Corruption(dir + ": tree metadata missing");
   TreeMeta meta;
-  std::memcpy(&meta, internal->meta().data(), sizeof meta);
+  std::memcpy(&meta, mb.data(), sizeof meta);
+  const uint64_t nodes = internal->size();
   std::unique_ptr<IhdrRegressor> r(
       new IhdrRegressor(config, std::move(store), std::move(internal), std::move(leaves)));
   r->root_ = meta.root;
   r->samples_ = meta.samples;
+  if (meta.version == 0) {
+    // Version 2: no migration state (and no migration can be pending).
+    if (mb.size() != sizeof(TreeMeta)) return Status::Corruption(dir + ": tree metadata size mismatch");
+  } else if (meta.version == kTreeMetaVersion) {
+    uint32_t f[4];
+    if (mb.size() < sizeof(TreeMeta) + sizeof f) return Status::Corruption(dir + ": tree metadata truncated");
+    std::memcpy(f, mb.data() + sizeof(TreeMeta), sizeof f);
+    const size_t need = sizeof(TreeMeta) + sizeof f + f[2] + 4ull * f[3];
+    if (f[2] > kMaxCursor || f[3] > kMaxQueue || mb.size() != need) {
+      return Status::Corruption(dir + ": tree metadata size mismatch");
+    }
+    r->active_ = f[0];
+    r->shadow_ = f[1];
+    const std::byte* at = mb.data() + sizeof(TreeMeta) + sizeof f;
+    r->cursor_.assign(reinterpret_cast<const uint8_t*>(at), reinterpret_cast<const uint8_t*>(at) + f[2]);
+    r->queue_.resize(f[3]);
+    if (f[3] > 0) std::memcpy(r->queue_.data(), at + f[2], 4ull * f[3]);
+    auto bad = [&](uint32_t i) { return i != kNoNode && i >= nodes; };
+    bool ok = !bad(r->active_) && !bad(r->shadow_) && (r->active_ == kNoNode || r->shadow_ != kNoNode);
+    for (uint32_t q : r->queue_) ok = ok && q < nodes && q != r->shadow_;
+    if (!ok) return Status::Corruption(dir + ": tree migration state out of range");
+  } else {
+    return Status::Corruption(dir + ": unknown tree metadata version " + std::to_string(meta.version));
+  }
   SAIL_RETURN_IF_ERROR(r->CheckInvariants().WithContext(dir));
   return r;
 }
 
 void IhdrRegressor::SaveMeta() {
-  TreeMeta meta{root_, 0, samples_};
-  internal_->SetMeta({reinterpret_cast<const std::byte*>(&meta), sizeof meta});
+  const TreeMeta meta{root_, kTreeMetaVersion, samples_};
+  const uint32_t f[4] = {active_, shadow_, static_cast<uint32_t>(cursor_.size()),
+                         static_cast<uint32_t>(queue_.size())};
+  meta_buf_.resize(sizeof meta + sizeof f + cursor_.size() + 4 * queue_.size());
+  std::byte* at = meta_buf_.data();
+  std::memcpy(at, &meta, sizeof meta);
+  std::memcpy(at + sizeof meta, f, sizeof f);
+  if (!cursor_.empty()) std::memcpy(at + sizeof meta + sizeof f, cursor_.data(), cursor_.size());
+  if (!queue_.empty()) std::memcpy(at + sizeof meta + sizeof f + cursor_.size(), queue_.data(), 4 * queue_.size());
+  internal_->SetMeta(meta_buf_);
+  if (internal_->format_version() < kModelFormatVersion) {
+    // An opened version-2 tree now carries version-3 metadata.
+    internal_->SetVersion(kModelFormatVersion, kModelFormatVersion);
+  }
 }
 
 StatusOr<uint32_t> IhdrRegressor::NewLeaf(uint32_t depth) {
@@ -382,6 +435,9 @@ void IhdrRegressor::RefreshMdf(uint32_t node) {
   std::memcpy(r + L.gamma, r + L.gamma_live, 4ull * L.q * L.d * L.d);
   std::memcpy(r + L.cproj_live, r + L.cproj, 4ull * L.q * L.d);
   Put<uint64_t>(r + 24, NodeN(r));
+  // Every refit is followed by a re-homing (at once or migrated) that places
+  // each prototype below where this routing sends it.
+  Put<uint32_t>(r + 20, NodeFlags(r) & ~kFlagNoPrune);
   FitFactors(node);
   ++fits_;
 }
@@ -439,9 +495,41 @@ void IhdrRegressor::Search(const float* x, SearchResult& out) {
         return wn[i] * std::sqrt(d2);
       };
       const double gb = grad(bi);
+      // At the node being migrated, prototypes not yet re-homed sit where its
+      // previous routing (the shadow record) put them: a child feasible under
+      // either routing is expanded.
+      uint32_t old_ok = 0;  // bit i: feasible under the shadow routing
+      const bool prune_here = prune_ && !(NodeFlags(r) & kFlagNoPrune);
+      if (node == active_ && prune_here && (NodeFlags(CNODE(shadow_)) & kFlagNoPrune)) {
+        old_ok = ~0u;
+      } else if (node == active_ && prune_here) {
+        const std::byte* sr = CNODE(shadow_);
+        const uint32_t onc = NodeNc(sr), odim = NodeDim(sr);
+        double xo[kMaxQ], so[kMaxQ];
+        Project(shadow_, x, xo);
+        Scores(shadow_, xo, so);
+        uint32_t ob = 0;
+        for (uint32_t i = 1; i < onc; ++i)
+          if (so[i] < so[ob]) ob = i;
+        const float* ocp = Fl(sr + L.cproj);
+        const double* own = D64(sr + L.wnorm);
+        auto ograd = [&](uint32_t i) {
+          double d2 = 0;
+          for (uint32_t a = 0; a < odim; ++a) {
+            const double t = xo[a] - ocp[size_t{i} * L.d + a];
+            d2 += t * t;
+          }
+          return own[i] * std::sqrt(d2);
+        };
+        const double ogb = ograd(ob);
+        for (uint32_t i = 0; i < onc; ++i) {
+          const double margin = margin_scale_ * ((ograd(i) + ogb) * dx + 0.5 * (own[i] + own[ob]) * dx * dx);
+          if (i == ob || so[i] - so[ob] <= margin) old_ok |= 1u << i;
+        }
+      }
       for (uint32_t i = 0; i < nc; ++i) {
-        if (i != bi) {
-          const double margin = (grad(i) + gb) * dx + 0.5 * (wn[i] + wn[bi]) * dx * dx;
+        if (i != bi && prune_here && !((old_ok >> i) & 1u)) {
+          const double margin = margin_scale_ * ((grad(i) + gb) * dx + 0.5 * (wn[i] + wn[bi]) * dx * dx);
           if (!(scores_[i] - scores_[bi] <= margin)) continue;
         }
         cand_.push_back({scores_[i], (e << 4) | i});
@@ -549,6 +637,10 @@ Retrieval IhdrRegressor::Retrieve(std::span<const float> x) {
 // ---- Learning -------------------------------------------------------------
 
 StatusOr<int> IhdrRegressor::AddPair(uint32_t node, const float* x, const float* y) {
+  // REQUIRES: CanAddPair(node). A large subtree migrates from the routing
+  // before the new pair (taken into the shadow now).
+  const bool migrate = !SubtreeAtMost(node, kSyncRehome);
+  if (migrate) SAIL_RETURN_IF_ERROR(TakeShadow(node));
   SAIL_ASSIGN_OR_RETURN(uint32_t leaf, NewLeaf(NodeDepth(CNODE(node)) + 1));
   std::byte* r = NODE(node);
   const uint32_t i = NodeNc(r);
@@ -559,8 +651,12 @@ StatusOr<int> IhdrRegressor::AddPair(uint32_t node, const float* x, const float*
   std::memset(Fl(r + L.gamma_live) + size_t{i} * L.d * L.d, 0, 4ull * L.d * L.d);
   Put<uint32_t>(r + 8, i + 1);
   Put<uint64_t>(r, NodeN(r) + 1);
-  RefreshMdf(node);
-  SAIL_RETURN_IF_ERROR(Rehome(node));
+  if (migrate) {
+    BeginMigration(node);
+  } else {
+    RefreshMdf(node);
+    SAIL_RETURN_IF_ERROR(Rehome(node));
+  }
   return static_cast<int>(i);
 }
 
@@ -589,7 +685,7 @@ StatusOr<int> IhdrRegressor::UpdateInternal(uint32_t node, const float* x, const
   const float dy = config_.params.delta_y;
   const uint64_t cap = config_.params.refit_cap;
   const bool plastic = cap == 0 || NodeN(r) < cap;  // routing may still change
-  if (allow_new && plastic && nc < L.q && L.Y > 0 && best > dy * dy) return AddPair(node, x, y);
+  if (allow_new && plastic && nc < L.q && L.Y > 0 && best > dy * dy && CanAddPair(node)) return AddPair(node, x, y);
   uint64_t* counts = U64(r + L.count);
   const uint64_t cnt = ++counts[j];
   const AmnesicWeights w = AmnesicWeightsFor(cnt, config_.params.node_amnesic);
@@ -619,10 +715,7 @@ StatusOr<int> IhdrRegressor::UpdateInternal(uint32_t node, const float* x, const
   // The routing (MDF basis, projected means, covariances, n) is re-fitted only
   // when n reaches a power of two, and every prototype below is then re-homed,
   // so between snapshots routing is fixed and retrieval finds what was stored.
-  if ((n & (n - 1)) == 0 && (cap == 0 || n <= cap)) {
-    RefreshMdf(node);
-    SAIL_RETURN_IF_ERROR(Rehome(node));
-  }
+  if ((n & (n - 1)) == 0 && (cap == 0 || n <= cap)) SAIL_RETURN_IF_ERROR(Refit(node));
   return -1;
 }
 
@@ -694,8 +787,173 @@ Status IhdrRegressor::Rehome(uint32_t node) {
     Put<uint32_t>(lr + 8, m - 1);
     const uint64_t pc = store_->count(id);
     Put<uint64_t>(lr, LeafN(lr) > pc ? LeafN(lr) - pc : 0);
-    SAIL_RETURN_IF_ERROR(InsertExisting(id, U32(CNODE(node) + L.child)[b], node, b));
+    if (active_ != kNoNode) {
+      // A migration is in progress and node may lie below it: a prototype moved
+      // here could land behind the migration's cursor still placed by the
+      // migrating node's previous routing, so it is placed afresh from the root.
+      SAIL_RETURN_IF_ERROR(InsertExisting(id, root_, kNoNode, 0));
+    } else {
+      SAIL_RETURN_IF_ERROR(InsertExisting(id, U32(CNODE(node) + L.child)[b], node, b));
+    }
     rehomed_ = true;
+  }
+  ++sync_rehomes_;
+  return Status::Ok();
+}
+
+bool IhdrRegressor::SubtreeAtMost(uint32_t node, uint64_t limit) const {
+  uint64_t total = 0;
+  std::vector<uint32_t> stack;
+  const std::byte* r = CNODE(node);
+  for (uint32_t c = 0; c < NodeNc(r); ++c) stack.push_back(U32(r + L.child)[c]);
+  while (!stack.empty()) {
+    const uint32_t ref = stack.back();
+    stack.pop_back();
+    if (IsLeaf(ref)) {
+      total += LeafCount(leaves_->record(Index(ref)));
+      if (total > limit) return false;
+    } else {
+      const std::byte* cr = CNODE(Index(ref));
+      for (uint32_t c = 0; c < NodeNc(cr); ++c) stack.push_back(U32(cr + L.child)[c]);
+    }
+  }
+  return true;
+}
+
+bool IhdrRegressor::Queued(uint32_t node) const {
+  return std::find(queue_.begin(), queue_.end(), node) != queue_.end();
+}
+
+bool IhdrRegressor::CanAddPair(uint32_t node) {
+  if (node == active_ || Queued(node)) return false;
+  return active_ == kNoNode || SubtreeAtMost(node, kSyncRehome);
+}
+
+Status IhdrRegressor::Refit(uint32_t node) {
+  if (node == active_) {
+    // Refit again once this migration is done (with the state of then).
+    if (!Queued(node) && queue_.size() < kMaxQueue) queue_.push_back(node);
+    return Status::Ok();
+  }
+  if (Queued(node)) return Status::Ok();
+  if (SubtreeAtMost(node, kSyncRehome) || (active_ != kNoNode && queue_.size() >= kMaxQueue)) {
+    // Small (or, rarely, the queue is full): at once.
+    RefreshMdf(node);
+    return Rehome(node);
+  }
+  if (active_ != kNoNode) {
+    queue_.push_back(node);
+    return Status::Ok();
+  }
+  SAIL_RETURN_IF_ERROR(TakeShadow(node));
+  RefreshMdf(node);
+  BeginMigration(node);
+  return Status::Ok();
+}
+
+Status IhdrRegressor::TakeShadow(uint32_t node) {
+  if (shadow_ == kNoNode) {
+    SAIL_ASSIGN_OR_RETURN(uint64_t i, internal_->Append());
+    shadow_ = static_cast<uint32_t>(i);
+  }
+  std::memcpy(NODE(shadow_), CNODE(node), L.stride);
+  Put<uint32_t>(NODE(shadow_) + 20, NodeFlags(CNODE(node)) | kFlagShadow);
+  return Status::Ok();
+}
+
+void IhdrRegressor::BeginMigration(uint32_t node) {
+  // REQUIRES: TakeShadow(node) before node's routing changed, RefreshMdf after.
+  active_ = node;
+  cursor_.assign(1, 0);
+  ++migrations_;
+}
+
+Status IhdrRegressor::StartNextMigration() {
+  while (active_ == kNoNode && !queue_.empty()) {
+    const uint32_t node = queue_.front();
+    queue_.erase(queue_.begin());
+    if (SubtreeAtMost(node, kSyncRehome)) {
+      RefreshMdf(node);
+      SAIL_RETURN_IF_ERROR(Rehome(node));
+      continue;
+    }
+    SAIL_RETURN_IF_ERROR(TakeShadow(node));
+    RefreshMdf(node);
+    BeginMigration(node);
+  }
+  return Status::Ok();
+}
+
+Status IhdrRegressor::MigrateStep(uint32_t budget) {
+  uint32_t done = 0;
+  double xp[kMaxQ];
+  double sc[kMaxQ];
+  std::vector<uint32_t>& ids = next_;  // scratch (the search is over)
+  while (active_ != kNoNode && done < budget) {
+    // Resolve the cursor to a leaf: follow its slots from active_; a slot past
+    // a node's children pops (and advances the parent's); an internal node at
+    // the end of the path descends into its first child.
+    uint32_t ref = active_;
+    size_t i = 0;
+    bool exhausted = false;
+    for (;;) {
+      if (IsLeaf(ref)) {
+        cursor_.resize(i);
+        break;
+      }
+      const std::byte* r = CNODE(Index(ref));
+      if (i == cursor_.size()) {
+        if (cursor_.size() >= kMaxCursor) return Status::Internal("migration: tree deeper than the cursor");
+        cursor_.push_back(0);
+      }
+      if (cursor_[i] >= NodeNc(r)) {
+        cursor_.resize(i);
+        if (i == 0) {
+          exhausted = true;
+          break;
+        }
+        ++cursor_[i - 1];
+        ref = active_;
+        i = 0;
+        continue;
+      }
+      ref = U32(r + L.child)[cursor_[i]];
+      ++i;
+    }
+    if (exhausted) {
+      active_ = kNoNode;
+      cursor_.clear();
+      SAIL_RETURN_IF_ERROR(StartNextMigration());
+      continue;
+    }
+    const uint32_t c = cursor_[0];
+    const uint32_t node = active_;
+    const std::byte* lr = leaves_->record(Index(ref));
+    ids.assign(LeafIds(lr), LeafIds(lr) + LeafCount(lr));
+    const uint32_t nc = NodeNc(CNODE(node));
+    for (uint32_t id : ids) {
+      ++done;
+      Project(node, store_->x(id), xp);
+      Scores(node, xp, sc);
+      uint32_t b = 0;
+      for (uint32_t k = 1; k < nc; ++k)
+        if (sc[k] < sc[b]) b = k;
+      if (b == c) continue;
+      const uint32_t leaf = store_->leaf(id);
+      std::byte* mr = leaves_->mutable_record(leaf);
+      const uint32_t m = LeafCount(mr);
+      uint32_t* lids = LeafIds(mr);
+      uint32_t at = 0;
+      while (at < m && lids[at] != id) ++at;
+      if (at == m) return Status::Internal("migration: prototype not in its leaf");
+      for (uint32_t j = at; j + 1 < m; ++j) lids[j] = lids[j + 1];
+      lids[m - 1] = 0;
+      Put<uint32_t>(mr + 8, m - 1);
+      const uint64_t pc = store_->count(id);
+      Put<uint64_t>(mr, LeafN(mr) > pc ? LeafN(mr) - pc : 0);
+      SAIL_RETURN_IF_ERROR(InsertExisting(id, U32(CNODE(node) + L.child)[b], node, b));
+    }
+    ++cursor_.back();
   }
   return Status::Ok();
 }
@@ -864,6 +1122,9 @@ StatusOr<uint32_t> IhdrRegressor::Spawn(uint32_t leaf, uint32_t parent_node, uin
     }
     if (distinct >= 2) assign = next;
   }
+  // Kept the label partition: some prototypes are not where this routing
+  // sends them, so the δx pruning bound does not hold here until a refit.
+  const bool misplaced = assign != next;
   // Children: child 0 reuses the spawning leaf's record, the others are new.
   std::vector<uint32_t> child(g);
   child[0] = leaf;
@@ -885,6 +1146,7 @@ StatusOr<uint32_t> IhdrRegressor::Spawn(uint32_t leaf, uint32_t parent_node, uin
   }
   std::byte* r = NODE(node);
   for (uint32_t c = 0; c < g; ++c) U32(r + L.child)[c] = kLeafBit | child[c];
+  if (misplaced) Put<uint32_t>(r + 20, NodeFlags(r) | kFlagNoPrune);
   SetChild(parent_node, slot, node);
   return node;
 }
@@ -928,6 +1190,8 @@ StatusOr<LearnResult> IhdrRegressor::Learn(std::span<const float> x, std::span<c
       auto sp = Spawn(leaf, parent, le.slot);
       if (!sp.ok() && sp.status().code() != StatusCode::kInternal) return sp.status();
     }
+    SAIL_RETURN_IF_ERROR(MigrateStep(kMigrateBudget));
+    SaveMeta();
     return out;
   }
   // New prototype: descend from the root as HDR trains: at each internal node
@@ -981,6 +1245,8 @@ StatusOr<LearnResult> IhdrRegressor::Learn(std::span<const float> x, std::span<c
   LeafIds(lr)[m] = out.prototype;
   Put<uint32_t>(lr + 8, m + 1);
   Put<uint64_t>(lr, LeafN(lr) + 1);
+  SAIL_RETURN_IF_ERROR(MigrateStep(kMigrateBudget));
+  SaveMeta();
   return out;
 }
 
@@ -990,6 +1256,12 @@ void IhdrRegressor::HashState(Hasher& h) const {
   HashConfig(config_, h);
   h.UpdateU64(root_);
   h.UpdateU64(samples_);
+  h.UpdateU64(active_);
+  h.UpdateU64(shadow_);
+  h.UpdateU64(cursor_.size());
+  for (uint8_t c : cursor_) h.UpdateU64(c);
+  h.UpdateU64(queue_.size());
+  for (uint32_t q : queue_) h.UpdateU64(q);
   h.UpdateU64(internal_->size());
   for (uint64_t i = 0; i < internal_->size(); ++i) h.Update(internal_->record(i), internal_->stride());
   h.UpdateU64(leaves_->size());
@@ -1000,13 +1272,14 @@ void IhdrRegressor::HashState(Hasher& h) const {
 TreeStats IhdrRegressor::Stats() const {
   TreeStats s;
   s.prototypes = store_->size();
-  s.nodes = internal_->size() + leaves_->size();
+  s.nodes = internal_->size() + leaves_->size() - (shadow_ != kNoNode ? 1 : 0);
   uint32_t max_depth = 0;
   for (uint64_t i = 0; i < leaves_->size(); ++i) max_depth = std::max(max_depth, LeafDepth(leaves_->record(i)));
   s.depth = max_depth + 1;
   s.nodes_per_depth.assign(s.depth, 0);
   s.prototypes_per_depth.assign(s.depth, 0);
   for (uint64_t i = 0; i < internal_->size(); ++i) {
+    if (i == shadow_) continue;
     const uint32_t d = NodeDepth(internal_->record(i));
     if (d < s.depth) ++s.nodes_per_depth[d];
   }
@@ -1058,6 +1331,13 @@ Status IhdrRegressor::CheckInvariants() const {
   }
   for (uint64_t i = 0; i < np; ++i) {
     if (!seen[i]) return Status::Corruption("prototype " + std::to_string(i) + " is in no leaf");
+  }
+  if (shadow_ != kNoNode && node_seen[shadow_]) return Status::Corruption("the shadow record is in the tree");
+  if (active_ != kNoNode && (active_ >= internal_->size() || !node_seen[active_])) {
+    return Status::Corruption("the migrating node is not in the tree");
+  }
+  for (uint32_t q : queue_) {
+    if (q >= internal_->size() || !node_seen[q]) return Status::Corruption("a queued node is not in the tree");
   }
   return Status::Ok();
 }

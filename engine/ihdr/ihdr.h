@@ -77,6 +77,21 @@ class IhdrRegressor final : public Regressor {
   Status Flush() override;
 
   const IhdrParams& params() const noexcept { return config_.params; }
+  // Re-homing counters since open (synchronous re-homings, migrations
+  // started) and the current migration queue length; for benchmarks.
+  uint64_t sync_rehomes() const noexcept { return sync_rehomes_; }
+  uint64_t migrations() const noexcept { return migrations_; }
+  size_t migration_queue() const noexcept { return queue_.size() + (active_ != 0xffffffffu ? 1 : 0); }
+  // The δx-feasible beam pruning (docs/ihdr.md, Retrieval). On by default; off
+  // expands every child into the beam (k-best by score only). margin_scale
+  // scales the pruning margin: 1 is the sound bound; < 1 is unsound (the
+  // soundness test uses 0 to show that it detects misses). Not persisted: a
+  // seam for tests and benchmarks.
+  void set_beam_pruning(bool on, double margin_scale = 1.0) noexcept {
+    prune_ = on;
+    margin_scale_ = margin_scale;
+    cache_valid_ = false;
+  }
   // Checks structural invariants (every prototype in exactly one leaf, leaf
   // back-pointers, child refs in range). For tests; O(size).
   Status CheckInvariants() const;
@@ -126,8 +141,27 @@ class IhdrRegressor final : public Regressor {
   // Re-homing: after node's routing changed (a new pair, or its sample count
   // reached a power of two), every prototype below it that the node now routes
   // to another child is moved there. Amortised O(1) projections per sample and
-  // level (docs/ihdr.md "Recall").
+  // level (docs/ihdr.md "Recall"). Synchronous: only for small subtrees (or
+  // when the migration queue is full); large ones migrate incrementally.
   Status Rehome(uint32_t node);
+  // A routing refit of node is due (n reached a power of two): refits and
+  // re-homes at once when its subtree is small, else starts or queues an
+  // incremental migration (docs/ihdr.md "Incremental re-homing").
+  Status Refit(uint32_t node);
+  // True when node may add a cluster pair now (its refit can be done at once
+  // or started as the migration).
+  bool CanAddPair(uint32_t node);
+  // True when the subtree below node holds at most `limit` prototypes.
+  bool SubtreeAtMost(uint32_t node, uint64_t limit) const;
+  bool Queued(uint32_t node) const;
+  // Copies node's routing into the shadow record (allocating it once).
+  Status TakeShadow(uint32_t node);
+  // Makes node the active migration (its shadow taken, its routing refitted).
+  void BeginMigration(uint32_t node);
+  // Re-homes up to about `budget` prototypes of the active migration, leaf by
+  // leaf in depth-first order; finishing it starts the next queued one.
+  Status MigrateStep(uint32_t budget);
+  Status StartNextMigration();
   // Inserts existing prototype id below ref (greedy SDNLL descent, spawning a
   // full leaf on the way).
   Status InsertExisting(uint32_t id, uint32_t ref, uint32_t parent_node, uint32_t slot);
@@ -152,6 +186,15 @@ class IhdrRegressor final : public Regressor {
   std::vector<float> cache_x_;  // the last searched input (x_dim floats)
   SearchResult cache_;
   bool cache_valid_ = false;
+  bool prune_ = true;
+  double margin_scale_ = 1.0;
+  // Incremental re-homing (persisted in the tree metadata, docs/ihdr.md).
+  uint32_t active_ = 0xffffffffu;   // node whose re-homing is in progress, or none
+  uint32_t shadow_ = 0xffffffffu;   // internal record holding active_'s previous routing
+  std::vector<uint8_t> cursor_;     // child slots from active_ to the next leaf to re-home
+  std::vector<uint32_t> queue_;     // nodes whose refit is due, FIFO
+  std::vector<std::byte> meta_buf_;
+  uint64_t sync_rehomes_ = 0, migrations_ = 0;  // counters for the benchmark; not state
   uint64_t fits_ = 0;  // routing snapshots fitted so far (RefreshMdf calls); not state
 };
 

@@ -41,7 +41,15 @@ void Fields(const ModelConfig& c, F&& f) {
   f(p.delta_x); f(p.delta_y); f(p.q); f(p.leaf_capacity); f(p.spawn_nspp); f(p.beam);
   f(p.rho2); f(p.n_s);
   for (const AmnesicParams* a : {&p.leaf_amnesic, &p.node_amnesic}) { f(a->t1); f(a->t2); f(a->c); f(a->m); }
-  f(p.refit_cap);  // format version 2
+  f(p.refit_cap);  // format version >= 2
+}
+
+// Bytes of the config body (after kind, and after config_version in version 3)
+// per format version: version 1 ends before refit_cap.
+size_t BodyBytes(uint32_t format_version) {
+  size_t n = 0;
+  Fields(ModelConfig{}, [&](auto v) { n += sizeof v; });
+  return format_version >= 2 ? n : n - sizeof(uint64_t);
 }
 
 }  // namespace
@@ -51,11 +59,18 @@ std::vector<std::byte> EncodeConfig(const ModelConfig& c) {
   char kind[8] = {};
   std::memcpy(kind, c.kind.data(), std::min<size_t>(8, c.kind.size()));
   for (char ch : kind) w.Put(ch);
+  w.Put(kConfigVersion);
   Fields(c, [&](auto v) { w.Put(v); });
   return w.out;
 }
 
-StatusOr<ModelConfig> DecodeConfig(std::span<const std::byte> meta) {
+StatusOr<ModelConfig> DecodeConfig(std::span<const std::byte> meta, uint32_t format_version) {
+  // The layout is named by the file's format version (its arena header), never
+  // inferred from the byte count: version 1 and 2 have no config_version field
+  // and end without / with refit_cap; version 3 carries config_version = 3.
+  if (format_version < 1 || format_version > kModelFormatVersion) {
+    return Status::Unsupported("model config of format version " + std::to_string(format_version));
+  }
   Reader r(meta);
   ModelConfig c;
   char kind[9] = {};
@@ -63,19 +78,29 @@ StatusOr<ModelConfig> DecodeConfig(std::span<const std::byte> meta) {
     if (!r.Get(kind[i])) return Status::Corruption("model config truncated");
   }
   c.kind = kind;
+  if (format_version >= 3) {
+    uint32_t cv = 0;
+    if (!r.Get(cv)) return Status::Corruption("model config truncated");
+    if (cv != kConfigVersion) {
+      return Status::Corruption("model config version " + std::to_string(cv) + " in a version-" +
+                                std::to_string(format_version) + " file");
+    }
+  }
+  if (r.remaining() != BodyBytes(format_version)) {
+    return Status::Corruption("model config is " + std::to_string(meta.size()) + " bytes, not the size of format version " +
+                              std::to_string(format_version));
+  }
   bool ok = true;
   ModelConfig& m = c;
-  // Decode into the same field order as Fields() (const_cast-free: re-walk).
   auto get = [&](auto& v) { ok = ok && r.Get(v); };
   get(m.shape.x_dim); get(m.shape.y_dim); get(m.shape.payload_bytes);
   IhdrParams& p = m.params;
   get(p.delta_x); get(p.delta_y); get(p.q); get(p.leaf_capacity); get(p.spawn_nspp); get(p.beam);
   get(p.rho2); get(p.n_s);
   for (AmnesicParams* a : {&p.leaf_amnesic, &p.node_amnesic}) { get(a->t1); get(a->t2); get(a->c); get(a->m); }
-  // Version 1 configs end here (an nn model of version 1 stays readable; its
-  // refit_cap is 0 = no cap, the version-1 behaviour).
+  // Version 1 has no refit_cap: 0 = no cap, the version-1 behaviour.
   p.refit_cap = 0;
-  if (r.remaining() > 0) get(p.refit_cap);
+  if (format_version >= 2) get(p.refit_cap);
   if (!ok) return Status::Corruption("model config truncated");
   Status s = ValidateConfig(c);
   if (!s.ok()) return Status::Corruption("stored model config invalid: " + s.message());

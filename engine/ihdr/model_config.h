@@ -15,7 +15,9 @@
 
 namespace sail::engine::ihdr {
 
-inline constexpr uint32_t kModelFormatVersion = 2;
+inline constexpr uint32_t kModelFormatVersion = 3;
+// Written after the kind in a version-3 config (explicit layout tag).
+inline constexpr uint32_t kConfigVersion = 3;
 inline constexpr char kPrototypeMagic[8] = {'S', 'A', 'I', 'L', 'P', 'R', 'O', 'T'};
 inline constexpr char kInternalMagic[8] = {'S', 'A', 'I', 'L', 'I', 'N', 'O', 'D'};
 inline constexpr char kLeafMagic[8] = {'S', 'A', 'I', 'L', 'L', 'E', 'A', 'F'};
@@ -30,7 +32,9 @@ struct ModelConfig {
 };
 
 std::vector<std::byte> EncodeConfig(const ModelConfig& c);
-StatusOr<ModelConfig> DecodeConfig(std::span<const std::byte> meta);
+// format_version: the version of the file the config was read from (its
+// arena header); it names the layout (docs/ihdr.md "Model config").
+StatusOr<ModelConfig> DecodeConfig(std::span<const std::byte> meta, uint32_t format_version);
 Status ValidateConfig(const ModelConfig& c);
 void HashConfig(const ModelConfig& c, Hasher& h);
 

@@ -58,7 +58,7 @@ StatusOr<std::unique_ptr<Regressor>> OpenRegressor(const RegressorOptions& optio
   if (!dir.empty() && fs->Exists(proto_path)) {
     SAIL_ASSIGN_OR_RETURN(std::unique_ptr<Arena> protos,
                           Arena::Open(fs, proto_path, ihdr::kPrototypeMagic, ihdr::kModelFormatVersion));
-    SAIL_ASSIGN_OR_RETURN(ModelConfig config, ihdr::DecodeConfig(protos->meta()));
+    SAIL_ASSIGN_OR_RETURN(ModelConfig config, ihdr::DecodeConfig(protos->meta(), protos->format_version()));
     if (protos->stride() != PrototypeStore::StrideFor(config.shape)) {
       return Status::Corruption(proto_path + ": record stride does not match the stored shape");
     }

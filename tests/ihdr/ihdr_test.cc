@@ -4,6 +4,7 @@
 
 #include <cmath>
 #include <cstdio>
+#include <limits>
 #include <random>
 
 #include "engine/ihdr/open_regressor.h"
@@ -343,5 +344,76 @@ TEST(IhdrTest, RejectsBadParams) {
   EXPECT_EQ(OpenRegressor(o).status().code(), StatusCode::kInvalidArgument);
 }
 
+
+// The δx-feasible beam prunes a child only when it cannot hold a prototype
+// within δx of the query. Against brute force over the tree's own prototypes,
+// with a beam wide enough to be exhaustive when nothing is pruned: whenever a
+// prototype lies within δx, Retrieve must return the nearest one (else the
+// next Learn would create a duplicate). The stream updates prototypes (x̄
+// moves) and changes cluster counts (the routing factors move) between
+// routing refits, which is what the pruning bound must survive.
+int MissedMatches(bool prune, double margin_scale, uint64_t seed, float delta_x, int* updates, uint64_t* prototypes) {
+  const uint32_t xd = 48, yd = 4;
+  const Stream s = Clustered(seed, 2500, xd, yd, 60, 0.3f);
+  IhdrParams p;
+  p.delta_x = delta_x;
+  p.beam = 64;
+  p.leaf_capacity = 40;
+  auto r = Make(RegressorKind::kIhdr, {xd, yd, 0}, p);
+  auto* t = dynamic_cast<IhdrRegressor*>(r.get());
+  if (t == nullptr) {
+    ADD_FAILURE() << "not an IhdrRegressor";
+    return -1;
+  }
+  t->set_beam_pruning(prune, margin_scale);
+  int missed = 0;
+  *updates = 0;
+  for (size_t i = 0; i < s.x.size(); ++i) {
+    double bd = std::numeric_limits<double>::infinity();
+    for (uint64_t k = 0; k < r->prototype_count(); ++k) {
+      double d2 = 0;
+      for (uint32_t a = 0; a < xd; ++a) {
+        const double d = double(r->XMean(k)[a]) - s.x[i][a];
+        d2 += d * d;
+      }
+      bd = std::min(bd, d2);
+    }
+    bd = std::sqrt(bd);
+    const Retrieval got = r->Retrieve(s.x[i]);
+    // A margin of 1e-3 keeps float-vs-double rounding at the δx edge out.
+    if (bd <= delta_x - 1e-3 && !(got.found() && std::abs(got.distance - bd) <= 1e-3 * (1 + bd))) ++missed;
+    auto l = r->Learn(s.x[i], s.y[i]);
+    EXPECT_TRUE(l.ok());
+    if (l.ok() && !l->created) ++*updates;
+  }
+  EXPECT_TRUE(t->CheckInvariants().ok());
+  EXPECT_GE(r->Stats().depth, 3u);
+  *prototypes = r->prototype_count();
+  return missed;
+}
+
+TEST(IhdrTest, BeamPruningNeverMissesAMatchWithinDeltaX) {
+  int unsound = 0;
+  for (uint64_t seed : {21u, 22u, 23u}) {
+    for (float dx : {2.3f, 2.6f}) {
+      int up_off = 0, up_on = 0, up_bad = 0;
+      uint64_t n_off = 0, n_on = 0, n_bad = 0;
+      const int off = MissedMatches(false, 1.0, seed, dx, &up_off, &n_off);
+      const int on = MissedMatches(true, 1.0, seed, dx, &up_on, &n_on);
+      // Margin 0 (only ties with the best child): the greedy path alone, which
+      // must miss matches, or this test could not see a broken bound.
+      const int bad = MissedMatches(true, 0.0, seed, dx, &up_bad, &n_bad);
+      unsound += bad;
+      std::printf("seed %llu dx %.1f: missed without pruning %d (%d updates, %llu prototypes), with pruning %d "
+                  "(%d, %llu), with margin 0 %d (%d, %llu)\n",
+                  static_cast<unsigned long long>(seed), dx, off, up_off, static_cast<unsigned long long>(n_off), on,
+                  up_on, static_cast<unsigned long long>(n_on), bad, up_bad, static_cast<unsigned long long>(n_bad));
+      EXPECT_GT(up_on, 200);  // the stream exercises updates
+      EXPECT_EQ(off, 0) << "the beam is not exhaustive: the control is broken";
+      EXPECT_EQ(on, 0) << "pruning dropped a child holding a prototype within delta_x";
+    }
+  }
+  EXPECT_GT(unsound, 0) << "an unsound margin went unnoticed";
+}
 }  // namespace
 }  // namespace sail::engine::ihdr
