@@ -11,6 +11,9 @@
 // Single-threaded by construction. Output: a table and (--json) a JSON file.
 //
 //   build/release/bench/agent/agent_bench --sizes 10000,100000,1000000 --json docs/agent_bench.json
+#include <sys/resource.h>
+#include <time.h>
+
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -68,6 +71,13 @@ struct Result {
   double fill_s = 0;
   double p50_us = 0, p99_us = 0, mean_us = 0, max_us = 0;
   double own_p50_us = 0, own_p99_us = 0;  // the tick minus the time inside the trees
+  // Thread CPU time of a tick (CLOCK_THREAD_CPUTIME_ID): the work without the
+  // time the thread spent preempted, which wall time includes.
+  double cpu_p50_us = 0, cpu_p99_us = 0, cpu_max_us = 0;
+  // Ticks during which the thread was involuntarily switched out, and the wall
+  // p99/max over the others.
+  int preempted = 0;
+  double calm_p99_us = 0, calm_max_us = 0;
   uint64_t prototypes_after[3] = {0, 0, 0};
   uint64_t memory_bytes = 0;
   int ticks = 0;
@@ -173,7 +183,7 @@ StatusOr<Result> RunOne(uint64_t n, bool nn, int ticks) {
   // A session: pattern (25 ticks), imposed action (20), silence (40), repeated.
   std::mt19937_64 g(7);
   std::normal_distribution<double> nd(0.0, 1.0);
-  std::vector<double> us, own;
+  std::vector<double> us, own, cpu, calm;
   us.reserve(static_cast<size_t>(ticks));
   own.reserve(static_cast<size_t>(ticks));
   for (int t = 0; t < ticks; ++t) {
@@ -190,11 +200,30 @@ StatusOr<Result> RunOne(uint64_t n, bool nn, int ticks) {
     in.reward = (phase == 50 && (t / 85) % 5 == 4) ? -1 : 0;
     CoreTelemetry tel;
     tree_ns = 0;
+    rusage ru0{}, ru1{};
+    getrusage(RUSAGE_THREAD, &ru0);
+    timespec c0{}, c1{};
+    clock_gettime(CLOCK_THREAD_CPUTIME_ID, &c0);
     const auto t0 = std::chrono::steady_clock::now();
     SAIL_RETURN_IF_ERROR(core->Tick(in, &tel));
     const double tick_us = std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - t0).count();
+    clock_gettime(CLOCK_THREAD_CPUTIME_ID, &c1);
+    getrusage(RUSAGE_THREAD, &ru1);
     us.push_back(tick_us);
     own.push_back(tick_us - tree_ns / 1000.0);
+    cpu.push_back(1e6 * static_cast<double>(c1.tv_sec - c0.tv_sec) + 1e-3 * static_cast<double>(c1.tv_nsec - c0.tv_nsec));
+    if (ru1.ru_nivcsw != ru0.ru_nivcsw) {
+      ++res.preempted;
+    } else {
+      calm.push_back(tick_us);
+    }
+  }
+  res.cpu_p50_us = Percentile(cpu, 0.50);
+  res.cpu_p99_us = Percentile(cpu, 0.99);
+  res.cpu_max_us = *std::max_element(cpu.begin(), cpu.end());
+  if (!calm.empty()) {
+    res.calm_p99_us = Percentile(calm, 0.99);
+    res.calm_max_us = *std::max_element(calm.begin(), calm.end());
   }
   res.p50_us = Percentile(us, 0.50);
   res.p99_us = Percentile(us, 0.99);
@@ -227,8 +256,9 @@ int main(int argc, char** argv) {
   app.add_option("--json", json_path, "write the results here");
   CLI11_PARSE(app, argc, argv);
   nlohmann::json out = nlohmann::json::array();
-  std::printf("%-5s %9s %8s %9s %9s %9s %9s %10s %10s %12s %s\n", "kind", "N/tree", "fill_s", "p50_us", "p99_us",
-              "mean_us", "max_us", "own_p50", "own_p99", "memory_MB", "budget 18.1 ms");
+  std::printf("%-5s %9s %8s %9s %9s %9s %9s %10s %10s %9s %9s %9s %9s %10s %10s %12s %s\n", "kind", "N/tree",
+              "fill_s", "p50_us", "p99_us", "mean_us", "max_us", "own_p50", "own_p99", "cpu_p50", "cpu_p99", "cpu_max",
+              "preempt", "calm_p99", "calm_max", "memory_MB", "budget 18.1 ms");
   for (uint64_t n : sizes) {
     auto r = sail::engine::RunOne(n, regressor == "nn", ticks);
     if (!r.ok()) {
@@ -237,14 +267,17 @@ int main(int argc, char** argv) {
       return 1;
     }
     const auto& v = r.value();
-    std::printf("%-5s %9llu %8.1f %9.1f %9.1f %9.1f %9.1f %10.1f %10.1f %12.1f %s\n", v.kind.c_str(),
-                static_cast<unsigned long long>(v.n), v.fill_s, v.p50_us, v.p99_us, v.mean_us, v.max_us,
-                v.own_p50_us, v.own_p99_us,
+    std::printf("%-5s %9llu %8.1f %9.1f %9.1f %9.1f %9.1f %10.1f %10.1f %9.1f %9.1f %9.1f %9d %10.1f %10.1f %12.1f %s\n",
+                v.kind.c_str(), static_cast<unsigned long long>(v.n), v.fill_s, v.p50_us, v.p99_us, v.mean_us,
+                v.max_us, v.own_p50_us, v.own_p99_us, v.cpu_p50_us, v.cpu_p99_us, v.cpu_max_us, v.preempted,
+                v.calm_p99_us, v.calm_max_us,
                 static_cast<double>(v.memory_bytes) / 1048576.0, v.p99_us < 18100 ? "ok" : "OVER");
     std::fflush(stdout);
     out.push_back({{"kind", v.kind}, {"prototypes_per_tree", v.n}, {"fill_seconds", v.fill_s},
                    {"ticks", v.ticks}, {"p50_us", v.p50_us}, {"p99_us", v.p99_us}, {"mean_us", v.mean_us},
                    {"max_us", v.max_us}, {"own_p50_us", v.own_p50_us}, {"own_p99_us", v.own_p99_us},
+                   {"cpu_p50_us", v.cpu_p50_us}, {"cpu_p99_us", v.cpu_p99_us}, {"cpu_max_us", v.cpu_max_us},
+                   {"preempted_ticks", v.preempted}, {"calm_p99_us", v.calm_p99_us}, {"calm_max_us", v.calm_max_us},
                    {"memory_bytes", v.memory_bytes},
                    {"prototypes_after", {v.prototypes_after[0], v.prototypes_after[1], v.prototypes_after[2]}}});
   }

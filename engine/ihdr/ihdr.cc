@@ -25,6 +25,16 @@ constexpr size_t kMaxQueue = 512;
 // Internal-node header flags (u32 at byte 20; 0 in version-2 files).
 constexpr uint32_t kFlagNoPrune = 1;  // some prototype below is not where routing sends it
 constexpr uint32_t kFlagShadow = 2;   // the migration's shadow record, not a tree node
+constexpr uint32_t kFlagDrift = 4;    // the factor-drift bounds below are tracked (v3)
+// A prototype's x̄ moves by amnesic updates after it was placed. Once its
+// accumulated movement exceeds kDriftFraction·δx, its placement is re-checked
+// from the root (and it is moved if routing now sends it elsewhere), so the
+// beam's feasibility ball is δx(1 + kDriftFraction) (docs/ihdr.md, Retrieval).
+constexpr double kDriftFraction = 0.5;
+// Factor drift per cluster i, kept in the unused upper triangle of L_i⁻¹
+// (needs q − 1 ≥ 3): E_i at (0,1) bounds ‖W_i⁻¹(t) − W_i⁻¹(t')‖₂ and G_i at
+// (0,2) bounds |ln|W_i(t)| − ln|W_i(t')||/2 for any two times since the snapshot.
+constexpr uint32_t kDriftE = 1, kDriftG = 2;
 
 
 bool IsLeaf(uint32_t ref) { return (ref & kLeafBit) != 0; }
@@ -291,12 +301,25 @@ void IhdrRegressor::Scores(uint32_t node, const double* xp, double* scores) cons
   }
 }
 
-void IhdrRegressor::FitFactors(uint32_t node) {
+void IhdrRegressor::FitFactors(uint32_t node, int changed) {
   std::byte* r = NODE(node);
   const uint32_t nc = NodeNc(r), dim = NodeDim(r);
   double* linv = D64(r + L.linv);
   double* logdet = D64(r + L.logdet);
   double* wnorm = D64(r + L.wnorm);
+  // The previous factors' norms and the drift accumulated since the snapshot
+  // (a count change moves S_w and so every W_i; the beam's bound needs it).
+  double old_wn[kMaxQ] = {}, old_ld[kMaxQ] = {}, drift_e[kMaxQ] = {}, drift_g[kMaxQ] = {};
+  const bool track = L.d >= 3 && changed >= 0;
+  if (track) {
+    for (uint32_t i = 0; i < nc; ++i) {
+      const double* li = linv + size_t{i} * L.d * L.d;
+      old_wn[i] = wnorm[i];
+      old_ld[i] = logdet[i];
+      drift_e[i] = li[kDriftE];
+      drift_g[i] = li[kDriftG];
+    }
+  }
   std::memset(linv, 0, 8ull * L.q * L.d * L.d);
   std::memset(logdet, 0, 8ull * L.q);
   std::memset(wnorm, 0, 8ull * L.q);
@@ -330,6 +353,24 @@ void IhdrRegressor::FitFactors(uint32_t node) {
     if (total > 0)
       for (uint32_t a = 0; a < d * d; ++a) sw[a] /= total;
   }
+  // ‖ΔS_w‖_F from the count change of cluster `changed` (one more sample):
+  // S_w = (T·S_old + Γ_j)/(T + 1) with T the old total.
+  double dsw = 0;
+  if (track && wm > 0 && static_cast<uint32_t>(changed) < nc) {
+    double total = 0;
+    for (uint32_t i = 0; i < nc; ++i) total += static_cast<double>(counts[i]);
+    const float* gj = gamma + size_t(changed) * ld * ld;
+    if (total > 1) {
+      // S_new − S_old = (Γ_j − S_new)/(T_new − 1).
+      double f = 0;
+      for (uint32_t a = 0; a < d; ++a)
+        for (uint32_t bb = 0; bb < d; ++bb) {
+          const double t = (gj[a * ld + bb] - sw[a * d + bb]) / (total - 1);
+          f += t * t;
+        }
+      dsw = std::sqrt(f);
+    }
+  }
   const double diag = we * p.rho2 + 1e-9 * p.rho2;
   double w[kMaxDim * kMaxDim];
   for (uint32_t i = 0; i < nc; ++i) {
@@ -360,6 +401,7 @@ void IhdrRegressor::FitFactors(uint32_t node) {
       // Degenerate metric: the Euclidean score ½|d|²/ρ².
       for (uint32_t a = 0; a < d; ++a) li[a * ld + a] = 1.0 / std::sqrt(p.rho2);
       wnorm[i] = 1.0 / p.rho2;
+      if (L.d >= 3) li[kDriftE] = li[kDriftG] = std::numeric_limits<double>::infinity();  // no bound
       continue;
     }
     // L⁻¹ (lower) by forward substitution, ln|W|/2 = Σ ln L_aa, ‖L⁻¹‖_F².
@@ -377,6 +419,12 @@ void IhdrRegressor::FitFactors(uint32_t node) {
     logdet[i] = logsum;
     // ‖W⁻¹‖₂ = ‖L⁻¹‖₂² ≤ ‖L⁻¹‖_F²: a cheap, safe bound for the beam's margin.
     wnorm[i] = frob;
+    if (track) {
+      // ‖A⁻¹ − B⁻¹‖ ≤ ‖A⁻¹‖‖A − B‖‖B⁻¹‖ with A − B = w_m ΔS_w; summed over
+      // the count changes since the snapshot (triangle inequality).
+      li[kDriftE] = drift_e[i] + wm * old_wn[i] * frob * dsw;
+      li[kDriftG] = drift_g[i] + std::abs(logsum - old_ld[i]);
+    }
   }
 }
 
@@ -437,7 +485,7 @@ void IhdrRegressor::RefreshMdf(uint32_t node) {
   Put<uint64_t>(r + 24, NodeN(r));
   // Every refit is followed by a re-homing (at once or migrated) that places
   // each prototype below where this routing sends it.
-  Put<uint32_t>(r + 20, NodeFlags(r) & ~kFlagNoPrune);
+  Put<uint32_t>(r + 20, (NodeFlags(r) & ~kFlagNoPrune) | (L.d >= 3 ? kFlagDrift : 0u));
   FitFactors(node);
   ++fits_;
 }
@@ -477,61 +525,60 @@ void IhdrRegressor::Search(const float* x, SearchResult& out) {
       uint32_t bi = 0;
       for (uint32_t i = 1; i < nc; ++i)
         if (scores_[i] < scores_[bi]) bi = i;
-      // δx-feasibility: routing put every prototype below child i at a point z
-      // where s_i(z) ≤ s_j(z) for all j. A prototype within δx of x projects
-      // within δx of xp (the basis is orthonormal), and on that ball s_i − s_b
-      // falls by at most (|∇s_i| + |∇s_b|)δx + ½(‖W_i⁻¹‖ + ‖W_b⁻¹‖)δx², with
-      // |∇s_i(xp)| ≤ ‖W_i⁻¹‖ |xp − c'_i|. A child beyond that margin cannot
-      // hold the answer and is not expanded (with δx = 0: only ties).
-      const float* cp = Fl(r + L.cproj);
-      const double* wn = D64(r + L.wnorm);
+      // δx-feasibility: routing put every prototype below child i at a point z0
+      // where s_i(z0) ≤ s_j(z0) for all j (scores of then). A prototype within
+      // δx of x has moved at most τ = kDriftFraction·δx since (its x̄ drift is
+      // re-checked beyond that), so z0 lies within ρ = δx + τ of xp (the basis
+      // is orthonormal). The scores of now differ from those of then by at most
+      // ½E_i|z − c'_i|² + G_i (factor drift since the snapshot), and on the ρ
+      // ball s_i − s_b falls by at most (|∇s_i| + |∇s_b|)ρ + ½(‖W_i⁻¹‖ +
+      // ‖W_b⁻¹‖)ρ², with |∇s_i(xp)| ≤ ‖W_i⁻¹‖ |xp − c'_i|. A child beyond the
+      // sum of these cannot hold the answer and is not expanded.
       const uint32_t dim = NodeDim(r);
-      auto grad = [&](uint32_t i) {
-        double d2 = 0;
-        for (uint32_t a = 0; a < dim; ++a) {
-          const double t = xp[a] - cp[size_t{i} * L.d + a];
-          d2 += t * t;
-        }
-        return wn[i] * std::sqrt(d2);
-      };
-      const double gb = grad(bi);
-      // At the node being migrated, prototypes not yet re-homed sit where its
-      // previous routing (the shadow record) put them: a child feasible under
-      // either routing is expanded.
-      uint32_t old_ok = 0;  // bit i: feasible under the shadow routing
-      const bool prune_here = prune_ && !(NodeFlags(r) & kFlagNoPrune);
-      if (node == active_ && prune_here && (NodeFlags(CNODE(shadow_)) & kFlagNoPrune)) {
-        old_ok = ~0u;
-      } else if (node == active_ && prune_here) {
-        const std::byte* sr = CNODE(shadow_);
-        const uint32_t onc = NodeNc(sr), odim = NodeDim(sr);
-        double xo[kMaxQ], so[kMaxQ];
-        Project(shadow_, x, xo);
-        Scores(shadow_, xo, so);
-        uint32_t ob = 0;
-        for (uint32_t i = 1; i < onc; ++i)
-          if (so[i] < so[ob]) ob = i;
-        const float* ocp = Fl(sr + L.cproj);
-        const double* own = D64(sr + L.wnorm);
-        auto ograd = [&](uint32_t i) {
+      const double rho = dx * (1.0 + kDriftFraction);
+      // Bit i of the result: child i of record rec may hold a prototype within
+      // δx (rec is the node or, while it migrates, its shadow: the previous
+      // routing, where prototypes not yet re-homed still sit).
+      auto feasible = [&](const std::byte* rec, const double* xq, const double* sq, uint32_t n_c, uint32_t rdim) {
+        if (!(NodeFlags(rec) & kFlagDrift) || (NodeFlags(rec) & kFlagNoPrune)) return ~0u;
+        const float* cp = Fl(rec + L.cproj);
+        const double* wn = D64(rec + L.wnorm);
+        const double* li = D64(rec + L.linv);
+        const size_t dd = size_t{L.d} * L.d;
+        uint32_t b = 0;
+        for (uint32_t i = 1; i < n_c; ++i)
+          if (sq[i] < sq[b]) b = i;
+        double dist[kMaxQ], bound[kMaxQ];
+        for (uint32_t i = 0; i < n_c; ++i) {
           double d2 = 0;
-          for (uint32_t a = 0; a < odim; ++a) {
-            const double t = xo[a] - ocp[size_t{i} * L.d + a];
+          for (uint32_t a = 0; a < rdim; ++a) {
+            const double t = xq[a] - cp[size_t{i} * L.d + a];
             d2 += t * t;
           }
-          return own[i] * std::sqrt(d2);
-        };
-        const double ogb = ograd(ob);
-        for (uint32_t i = 0; i < onc; ++i) {
-          const double margin = margin_scale_ * ((ograd(i) + ogb) * dx + 0.5 * (own[i] + own[ob]) * dx * dx);
-          if (i == ob || so[i] - so[ob] <= margin) old_ok |= 1u << i;
+          dist[i] = std::sqrt(d2);
+          const double far = dist[i] + rho;
+          bound[i] = wn[i] * dist[i] * rho + 0.5 * wn[i] * rho * rho + 0.5 * li[i * dd + kDriftE] * far * far +
+                     li[i * dd + kDriftG];
+        }
+        uint32_t ok = 1u << b;
+        for (uint32_t i = 0; i < n_c; ++i) {
+          if (i != b && sq[i] - sq[b] <= margin_scale_ * (bound[i] + bound[b])) ok |= 1u << i;
+        }
+        return ok;
+      };
+      uint32_t ok_mask = ~0u;
+      if (prune_) {
+        ok_mask = feasible(r, xp, scores_.data(), nc, dim);
+        if (node == active_) {
+          const std::byte* sr = CNODE(shadow_);
+          double xo[kMaxQ], so[kMaxQ];
+          Project(shadow_, x, xo);
+          Scores(shadow_, xo, so);
+          ok_mask |= feasible(sr, xo, so, NodeNc(sr), NodeDim(sr));
         }
       }
       for (uint32_t i = 0; i < nc; ++i) {
-        if (i != bi && prune_here && !((old_ok >> i) & 1u)) {
-          const double margin = margin_scale_ * ((grad(i) + gb) * dx + 0.5 * (wn[i] + wn[bi]) * dx * dx);
-          if (!(scores_[i] - scores_[bi] <= margin)) continue;
-        }
+        if (i != bi && !((ok_mask >> i) & 1u)) continue;
         cand_.push_back({scores_[i], (e << 4) | i});
       }
       if (e == primary) {
@@ -711,7 +758,7 @@ StatusOr<int> IhdrRegressor::UpdateInternal(uint32_t node, const float* x, const
   Put<uint64_t>(r, n);
   // S_w is weighted by the live cluster counts (as S5 and version 1 did), so
   // the factors follow every count change; a re-fit below refits them anyway.
-  if (!((n & (n - 1)) == 0 && (cap == 0 || n <= cap))) FitFactors(node);
+  if (!((n & (n - 1)) == 0 && (cap == 0 || n <= cap))) FitFactors(node, static_cast<int>(j));
   // The routing (MDF basis, projected means, covariances, n) is re-fitted only
   // when n reaches a power of two, and every prototype below is then re-homed,
   // so between snapshots routing is fixed and retrieval finds what was stored.
@@ -799,6 +846,32 @@ Status IhdrRegressor::Rehome(uint32_t node) {
   }
   ++sync_rehomes_;
   return Status::Ok();
+}
+
+Status IhdrRegressor::Replace(uint32_t id) {
+  const float* x = store_->x(id);
+  double xp[kMaxQ];
+  double sc[kMaxQ];
+  uint32_t ref = root_;
+  while (!IsLeaf(ref)) {
+    const uint32_t node = Index(ref);
+    Project(node, x, xp);
+    ref = U32(CNODE(node) + L.child)[BestChild(node, xp, sc)];
+  }
+  const uint32_t leaf = store_->leaf(id);
+  if (Index(ref) == leaf) return Status::Ok();  // routing still sends it where it is
+  std::byte* lr = leaves_->mutable_record(leaf);
+  const uint32_t m = LeafCount(lr);
+  uint32_t* ids = LeafIds(lr);
+  uint32_t at = 0;
+  while (at < m && ids[at] != id) ++at;
+  if (at == m) return Status::Internal("replace: prototype not in its leaf");
+  for (uint32_t j = at; j + 1 < m; ++j) ids[j] = ids[j + 1];
+  ids[m - 1] = 0;
+  Put<uint32_t>(lr + 8, m - 1);
+  const uint64_t pc = store_->count(id);
+  Put<uint64_t>(lr, LeafN(lr) > pc ? LeafN(lr) - pc : 0);
+  return InsertExisting(id, root_, kNoNode, 0);
 }
 
 bool IhdrRegressor::SubtreeAtMost(uint32_t node, uint64_t limit) const {
@@ -1189,6 +1262,16 @@ StatusOr<LearnResult> IhdrRegressor::Learn(std::span<const float> x, std::span<c
       const uint32_t parent = le.parent < 0 ? kNoNode : Index(entries_[le.parent].ref);
       auto sp = Spawn(leaf, parent, le.slot);
       if (!sp.ok() && sp.status().code() != StatusCode::kInternal) return sp.status();
+    }
+    // x̄ moved by w_new·|x − x̄|. Beyond kDriftFraction·δx in all since its
+    // placement was checked, check it again (the beam's bound relies on it).
+    const AmnesicWeights w = AmnesicWeightsFor(store_->count(s.best), config_.params.leaf_amnesic);
+    const float moved = store_->drift(s.best) + static_cast<float>(w.w_new) * out.distance;
+    if (moved > static_cast<float>(kDriftFraction) * dx) {
+      SAIL_RETURN_IF_ERROR(Replace(s.best));
+      store_->set_drift(s.best, 0.0f);
+    } else if (moved > 0) {
+      store_->set_drift(s.best, moved);
     }
     SAIL_RETURN_IF_ERROR(MigrateStep(kMigrateBudget));
     SaveMeta();

@@ -121,7 +121,9 @@ class IhdrRegressor final : public Regressor {
   // has not changed since (every Learn clears the cache).
   void CachedSearch(const float* x, SearchResult& out);
   // Fits the routing factors (L_i⁻¹ and ln|W_i|/2) of node's snapshot.
-  void FitFactors(uint32_t node);
+  // changed ≥ 0: refit after one more sample in that cluster (the factor-drift
+  // bounds accumulate); −1: a new snapshot (they restart at 0).
+  void FitFactors(uint32_t node, int changed = -1);
   // SDNLL of every cluster of internal node `node` for the projection xp.
   void Scores(uint32_t node, const double* xp, double* scores) const;
   // The slot of the cluster with the smallest SDNLL (the learning route);
@@ -151,6 +153,9 @@ class IhdrRegressor final : public Regressor {
   // True when node may add a cluster pair now (its refit can be done at once
   // or started as the migration).
   bool CanAddPair(uint32_t node);
+  // Checks that routing (greedy, from the root) still sends prototype id to
+  // its leaf, and moves it there when not: a fresh placement at every level.
+  Status Replace(uint32_t id);
   // True when the subtree below node holds at most `limit` prototypes.
   bool SubtreeAtMost(uint32_t node, uint64_t limit) const;
   bool Queued(uint32_t node) const;

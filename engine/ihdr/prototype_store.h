@@ -5,7 +5,8 @@
 // payload_bytes, 16)):
 //   [0,8)   uint64 count      samples averaged into this prototype
 //   [8,12)  uint32 leaf       owning leaf (IHDR) or 0 (brute force)
-//   [12,16) uint32 reserved   0
+//   [12,16) float  drift      IHDR (v3): how far x̄ moved since its placement
+//                             was last checked (0 in older files and for nn)
 //   [16, 16+4x)        float x̄
 //   [.., +4y)          float ȳ
 //   [.., +payload)     payload bytes (the owner's)
@@ -44,6 +45,8 @@ class PrototypeStore {
   uint64_t count(uint64_t id) const noexcept { uint64_t c; std::memcpy(&c, arena_->record(id), 8); return c; }
   uint32_t leaf(uint64_t id) const noexcept { uint32_t l; std::memcpy(&l, arena_->record(id) + 8, 4); return l; }
   void set_leaf(uint64_t id, uint32_t l) noexcept { std::memcpy(arena_->mutable_record(id) + 8, &l, 4); }
+  float drift(uint64_t id) const noexcept { float d; std::memcpy(&d, arena_->record(id) + 12, 4); return d; }
+  void set_drift(uint64_t id, float d) noexcept { std::memcpy(arena_->mutable_record(id) + 12, &d, 4); }
   // Writable payload; marks the record changed (the owner writes later).
   std::span<std::byte> payload(uint64_t id) noexcept {
     return {arena_->mutable_record(id) + PayloadOffset(), shape_.payload_bytes};

@@ -7,6 +7,7 @@
 #include <limits>
 #include <random>
 
+#include "engine/ihdr/model_config.h"
 #include "engine/ihdr/open_regressor.h"
 #include "tests/ihdr/test_util.h"
 
@@ -415,5 +416,83 @@ TEST(IhdrTest, BeamPruningNeverMissesAMatchWithinDeltaX) {
   }
   EXPECT_GT(unsound, 0) << "an unsound margin went unnoticed";
 }
+// Incremental re-homing: a migration in progress is part of the persisted
+// state. Closing and reopening the model between any two Learn calls (here
+// every 700 samples and at some samples where a migration is in progress) gives the state of the uninterrupted run,
+// bit for bit, and the tree keeps its invariants.
+TEST(IhdrTest, ReopenMidMigrationGivesTheUninterruptedState) {
+  const Stream s = Clustered(31, 7000, 64, 6, 500, 0.3f);
+  IhdrParams p;
+  p.delta_x = 0.5f;
+  auto a = Make(RegressorKind::kIhdr, {64, 6, 0}, p);
+  auto* ta = dynamic_cast<IhdrRegressor*>(a.get());
+  ASSERT_NE(ta, nullptr);
+  size_t mid_migration_closes = 0;
+  TempDir tmp;
+  const std::string dir = tmp.sub("m");
+  std::unique_ptr<Regressor> b = Make(RegressorKind::kIhdr, {64, 6, 0}, p, dir);
+  for (size_t i = 0; i < s.x.size(); ++i) {
+    ASSERT_TRUE(a->Learn(s.x[i], s.y[i]).ok());
+    ASSERT_TRUE(b->Learn(s.x[i], s.y[i]).ok());
+    auto* tb = dynamic_cast<IhdrRegressor*>(b.get());
+    ASSERT_NE(tb, nullptr);
+    const bool migrating = tb->migration_queue() > 0;
+    if (i % 700 == 699 || (migrating && mid_migration_closes < 8 && i % 50 == 0)) {
+      if (migrating) ++mid_migration_closes;
+      ASSERT_TRUE(b->Flush().ok());
+      b.reset();
+      RegressorOptions o;
+      o.kind = RegressorKind::kAny;
+      o.directory = dir;
+      auto re = OpenRegressor(o);
+      ASSERT_TRUE(re.ok()) << re.status().ToString();
+      b = std::move(re).value();
+      ASSERT_EQ(HashOf(*a), HashOf(*b)) << "after " << i + 1 << " samples";
+    }
+  }
+  EXPECT_EQ(HashOf(*a), HashOf(*b));
+  EXPECT_TRUE(ta->CheckInvariants().ok());
+  std::printf("migrations %llu, synchronous re-homings %llu, closes mid-migration %zu\n",
+              static_cast<unsigned long long>(ta->migrations()),
+              static_cast<unsigned long long>(ta->sync_rehomes()), mid_migration_closes);
+  EXPECT_GT(ta->migrations(), 3u);
+  EXPECT_GT(mid_migration_closes, 0u);
+}
+
+// The config layout is named by the file's format version, not inferred from
+// its size: versions 1 and 2 (no config_version field; without / with
+// refit_cap) still decode, and a size that does not match the declared
+// version is corruption.
+TEST(IhdrTest, ConfigLayoutFollowsTheDeclaredFormatVersion) {
+  ModelConfig c{"ihdr", {540, 13, 24}, {}};
+  c.params.refit_cap = 4096;
+  const std::vector<std::byte> v3 = EncodeConfig(c);
+  auto d3 = DecodeConfig(v3, 3);
+  ASSERT_TRUE(d3.ok()) << d3.status().ToString();
+  EXPECT_EQ(d3->params.refit_cap, 4096u);
+  EXPECT_EQ(d3->shape.payload_bytes, 24u);
+  // Version 2: kind, then the fields (refit_cap last); version 1: without it.
+  std::vector<std::byte> v2(v3.begin(), v3.begin() + 8);
+  v2.insert(v2.end(), v3.begin() + 12, v3.end());
+  std::vector<std::byte> v1(v2.begin(), v2.end() - 8);
+  auto d2 = DecodeConfig(v2, 2);
+  ASSERT_TRUE(d2.ok()) << d2.status().ToString();
+  EXPECT_EQ(d2->params.refit_cap, 4096u);
+  EXPECT_EQ(d2->params.q, c.params.q);
+  auto d1 = DecodeConfig(v1, 1);
+  ASSERT_TRUE(d1.ok()) << d1.status().ToString();
+  EXPECT_EQ(d1->params.refit_cap, 0u);  // version 1: no cap
+  EXPECT_EQ(d1->params.delta_x, c.params.delta_x);
+  // Sizes that do not match the declared version.
+  EXPECT_EQ(DecodeConfig(v1, 2).status().code(), StatusCode::kCorruption);
+  EXPECT_EQ(DecodeConfig(v2, 1).status().code(), StatusCode::kCorruption);
+  EXPECT_EQ(DecodeConfig(v2, 3).status().code(), StatusCode::kCorruption);
+  EXPECT_EQ(DecodeConfig(v3, 2).status().code(), StatusCode::kCorruption);
+  EXPECT_EQ(DecodeConfig(v3, 4).status().code(), StatusCode::kUnsupported);
+  std::vector<std::byte> bad = v3;
+  bad[8] = std::byte{7};  // config_version 7 in a version-3 file
+  EXPECT_EQ(DecodeConfig(bad, 3).status().code(), StatusCode::kCorruption);
+}
+
 }  // namespace
 }  // namespace sail::engine::ihdr
