@@ -469,7 +469,7 @@ int main(int argc, char** argv) {
   std::vector<std::string> methods{"ihdr", "brute_force", "hnswlib", "faiss_hnswflat"};
   size_t timed = 2000;
   double bf_seconds = 20;
-  size_t hnsw_max = 1000000, hnsw_max_synthetic = 100000;
+  size_t hnsw_max = 1000000, hnsw_max_synthetic = 100000, faiss_max = 0;
   app.add_option("--json", json_path, "where to write the JSON results");
   app.add_option("--fsdd", fsdd, "FSDD recordings folder (dataset a)");
   app.add_option("--sizes", sizes, "prototype counts to measure at")->delimiter(',');
@@ -480,6 +480,8 @@ int main(int argc, char** argv) {
   app.add_option("--hnsw-max", hnsw_max, "largest size measured for hnswlib/FAISS on speech");
   app.add_option("--hnsw-max-synthetic", hnsw_max_synthetic,
                  "largest size measured for hnswlib/FAISS on synthetic (their builds on high-intrinsic-dimension data take hours at 1e6 here)");
+  app.add_option("--faiss-max", faiss_max,
+                 "largest size measured for FAISS (both datasets; 0 = as --hnsw-max / --hnsw-max-synthetic)");
   CLI11_PARSE(app, argc, argv);
   std::string command;
   for (int i = 0; i < argc; ++i) command += (i ? " " : "") + std::string(argv[i]);
@@ -503,7 +505,8 @@ int main(int argc, char** argv) {
       else { std::fprintf(stderr, "unknown method %s\n", mn.c_str()); return 2; }
       std::vector<size_t> msizes = sizes;
       if (mn == "hnswlib" || mn == "faiss_hnswflat") {
-        const size_t cap = ds == "synthetic" ? hnsw_max_synthetic : hnsw_max;
+        size_t cap = ds == "synthetic" ? hnsw_max_synthetic : hnsw_max;
+        if (mn == "faiss_hnswflat" && faiss_max > 0) cap = std::min(cap, faiss_max);
         msizes.erase(std::remove_if(msizes.begin(), msizes.end(), [&](size_t s) { return s > cap; }), msizes.end());
       }
       for (auto& r : RunMethod(*m, d, msizes, timed, bf_seconds)) {
