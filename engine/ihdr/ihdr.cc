@@ -758,7 +758,10 @@ StatusOr<int> IhdrRegressor::UpdateInternal(uint32_t node, const float* x, const
   Put<uint64_t>(r, n);
   // S_w is weighted by the live cluster counts (as S5 and version 1 did), so
   // the factors follow every count change; a re-fit below refits them anyway.
-  if (!((n & (n - 1)) == 0 && (cap == 0 || n <= cap))) FitFactors(node, static_cast<int>(j));
+  // Beyond refit_cap the routing is frozen, factors included (v3): their drift
+  // would otherwise grow without bound and, with it, the beam's margin.
+  const bool frozen = cap != 0 && n > cap;
+  if (!frozen && (n & (n - 1)) != 0) FitFactors(node, static_cast<int>(j));
   // The routing (MDF basis, projected means, covariances, n) is re-fitted only
   // when n reaches a power of two, and every prototype below is then re-homed,
   // so between snapshots routing is fixed and retrieval finds what was stored.
