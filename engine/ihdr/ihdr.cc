@@ -146,6 +146,7 @@ void IhdrRegressor::InitScratch() {
   leaf_entries_.reserve(64 * k);
   cand_.reserve(k * q + q);
   scores_.resize(kMaxQ);
+  old_linv_.reserve(size_t{q} * kMaxQ * kMaxQ);
   path_.reserve(64);
   cache_x_.assign(config_.shape.x_dim, 0.0f);
 }
@@ -309,12 +310,12 @@ void IhdrRegressor::FitFactors(uint32_t node, int changed) {
   double* wnorm = D64(r + L.wnorm);
   // The previous factors' norms and the drift accumulated since the snapshot
   // (a count change moves S_w and so every W_i; the beam's bound needs it).
-  double old_wn[kMaxQ] = {}, old_ld[kMaxQ] = {}, drift_e[kMaxQ] = {}, drift_g[kMaxQ] = {};
+  double old_ld[kMaxQ] = {}, drift_e[kMaxQ] = {}, drift_g[kMaxQ] = {};
   const bool track = L.d >= 3 && changed >= 0;
   if (track) {
+    old_linv_.assign(linv, linv + size_t{nc} * L.d * L.d);
     for (uint32_t i = 0; i < nc; ++i) {
       const double* li = linv + size_t{i} * L.d * L.d;
-      old_wn[i] = wnorm[i];
       old_ld[i] = logdet[i];
       drift_e[i] = li[kDriftE];
       drift_g[i] = li[kDriftG];
@@ -352,24 +353,6 @@ void IhdrRegressor::FitFactors(uint32_t node, int changed) {
     }
     if (total > 0)
       for (uint32_t a = 0; a < d * d; ++a) sw[a] /= total;
-  }
-  // ‖ΔS_w‖_F from the count change of cluster `changed` (one more sample):
-  // S_w = (T·S_old + Γ_j)/(T + 1) with T the old total.
-  double dsw = 0;
-  if (track && wm > 0 && static_cast<uint32_t>(changed) < nc) {
-    double total = 0;
-    for (uint32_t i = 0; i < nc; ++i) total += static_cast<double>(counts[i]);
-    const float* gj = gamma + size_t(changed) * ld * ld;
-    if (total > 1) {
-      // S_new − S_old = (Γ_j − S_new)/(T_new − 1).
-      double f = 0;
-      for (uint32_t a = 0; a < d; ++a)
-        for (uint32_t bb = 0; bb < d; ++bb) {
-          const double t = (gj[a * ld + bb] - sw[a * d + bb]) / (total - 1);
-          f += t * t;
-        }
-      dsw = std::sqrt(f);
-    }
   }
   const double diag = we * p.rho2 + 1e-9 * p.rho2;
   double w[kMaxDim * kMaxDim];
@@ -420,9 +403,22 @@ void IhdrRegressor::FitFactors(uint32_t node, int changed) {
     // ‖W⁻¹‖₂ = ‖L⁻¹‖₂² ≤ ‖L⁻¹‖_F²: a cheap, safe bound for the beam's margin.
     wnorm[i] = frob;
     if (track) {
-      // ‖A⁻¹ − B⁻¹‖ ≤ ‖A⁻¹‖‖A − B‖‖B⁻¹‖ with A − B = w_m ΔS_w; summed over
-      // the count changes since the snapshot (triangle inequality).
-      li[kDriftE] = drift_e[i] + wm * old_wn[i] * frob * dsw;
+      // ‖W⁻¹(new) − W⁻¹(old)‖₂ ≤ its Frobenius norm, with W⁻¹ = L⁻ᵀL⁻¹ from
+      // both factors (only S_w's count weights changed, and only if w_m > 0);
+      // summed over the count changes since the snapshot (triangle inequality).
+      double e = 0;
+      if (wm > 0) {
+        const double* lo = old_linv_.data() + size_t{i} * ld * ld;
+        for (uint32_t a = 0; a < d; ++a) {
+          for (uint32_t c = 0; c <= a; ++c) {
+            double t = 0;
+            for (uint32_t k = a; k < d; ++k) t += li[k * ld + a] * li[k * ld + c] - lo[k * ld + a] * lo[k * ld + c];
+            e += (a == c ? 1.0 : 2.0) * t * t;
+          }
+        }
+        e = std::sqrt(e);
+      }
+      li[kDriftE] = drift_e[i] + e;
       li[kDriftG] = drift_g[i] + std::abs(logsum - old_ld[i]);
     }
   }

@@ -186,6 +186,7 @@ class IhdrRegressor final : public Regressor {
   std::vector<uint32_t> frontier_, next_, leaf_entries_;
   std::vector<std::pair<double, uint32_t>> cand_;
   std::vector<double> scores_;
+  std::vector<double> old_linv_;  // FitFactors: the previous factors
   std::vector<uint32_t> path_;
   bool rehomed_ = false;  // set when a Rehome moved anything during this call
   std::vector<float> cache_x_;  // the last searched input (x_dim floats)
