@@ -141,8 +141,8 @@ void IhdrRegressor::InitScratch() {
   const size_t k = config_.params.beam, q = config_.params.q;
   entries_.reserve(64 * k * q);
   xp_.reserve(64 * k * q * kMaxQ);
-  frontier_.reserve(k + 1);
-  next_.reserve(k + 1);
+  frontier_.reserve(k + 2);
+  next_.reserve(k + 2);
   leaf_entries_.reserve(64 * k);
   cand_.reserve(k * q + q);
   scores_.resize(kMaxQ);
@@ -333,9 +333,10 @@ void IhdrRegressor::FitFactors(uint32_t node, int changed) {
   const double bg = std::max(2 * (n - q) / (q * q), 0.0);
   const double b = std::max(be + bm + bg, 1e-12);
   const double we = be / b, wm = bm / b, wg = bg / b;
-  // S_w is weighted by the current cluster counts (UpdateInternal refits the
-  // factors after every count change): the factors are a pure function of the
-  // record, so a reopened tree routes exactly as before.
+  // S_w is weighted by the current cluster counts: those of the refit
+  // (sw_live = 0) or the live ones (sw_live = 1: UpdateInternal refits the
+  // factors after every count change). Either way the factors are stored, so
+  // a reopened tree routes exactly as before.
   // Plain loops on the stack (d ≤ 15): this runs after every count change on
   // a learning path, and Eigen's dynamic-size LLT costs ~1 µs per call here.
   const uint64_t* counts = U64(r + L.count);
@@ -498,6 +499,11 @@ void IhdrRegressor::Search(const float* x, SearchResult& out) {
   xp_.resize(kMaxQ);
   frontier_.push_back(0);
   uint32_t primary = 0;
+  // The shadow path: from the migrating node, the child its previous routing
+  // picks, then greedy below. Prototypes placed before the migration started
+  // and not yet re-homed sit at its end, so it is always kept (like the
+  // primary path), whatever the beam's width.
+  uint32_t shadow_e = kNoNode;
   const uint32_t k = config_.params.beam;
   const double dx = config_.params.delta_x;
   while (!frontier_.empty()) {
@@ -505,6 +511,8 @@ void IhdrRegressor::Search(const float* x, SearchResult& out) {
     uint32_t greedy = kNoNode;
     double greedy_score = 0;
     uint32_t greedy_parent = 0, greedy_slot = 0;
+    uint32_t sh_parent = kNoNode, sh_slot = 0;
+    double sh_score = 0;
     for (uint32_t e : frontier_) {
       const uint32_t ref = entries_[e].ref;
       if (IsLeaf(ref)) {
@@ -562,16 +570,19 @@ void IhdrRegressor::Search(const float* x, SearchResult& out) {
         }
         return ok;
       };
-      uint32_t ok_mask = ~0u;
-      if (prune_) {
-        ok_mask = feasible(r, xp, scores_.data(), nc, dim);
-        if (node == active_) {
-          const std::byte* sr = CNODE(shadow_);
-          double xo[kMaxQ], so[kMaxQ];
-          Project(shadow_, x, xo);
-          Scores(shadow_, xo, so);
-          ok_mask |= feasible(sr, xo, so, NodeNc(sr), NodeDim(sr));
-        }
+      uint32_t ok_mask = prune_ ? feasible(r, xp, scores_.data(), nc, dim) : ~0u;
+      if (e == shadow_e) sh_parent = e, sh_slot = bi, sh_score = scores_[bi];
+      if (node == active_) {
+        const std::byte* sr = CNODE(shadow_);
+        double xo[kMaxQ], so[kMaxQ];
+        Project(shadow_, x, xo);
+        Scores(shadow_, xo, so);
+        const uint32_t onc = NodeNc(sr);
+        if (prune_) ok_mask |= feasible(sr, xo, so, onc, NodeDim(sr));
+        uint32_t ob = 0;
+        for (uint32_t i = 1; i < onc; ++i)
+          if (so[i] < so[ob]) ob = i;
+        if ((e == primary || e == shadow_e) && ob != bi) sh_parent = e, sh_slot = ob, sh_score = scores_[ob];
       }
       for (uint32_t i = 0; i < nc; ++i) {
         if (i != bi && !((ok_mask >> i) & 1u)) continue;
@@ -591,15 +602,27 @@ void IhdrRegressor::Search(const float* x, SearchResult& out) {
       primary = static_cast<uint32_t>(entries_.size() - 1);
       next_.push_back(primary);
     }
+    shadow_e = kNoNode;
+    if (sh_parent != kNoNode && !(greedy != kNoNode && sh_parent == greedy_parent && sh_slot == greedy_slot)) {
+      const uint32_t child = U32(CNODE(Index(entries_[sh_parent].ref)) + L.child)[sh_slot];
+      entries_.push_back({child, static_cast<int32_t>(sh_parent), sh_slot, sh_score});
+      shadow_e = static_cast<uint32_t>(entries_.size() - 1);
+      next_.push_back(shadow_e);
+    }
+    // k − 1 others beside the primary path (k when it has ended), as before.
+    const size_t others_max = greedy != kNoNode ? k - 1 : k;
+    size_t others = 0;
     if (k > 1 && !cand_.empty()) {
       const size_t want = std::min<size_t>(cand_.size(), k);
       std::partial_sort(cand_.begin(), cand_.begin() + static_cast<std::ptrdiff_t>(want), cand_.end());
-      for (size_t c = 0; c < cand_.size() && next_.size() < k; ++c) {
+      for (size_t c = 0; c < cand_.size() && others < others_max; ++c) {
         const uint32_t pe = cand_[c].second >> 4, slot = cand_[c].second & 15;
         if (pe == greedy_parent && slot == greedy_slot && greedy != kNoNode) continue;
+        if (shadow_e != kNoNode && pe == sh_parent && slot == sh_slot) continue;
         const uint32_t child = U32(CNODE(Index(entries_[pe].ref)) + L.child)[slot];
         entries_.push_back({child, static_cast<int32_t>(pe), slot, cand_[c].first});
         next_.push_back(static_cast<uint32_t>(entries_.size() - 1));
+        ++others;
       }
     }
     if (xp_.size() < entries_.size() * kMaxQ) xp_.resize(entries_.size() * kMaxQ);
@@ -694,10 +717,10 @@ StatusOr<int> IhdrRegressor::AddPair(uint32_t node, const float* x, const float*
   std::memset(Fl(r + L.gamma_live) + size_t{i} * L.d * L.d, 0, 4ull * L.d * L.d);
   Put<uint32_t>(r + 8, i + 1);
   Put<uint64_t>(r, NodeN(r) + 1);
+  RefreshMdf(node);
   if (migrate) {
     BeginMigration(node);
   } else {
-    RefreshMdf(node);
     SAIL_RETURN_IF_ERROR(Rehome(node));
   }
   return static_cast<int>(i);
@@ -752,12 +775,15 @@ StatusOr<int> IhdrRegressor::UpdateInternal(uint32_t node, const float* x, const
       g[a * L.d + b] = static_cast<float>(w.w_old * g[a * L.d + b] + w.w_new * diff[a] * diff[b]);
   const uint64_t n = NodeN(r) + 1;
   Put<uint64_t>(r, n);
-  // S_w is weighted by the live cluster counts (as S5 and version 1 did), so
-  // the factors follow every count change; a re-fit below refits them anyway.
+  // With sw_live = 1, S_w is weighted by the live cluster counts (as S5 and
+  // version 1 did), so the factors follow every count change; a re-fit below
+  // refits them anyway.
   // Beyond refit_cap the routing is frozen, factors included (v3): their drift
   // would otherwise grow without bound and, with it, the beam's margin.
+  // With sw_live = 0 the factors change only at refits (S_w weighted by the
+  // counts of then), so there is no drift to bound.
   const bool frozen = cap != 0 && n > cap;
-  if (!frozen && (n & (n - 1)) != 0) FitFactors(node, static_cast<int>(j));
+  if (config_.params.sw_live != 0 && !frozen && (n & (n - 1)) != 0) FitFactors(node, static_cast<int>(j));
   // The routing (MDF basis, projected means, covariances, n) is re-fitted only
   // when n reaches a power of two, and every prototype below is then re-homed,
   // so between snapshots routing is fixed and retrieval finds what was stored.

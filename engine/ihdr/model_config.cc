@@ -42,14 +42,17 @@ void Fields(const ModelConfig& c, F&& f) {
   f(p.rho2); f(p.n_s);
   for (const AmnesicParams* a : {&p.leaf_amnesic, &p.node_amnesic}) { f(a->t1); f(a->t2); f(a->c); f(a->m); }
   f(p.refit_cap);  // format version >= 2
+  f(p.sw_live);    // format version >= 3
 }
 
 // Bytes of the config body (after kind, and after config_version in version 3)
-// per format version: version 1 ends before refit_cap.
+// per format version: version 2 ends before sw_live, version 1 before refit_cap.
 size_t BodyBytes(uint32_t format_version) {
   size_t n = 0;
   Fields(ModelConfig{}, [&](auto v) { n += sizeof v; });
-  return format_version >= 2 ? n : n - sizeof(uint64_t);
+  if (format_version < 3) n -= sizeof(uint32_t);
+  if (format_version < 2) n -= sizeof(uint64_t);
+  return n;
 }
 
 }  // namespace
@@ -101,6 +104,9 @@ StatusOr<ModelConfig> DecodeConfig(std::span<const std::byte> meta, uint32_t for
   // Version 1 has no refit_cap: 0 = no cap, the version-1 behaviour.
   p.refit_cap = 0;
   if (format_version >= 2) get(p.refit_cap);
+  // Versions 1 and 2 weighted S_w by the live counts.
+  p.sw_live = 1;
+  if (format_version >= 3) get(p.sw_live);
   if (!ok) return Status::Corruption("model config truncated");
   Status s = ValidateConfig(c);
   if (!s.ok()) return Status::Corruption("stored model config invalid: " + s.message());
@@ -121,6 +127,7 @@ Status ValidateConfig(const ModelConfig& c) {
   if (!(p.spawn_nspp > 0)) return Status::InvalidArgument("spawn_nspp must be > 0");
   if (p.beam < 1 || p.beam > 64) return Status::InvalidArgument("beam must be in [1, 64]");
   if (!(p.rho2 > 0) || !(p.n_s >= 1)) return Status::InvalidArgument("rho2 must be > 0 and n_s >= 1");
+  if (p.sw_live > 1) return Status::InvalidArgument("sw_live must be 0 or 1");
   for (const AmnesicParams* a : {&p.leaf_amnesic, &p.node_amnesic}) {
     if (!(a->t1 >= 1 && a->t2 > a->t1 && a->c >= 0 && a->m > 0)) {
       return Status::InvalidArgument("amnesic params need 1 <= t1 < t2, c >= 0, m > 0");

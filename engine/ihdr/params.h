@@ -44,6 +44,14 @@ struct IhdrParams {
   // subtree, so this bounds the largest re-homing, the p99 of Learn. 0 = no
   // cap. Chosen by experiment (docs/ihdr.md, E4).
   uint64_t refit_cap = 16384;
+  // How S_w (the within-class scatter of the SDNLL's Mahalanobis term) is
+  // weighted between routing refits. 0 (v3 default): by the cluster counts at
+  // the refit, so a node's routing is a pure function of its snapshot and
+  // fixed until the next refit. 1 (the v1/v2 behaviour, and what files of
+  // those versions read as): by the live counts, the factors refitted after
+  // every count change; the beam then carries drift bounds that widen it
+  // (docs/ihdr.md, "What changed in version 3"). Chosen by experiment there.
+  uint32_t sw_live = 0;
 };
 
 inline constexpr uint32_t kMaxQ = 16;

@@ -353,13 +353,15 @@ TEST(IhdrTest, RejectsBadParams) {
 // next Learn would create a duplicate). The stream updates prototypes (x̄
 // moves) and changes cluster counts (the routing factors move) between
 // routing refits, which is what the pruning bound must survive.
-int MissedMatches(bool prune, double margin_scale, uint64_t seed, float delta_x, int* updates, uint64_t* prototypes) {
+int MissedMatches(bool prune, double margin_scale, uint32_t sw_live, uint64_t seed, float delta_x, int* updates,
+                  uint64_t* prototypes) {
   const uint32_t xd = 48, yd = 4;
   const Stream s = Clustered(seed, 2500, xd, yd, 60, 0.3f);
   IhdrParams p;
   p.delta_x = delta_x;
   p.beam = 64;
   p.leaf_capacity = 40;
+  p.sw_live = sw_live;
   auto r = Make(RegressorKind::kIhdr, {xd, yd, 0}, p);
   auto* t = dynamic_cast<IhdrRegressor*>(r.get());
   if (t == nullptr) {
@@ -395,23 +397,28 @@ int MissedMatches(bool prune, double margin_scale, uint64_t seed, float delta_x,
 
 TEST(IhdrTest, BeamPruningNeverMissesAMatchWithinDeltaX) {
   int unsound = 0;
-  for (uint64_t seed : {21u, 22u, 23u}) {
-    for (float dx : {2.3f, 2.6f}) {
-      int up_off = 0, up_on = 0, up_bad = 0;
-      uint64_t n_off = 0, n_on = 0, n_bad = 0;
-      const int off = MissedMatches(false, 1.0, seed, dx, &up_off, &n_off);
-      const int on = MissedMatches(true, 1.0, seed, dx, &up_on, &n_on);
-      // Margin 0 (only ties with the best child): the greedy path alone, which
-      // must miss matches, or this test could not see a broken bound.
-      const int bad = MissedMatches(true, 0.0, seed, dx, &up_bad, &n_bad);
-      unsound += bad;
-      std::printf("seed %llu dx %.1f: missed without pruning %d (%d updates, %llu prototypes), with pruning %d "
-                  "(%d, %llu), with margin 0 %d (%d, %llu)\n",
-                  static_cast<unsigned long long>(seed), dx, off, up_off, static_cast<unsigned long long>(n_off), on,
-                  up_on, static_cast<unsigned long long>(n_on), bad, up_bad, static_cast<unsigned long long>(n_bad));
-      EXPECT_GT(up_on, 200);  // the stream exercises updates
-      EXPECT_EQ(off, 0) << "the beam is not exhaustive: the control is broken";
-      EXPECT_EQ(on, 0) << "pruning dropped a child holding a prototype within delta_x";
+  // sw_live 0: routing fixed between refits; 1: factors follow live counts and
+  // the beam carries the factor-drift bounds.
+  for (uint32_t sw : {0u, 1u}) {
+    for (uint64_t seed : {21u, 22u, 23u}) {
+      for (float dx : {2.3f, 2.6f}) {
+        int up_off = 0, up_on = 0, up_bad = 0;
+        uint64_t n_off = 0, n_on = 0, n_bad = 0;
+        const int off = MissedMatches(false, 1.0, sw, seed, dx, &up_off, &n_off);
+        const int on = MissedMatches(true, 1.0, sw, seed, dx, &up_on, &n_on);
+        // Margin 0 (only ties with the best child): the greedy path alone, which
+        // must miss matches, or this test could not see a broken bound.
+        const int bad = MissedMatches(true, 0.0, sw, seed, dx, &up_bad, &n_bad);
+        unsound += bad;
+        std::printf("sw_live %u seed %llu dx %.1f: missed without pruning %d (%d updates, %llu prototypes), with "
+                    "pruning %d (%d, %llu), with margin 0 %d (%d, %llu)\n",
+                    sw, static_cast<unsigned long long>(seed), dx, off, up_off, static_cast<unsigned long long>(n_off),
+                    on, up_on, static_cast<unsigned long long>(n_on), bad, up_bad,
+                    static_cast<unsigned long long>(n_bad));
+        EXPECT_GT(up_on, 200);  // the stream exercises updates
+        EXPECT_EQ(off, 0) << "the beam is not exhaustive: the control is broken";
+        EXPECT_EQ(on, 0) << "pruning dropped a child holding a prototype within delta_x";
+      }
     }
   }
   EXPECT_GT(unsound, 0) << "an unsound margin went unnoticed";
@@ -471,14 +478,16 @@ TEST(IhdrTest, ConfigLayoutFollowsTheDeclaredFormatVersion) {
   ASSERT_TRUE(d3.ok()) << d3.status().ToString();
   EXPECT_EQ(d3->params.refit_cap, 4096u);
   EXPECT_EQ(d3->shape.payload_bytes, 24u);
-  // Version 2: kind, then the fields (refit_cap last); version 1: without it.
+  EXPECT_EQ(d3->params.sw_live, 0u);
+  // Version 2: kind, then the fields up to refit_cap; version 1: without it.
   std::vector<std::byte> v2(v3.begin(), v3.begin() + 8);
-  v2.insert(v2.end(), v3.begin() + 12, v3.end());
+  v2.insert(v2.end(), v3.begin() + 12, v3.end() - 4);
   std::vector<std::byte> v1(v2.begin(), v2.end() - 8);
   auto d2 = DecodeConfig(v2, 2);
   ASSERT_TRUE(d2.ok()) << d2.status().ToString();
   EXPECT_EQ(d2->params.refit_cap, 4096u);
   EXPECT_EQ(d2->params.q, c.params.q);
+  EXPECT_EQ(d2->params.sw_live, 1u);  // versions 1 and 2 weighted S_w by live counts
   auto d1 = DecodeConfig(v1, 1);
   ASSERT_TRUE(d1.ok()) << d1.status().ToString();
   EXPECT_EQ(d1->params.refit_cap, 0u);  // version 1: no cap
