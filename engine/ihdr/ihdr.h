@@ -29,6 +29,15 @@
 // new node's own SDNLL so that each prototype sits where retrieval looks for it.
 // Prototype ids never change; spawning only moves ids between leaves.
 //
+// Routing refits (v3, docs/ihdr.md step 5): a node refits at n = 2^k (≤
+// refit_cap) or when it adds a pair; its subtree is then re-homed at once if
+// small (≤ 192 prototypes), else migrated incrementally (~160 prototypes per
+// Learn call, one migration at a time, the rest queued) while the search also
+// follows the node's previous routing (the shadow record). The migration
+// state is persisted, so the work of any one call is bounded and reopening
+// mid-migration continues exactly. The δx pruning of the beam is sound under
+// x̄ drift (re-checked beyond δx/2) and, with sw_live = 1, factor drift.
+//
 // Storage: prototypes.arena (PrototypeStore), internal.arena, leaves.arena
 // (fixed-stride records, docs/ihdr.md). No heap allocation per call once the
 // scratch buffers have grown to the tree's depth.
