@@ -29,6 +29,15 @@
 // new node's own SDNLL so that each prototype sits where retrieval looks for it.
 // Prototype ids never change; spawning only moves ids between leaves.
 //
+// Routing refits (v3, docs/ihdr.md step 5): a node refits at n = 2^k (≤
+// refit_cap) or when it adds a pair; its subtree is then re-homed at once if
+// small (≤ 192 prototypes), else migrated incrementally (~160 prototypes per
+// Learn call, one migration at a time, the rest queued) while the search also
+// follows the node's previous routing (the shadow record). The migration
+// state is persisted, so the work of any one call is bounded and reopening
+// mid-migration continues exactly. The δx pruning of the beam is sound under
+// x̄ drift (re-checked beyond δx/2) and, with sw_live = 1, factor drift.
+//
 // Storage: prototypes.arena (PrototypeStore), internal.arena, leaves.arena
 // (fixed-stride records, docs/ihdr.md). No heap allocation per call once the
 // scratch buffers have grown to the tree's depth.
@@ -77,6 +86,21 @@ class IhdrRegressor final : public Regressor {
   Status Flush() override;
 
   const IhdrParams& params() const noexcept { return config_.params; }
+  // Re-homing counters since open (synchronous re-homings, migrations
+  // started) and the current migration queue length; for benchmarks.
+  uint64_t sync_rehomes() const noexcept { return sync_rehomes_; }
+  uint64_t migrations() const noexcept { return migrations_; }
+  size_t migration_queue() const noexcept { return queue_.size() + (active_ != 0xffffffffu ? 1 : 0); }
+  // The δx-feasible beam pruning (docs/ihdr.md, Retrieval). On by default; off
+  // expands every child into the beam (k-best by score only). margin_scale
+  // scales the pruning margin: 1 is the sound bound; < 1 is unsound (the
+  // soundness test uses 0 to show that it detects misses). Not persisted: a
+  // seam for tests and benchmarks.
+  void set_beam_pruning(bool on, double margin_scale = 1.0) noexcept {
+    prune_ = on;
+    margin_scale_ = margin_scale;
+    cache_valid_ = false;
+  }
   // Checks structural invariants (every prototype in exactly one leaf, leaf
   // back-pointers, child refs in range). For tests; O(size).
   Status CheckInvariants() const;
@@ -106,7 +130,9 @@ class IhdrRegressor final : public Regressor {
   // has not changed since (every Learn clears the cache).
   void CachedSearch(const float* x, SearchResult& out);
   // Fits the routing factors (L_i⁻¹ and ln|W_i|/2) of node's snapshot.
-  void FitFactors(uint32_t node);
+  // changed ≥ 0: refit after one more sample in that cluster (the factor-drift
+  // bounds accumulate); −1: a new snapshot (they restart at 0).
+  void FitFactors(uint32_t node, int changed = -1);
   // SDNLL of every cluster of internal node `node` for the projection xp.
   void Scores(uint32_t node, const double* xp, double* scores) const;
   // The slot of the cluster with the smallest SDNLL (the learning route);
@@ -126,8 +152,30 @@ class IhdrRegressor final : public Regressor {
   // Re-homing: after node's routing changed (a new pair, or its sample count
   // reached a power of two), every prototype below it that the node now routes
   // to another child is moved there. Amortised O(1) projections per sample and
-  // level (docs/ihdr.md "Recall").
+  // level (docs/ihdr.md "Recall"). Synchronous: only for small subtrees (or
+  // when the migration queue is full); large ones migrate incrementally.
   Status Rehome(uint32_t node);
+  // A routing refit of node is due (n reached a power of two): refits and
+  // re-homes at once when its subtree is small, else starts or queues an
+  // incremental migration (docs/ihdr.md "Incremental re-homing").
+  Status Refit(uint32_t node);
+  // True when node may add a cluster pair now (its refit can be done at once
+  // or started as the migration).
+  bool CanAddPair(uint32_t node);
+  // Checks that routing (greedy, from the root) still sends prototype id to
+  // its leaf, and moves it there when not: a fresh placement at every level.
+  Status Replace(uint32_t id);
+  // True when the subtree below node holds at most `limit` prototypes.
+  bool SubtreeAtMost(uint32_t node, uint64_t limit) const;
+  bool Queued(uint32_t node) const;
+  // Copies node's routing into the shadow record (allocating it once).
+  Status TakeShadow(uint32_t node);
+  // Makes node the active migration (its shadow taken, its routing refitted).
+  void BeginMigration(uint32_t node);
+  // Re-homes up to about `budget` prototypes of the active migration, leaf by
+  // leaf in depth-first order; finishing it starts the next queued one.
+  Status MigrateStep(uint32_t budget);
+  Status StartNextMigration();
   // Inserts existing prototype id below ref (greedy SDNLL descent, spawning a
   // full leaf on the way).
   Status InsertExisting(uint32_t id, uint32_t ref, uint32_t parent_node, uint32_t slot);
@@ -147,11 +195,21 @@ class IhdrRegressor final : public Regressor {
   std::vector<uint32_t> frontier_, next_, leaf_entries_;
   std::vector<std::pair<double, uint32_t>> cand_;
   std::vector<double> scores_;
+  std::vector<double> old_linv_;  // FitFactors: the previous factors
   std::vector<uint32_t> path_;
   bool rehomed_ = false;  // set when a Rehome moved anything during this call
   std::vector<float> cache_x_;  // the last searched input (x_dim floats)
   SearchResult cache_;
   bool cache_valid_ = false;
+  bool prune_ = true;
+  double margin_scale_ = 1.0;
+  // Incremental re-homing (persisted in the tree metadata, docs/ihdr.md).
+  uint32_t active_ = 0xffffffffu;   // node whose re-homing is in progress, or none
+  uint32_t shadow_ = 0xffffffffu;   // internal record holding active_'s previous routing
+  std::vector<uint8_t> cursor_;     // child slots from active_ to the next leaf to re-home
+  std::vector<uint32_t> queue_;     // nodes whose refit is due, FIFO
+  std::vector<std::byte> meta_buf_;
+  uint64_t sync_rehomes_ = 0, migrations_ = 0;  // counters for the benchmark; not state
   uint64_t fits_ = 0;  // routing snapshots fitted so far (RefreshMdf calls); not state
 };
 

@@ -41,7 +41,18 @@ void Fields(const ModelConfig& c, F&& f) {
   f(p.delta_x); f(p.delta_y); f(p.q); f(p.leaf_capacity); f(p.spawn_nspp); f(p.beam);
   f(p.rho2); f(p.n_s);
   for (const AmnesicParams* a : {&p.leaf_amnesic, &p.node_amnesic}) { f(a->t1); f(a->t2); f(a->c); f(a->m); }
-  f(p.refit_cap);  // format version 2
+  f(p.refit_cap);  // format version >= 2
+  f(p.sw_live);    // format version >= 3
+}
+
+// Bytes of the config body (after kind, and after config_version in version 3)
+// per format version: version 2 ends before sw_live, version 1 before refit_cap.
+size_t BodyBytes(uint32_t format_version) {
+  size_t n = 0;
+  Fields(ModelConfig{}, [&](auto v) { n += sizeof v; });
+  if (format_version < 3) n -= sizeof(uint32_t);
+  if (format_version < 2) n -= sizeof(uint64_t);
+  return n;
 }
 
 }  // namespace
@@ -51,11 +62,18 @@ std::vector<std::byte> EncodeConfig(const ModelConfig& c) {
   char kind[8] = {};
   std::memcpy(kind, c.kind.data(), std::min<size_t>(8, c.kind.size()));
   for (char ch : kind) w.Put(ch);
+  w.Put(kConfigVersion);
   Fields(c, [&](auto v) { w.Put(v); });
   return w.out;
 }
 
-StatusOr<ModelConfig> DecodeConfig(std::span<const std::byte> meta) {
+StatusOr<ModelConfig> DecodeConfig(std::span<const std::byte> meta, uint32_t format_version) {
+  // The layout is named by the file's format version (its arena header), never
+  // inferred from the byte count: version 1 and 2 have no config_version field
+  // and end without / with refit_cap; version 3 carries config_version = 3.
+  if (format_version < 1 || format_version > kModelFormatVersion) {
+    return Status::Unsupported("model config of format version " + std::to_string(format_version));
+  }
   Reader r(meta);
   ModelConfig c;
   char kind[9] = {};
@@ -63,19 +81,32 @@ StatusOr<ModelConfig> DecodeConfig(std::span<const std::byte> meta) {
     if (!r.Get(kind[i])) return Status::Corruption("model config truncated");
   }
   c.kind = kind;
+  if (format_version >= 3) {
+    uint32_t cv = 0;
+    if (!r.Get(cv)) return Status::Corruption("model config truncated");
+    if (cv != kConfigVersion) {
+      return Status::Corruption("model config version " + std::to_string(cv) + " in a version-" +
+                                std::to_string(format_version) + " file");
+    }
+  }
+  if (r.remaining() != BodyBytes(format_version)) {
+    return Status::Corruption("model config is " + std::to_string(meta.size()) + " bytes, not the size of format version " +
+                              std::to_string(format_version));
+  }
   bool ok = true;
   ModelConfig& m = c;
-  // Decode into the same field order as Fields() (const_cast-free: re-walk).
   auto get = [&](auto& v) { ok = ok && r.Get(v); };
   get(m.shape.x_dim); get(m.shape.y_dim); get(m.shape.payload_bytes);
   IhdrParams& p = m.params;
   get(p.delta_x); get(p.delta_y); get(p.q); get(p.leaf_capacity); get(p.spawn_nspp); get(p.beam);
   get(p.rho2); get(p.n_s);
   for (AmnesicParams* a : {&p.leaf_amnesic, &p.node_amnesic}) { get(a->t1); get(a->t2); get(a->c); get(a->m); }
-  // Version 1 configs end here (an nn model of version 1 stays readable; its
-  // refit_cap is 0 = no cap, the version-1 behaviour).
+  // Version 1 has no refit_cap: 0 = no cap, the version-1 behaviour.
   p.refit_cap = 0;
-  if (r.remaining() > 0) get(p.refit_cap);
+  if (format_version >= 2) get(p.refit_cap);
+  // Versions 1 and 2 weighted S_w by the live counts.
+  p.sw_live = 1;
+  if (format_version >= 3) get(p.sw_live);
   if (!ok) return Status::Corruption("model config truncated");
   Status s = ValidateConfig(c);
   if (!s.ok()) return Status::Corruption("stored model config invalid: " + s.message());
@@ -96,6 +127,7 @@ Status ValidateConfig(const ModelConfig& c) {
   if (!(p.spawn_nspp > 0)) return Status::InvalidArgument("spawn_nspp must be > 0");
   if (p.beam < 1 || p.beam > 64) return Status::InvalidArgument("beam must be in [1, 64]");
   if (!(p.rho2 > 0) || !(p.n_s >= 1)) return Status::InvalidArgument("rho2 must be > 0 and n_s >= 1");
+  if (p.sw_live > 1) return Status::InvalidArgument("sw_live must be 0 or 1");
   for (const AmnesicParams* a : {&p.leaf_amnesic, &p.node_amnesic}) {
     if (!(a->t1 >= 1 && a->t2 > a->t1 && a->c >= 0 && a->m > 0)) {
       return Status::InvalidArgument("amnesic params need 1 <= t1 < t2, c >= 0, m > 0");

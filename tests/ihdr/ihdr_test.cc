@@ -4,8 +4,10 @@
 
 #include <cmath>
 #include <cstdio>
+#include <limits>
 #include <random>
 
+#include "engine/ihdr/model_config.h"
 #include "engine/ihdr/open_regressor.h"
 #include "tests/ihdr/test_util.h"
 
@@ -341,6 +343,164 @@ TEST(IhdrTest, RejectsBadParams) {
   o.params = {};
   o.params.delta_x = -1;
   EXPECT_EQ(OpenRegressor(o).status().code(), StatusCode::kInvalidArgument);
+}
+
+
+// The δx-feasible beam prunes a child only when it cannot hold a prototype
+// within δx of the query. Against brute force over the tree's own prototypes,
+// with a beam wide enough to be exhaustive when nothing is pruned: whenever a
+// prototype lies within δx, Retrieve must return the nearest one (else the
+// next Learn would create a duplicate). The stream updates prototypes (x̄
+// moves) and changes cluster counts (the routing factors move) between
+// routing refits, which is what the pruning bound must survive.
+int MissedMatches(bool prune, double margin_scale, uint32_t sw_live, uint64_t seed, float delta_x, int* updates,
+                  uint64_t* prototypes) {
+  const uint32_t xd = 48, yd = 4;
+  const Stream s = Clustered(seed, 2500, xd, yd, 60, 0.3f);
+  IhdrParams p;
+  p.delta_x = delta_x;
+  p.beam = 64;
+  p.leaf_capacity = 40;
+  p.sw_live = sw_live;
+  auto r = Make(RegressorKind::kIhdr, {xd, yd, 0}, p);
+  auto* t = dynamic_cast<IhdrRegressor*>(r.get());
+  if (t == nullptr) {
+    ADD_FAILURE() << "not an IhdrRegressor";
+    return -1;
+  }
+  t->set_beam_pruning(prune, margin_scale);
+  int missed = 0;
+  *updates = 0;
+  for (size_t i = 0; i < s.x.size(); ++i) {
+    double bd = std::numeric_limits<double>::infinity();
+    for (uint64_t k = 0; k < r->prototype_count(); ++k) {
+      double d2 = 0;
+      for (uint32_t a = 0; a < xd; ++a) {
+        const double d = double(r->XMean(k)[a]) - s.x[i][a];
+        d2 += d * d;
+      }
+      bd = std::min(bd, d2);
+    }
+    bd = std::sqrt(bd);
+    const Retrieval got = r->Retrieve(s.x[i]);
+    // A margin of 1e-3 keeps float-vs-double rounding at the δx edge out.
+    if (bd <= delta_x - 1e-3 && !(got.found() && std::abs(got.distance - bd) <= 1e-3 * (1 + bd))) ++missed;
+    auto l = r->Learn(s.x[i], s.y[i]);
+    EXPECT_TRUE(l.ok());
+    if (l.ok() && !l->created) ++*updates;
+  }
+  EXPECT_TRUE(t->CheckInvariants().ok());
+  EXPECT_GE(r->Stats().depth, 3u);
+  *prototypes = r->prototype_count();
+  return missed;
+}
+
+TEST(IhdrTest, BeamPruningNeverMissesAMatchWithinDeltaX) {
+  int unsound = 0;
+  // sw_live 0: routing fixed between refits; 1: factors follow live counts and
+  // the beam carries the factor-drift bounds.
+  for (uint32_t sw : {0u, 1u}) {
+    for (uint64_t seed : {21u, 22u, 23u}) {
+      for (float dx : {2.3f, 2.6f}) {
+        int up_off = 0, up_on = 0, up_bad = 0;
+        uint64_t n_off = 0, n_on = 0, n_bad = 0;
+        const int off = MissedMatches(false, 1.0, sw, seed, dx, &up_off, &n_off);
+        const int on = MissedMatches(true, 1.0, sw, seed, dx, &up_on, &n_on);
+        // Margin 0 (only ties with the best child): the greedy path alone, which
+        // must miss matches, or this test could not see a broken bound.
+        const int bad = MissedMatches(true, 0.0, sw, seed, dx, &up_bad, &n_bad);
+        unsound += bad;
+        std::printf("sw_live %u seed %llu dx %.1f: missed without pruning %d (%d updates, %llu prototypes), with "
+                    "pruning %d (%d, %llu), with margin 0 %d (%d, %llu)\n",
+                    sw, static_cast<unsigned long long>(seed), dx, off, up_off, static_cast<unsigned long long>(n_off),
+                    on, up_on, static_cast<unsigned long long>(n_on), bad, up_bad,
+                    static_cast<unsigned long long>(n_bad));
+        EXPECT_GT(up_on, 200);  // the stream exercises updates
+        EXPECT_EQ(off, 0) << "the beam is not exhaustive: the control is broken";
+        EXPECT_EQ(on, 0) << "pruning dropped a child holding a prototype within delta_x";
+      }
+    }
+  }
+  EXPECT_GT(unsound, 0) << "an unsound margin went unnoticed";
+}
+// Incremental re-homing: a migration in progress is part of the persisted
+// state. Closing and reopening the model between any two Learn calls (here
+// every 700 samples and at some samples where a migration is in progress) gives the state of the uninterrupted run,
+// bit for bit, and the tree keeps its invariants.
+TEST(IhdrTest, ReopenMidMigrationGivesTheUninterruptedState) {
+  const Stream s = Clustered(31, 7000, 64, 6, 500, 0.3f);
+  IhdrParams p;
+  p.delta_x = 0.5f;
+  auto a = Make(RegressorKind::kIhdr, {64, 6, 0}, p);
+  auto* ta = dynamic_cast<IhdrRegressor*>(a.get());
+  ASSERT_NE(ta, nullptr);
+  size_t mid_migration_closes = 0;
+  TempDir tmp;
+  const std::string dir = tmp.sub("m");
+  std::unique_ptr<Regressor> b = Make(RegressorKind::kIhdr, {64, 6, 0}, p, dir);
+  for (size_t i = 0; i < s.x.size(); ++i) {
+    ASSERT_TRUE(a->Learn(s.x[i], s.y[i]).ok());
+    ASSERT_TRUE(b->Learn(s.x[i], s.y[i]).ok());
+    auto* tb = dynamic_cast<IhdrRegressor*>(b.get());
+    ASSERT_NE(tb, nullptr);
+    const bool migrating = tb->migration_queue() > 0;
+    if (i % 700 == 699 || (migrating && mid_migration_closes < 8 && i % 50 == 0)) {
+      if (migrating) ++mid_migration_closes;
+      ASSERT_TRUE(b->Flush().ok());
+      b.reset();
+      RegressorOptions o;
+      o.kind = RegressorKind::kAny;
+      o.directory = dir;
+      auto re = OpenRegressor(o);
+      ASSERT_TRUE(re.ok()) << re.status().ToString();
+      b = std::move(re).value();
+      ASSERT_EQ(HashOf(*a), HashOf(*b)) << "after " << i + 1 << " samples";
+    }
+  }
+  EXPECT_EQ(HashOf(*a), HashOf(*b));
+  EXPECT_TRUE(ta->CheckInvariants().ok());
+  std::printf("migrations %llu, synchronous re-homings %llu, closes mid-migration %zu\n",
+              static_cast<unsigned long long>(ta->migrations()),
+              static_cast<unsigned long long>(ta->sync_rehomes()), mid_migration_closes);
+  EXPECT_GT(ta->migrations(), 3u);
+  EXPECT_GT(mid_migration_closes, 0u);
+}
+
+// The config layout is named by the file's format version, not inferred from
+// its size: versions 1 and 2 (no config_version field; without / with
+// refit_cap) still decode, and a size that does not match the declared
+// version is corruption.
+TEST(IhdrTest, ConfigLayoutFollowsTheDeclaredFormatVersion) {
+  ModelConfig c{"ihdr", {540, 13, 24}, {}};
+  c.params.refit_cap = 4096;
+  const std::vector<std::byte> v3 = EncodeConfig(c);
+  auto d3 = DecodeConfig(v3, 3);
+  ASSERT_TRUE(d3.ok()) << d3.status().ToString();
+  EXPECT_EQ(d3->params.refit_cap, 4096u);
+  EXPECT_EQ(d3->shape.payload_bytes, 24u);
+  EXPECT_EQ(d3->params.sw_live, 0u);
+  // Version 2: kind, then the fields up to refit_cap; version 1: without it.
+  std::vector<std::byte> v2(v3.begin(), v3.begin() + 8);
+  v2.insert(v2.end(), v3.begin() + 12, v3.end() - 4);
+  std::vector<std::byte> v1(v2.begin(), v2.end() - 8);
+  auto d2 = DecodeConfig(v2, 2);
+  ASSERT_TRUE(d2.ok()) << d2.status().ToString();
+  EXPECT_EQ(d2->params.refit_cap, 4096u);
+  EXPECT_EQ(d2->params.q, c.params.q);
+  EXPECT_EQ(d2->params.sw_live, 1u);  // versions 1 and 2 weighted S_w by live counts
+  auto d1 = DecodeConfig(v1, 1);
+  ASSERT_TRUE(d1.ok()) << d1.status().ToString();
+  EXPECT_EQ(d1->params.refit_cap, 0u);  // version 1: no cap
+  EXPECT_EQ(d1->params.delta_x, c.params.delta_x);
+  // Sizes that do not match the declared version.
+  EXPECT_EQ(DecodeConfig(v1, 2).status().code(), StatusCode::kCorruption);
+  EXPECT_EQ(DecodeConfig(v2, 1).status().code(), StatusCode::kCorruption);
+  EXPECT_EQ(DecodeConfig(v2, 3).status().code(), StatusCode::kCorruption);
+  EXPECT_EQ(DecodeConfig(v3, 2).status().code(), StatusCode::kCorruption);
+  EXPECT_EQ(DecodeConfig(v3, 4).status().code(), StatusCode::kUnsupported);
+  std::vector<std::byte> bad = v3;
+  bad[8] = std::byte{7};  // config_version 7 in a version-3 file
+  EXPECT_EQ(DecodeConfig(bad, 3).status().code(), StatusCode::kCorruption);
 }
 
 }  // namespace
