@@ -559,158 +559,120 @@ TEST(TickLoopSnapshotTest, RollbackToAnUnloadableTargetIsRefusedBeforeTheSwitch)
 // (ok, "persisted", pending_samples > 0) instead of shutting_down ("not
 // applied"), and a restart plays the rest of it: the end state equals an
 // uninterrupted run's.
+// `before`, then `cut` (a learning input with a key), then `after`, run twice:
+// straight through, and with the loop stopped (SIGTERM's path) while `cut` is
+// being played, then restarted as saild does (restore the shutdown snapshot,
+// load it, replay the journal after it), re-sending `cut` (a duplicate) and
+// feeding `after`. Both runs must end in the same tick and state.
+struct ShutdownRestart {
+  InputResult reply;        // what `cut` was answered at the shutdown
+  nlohmann::json want, got;  // status after `after`: uninterrupted, restarted
+};
+ShutdownRestart StopWhilePlaying(const std::string& name, const std::vector<Input>& before, const Input& cut,
+                                 const std::vector<Input>& after) {
+  ShutdownRestart out;
+  Dirs d(name);
+  {
+    auto ref = MakeLoop("");
+    ref->Start();
+    Feed(*ref, before);
+    EXPECT_TRUE(SubmitAndWait(*ref, cut).status.ok());
+    Feed(*ref, after);
+    out.want = StatusOf(*ref);
+    (void)ref->Stop();
+  }
+  auto store = storage::SnapshotStore::Open(Env::Default(), d.Sub("store"));
+  auto journal = storage::Journal::Open(Env::Default(), d.Sub("journal"));
+  EXPECT_TRUE(store.ok() && journal.ok());
+  if (!store.ok() || !journal.ok()) return out;
+  {
+    auto loop = MakeLoop(d.Sub("live"));
+    loop->AttachJournal(journal.value().get());
+    Bind(*loop, store.value().get(), Env::Default(), d.Sub("live"));
+    loop->Start();
+    Feed(*loop, before);
+    const uint64_t t0 = StatusOf(*loop)["tick"].get<uint64_t>();
+    auto p = std::make_shared<std::promise<InputResult>>();
+    auto f = p->get_future();
+    Input in = cut;
+    in.done = [p](InputResult r) { p->set_value(std::move(r)); };
+    loop->Submit(std::move(in));
+    // Wait until it is being played (journaled and buffered), then stop.
+    while (StatusOf(*loop)["tick"].get<uint64_t>() < t0 + 20) std::this_thread::yield();
+    (void)loop->Stop();
+    out.reply = f.get();
+  }
+  auto h = store.value()->GetHead();
+  EXPECT_TRUE(h.ok() && h->has_value());
+  if (!h.ok() || !h->has_value()) return out;
+  auto row = store.value()->Get((*h)->snapshot_id);
+  EXPECT_TRUE(row.ok());
+  if (!row.ok()) return out;
+  EXPECT_EQ(row->kind, "shutdown");
+  EXPECT_EQ(row->journal_seq, journal.value()->last_seq());
+  EXPECT_TRUE(store.value()->Restore(row->id, d.Sub("live"), 0).ok());
+  auto rec = MakeLoop(d.Sub("live"));
+  rec->AttachJournal(journal.value().get());
+  Bind(*rec, store.value().get(), Env::Default(), d.Sub("live"));
+  EXPECT_TRUE(rec->LoadSnapshot(*row).ok());
+  uint64_t n = 0;
+  EXPECT_TRUE(rec->Replay(*journal.value(), row->journal_seq, &n).ok());
+  EXPECT_EQ(n, 0u);  // the shutdown snapshot covers the whole journal
+  rec->Start();
+  EXPECT_TRUE(SubmitAndWait(*rec, cut).result.value("duplicate", false));
+  Feed(*rec, after);
+  out.got = StatusOf(*rec);
+  (void)rec->Stop();
+  return out;
+}
+
 TEST(TickLoopSnapshotTest, AudioUnplayedAtShutdownIsAnsweredPersistedAndPlaysAfterRestart) {
-  Dirs d("sail_tick_loop_snapshot_unplayed");
   Input long_audio;
   long_audio.kind = Input::Kind::kAudio;
   long_audio.key = "long";
   for (int i = 0; i < 11025 * 60; ++i) {
     long_audio.samples.push_back(static_cast<float>(0.2 * std::sin(2 * std::numbers::pi * (350.0 + i % 7) * i / 11025.0)));
   }
-  nlohmann::json want;
-  {
-    auto ref = MakeLoop("");
-    ref->Start();
-    Feed(*ref, Part(1, 1));
-    const InputResult r = SubmitAndWait(*ref, long_audio);
-    ASSERT_TRUE(r.status.ok());
-    Feed(*ref, Part(2, 1));
-    want = StatusOf(*ref);
-    (void)ref->Stop();
-  }
-  auto store = storage::SnapshotStore::Open(Env::Default(), d.Sub("store"));
-  ASSERT_TRUE(store.ok());
-  auto journal = storage::Journal::Open(Env::Default(), d.Sub("journal"));
-  ASSERT_TRUE(journal.ok());
-  InputResult reply;
-  {
-    auto loop = MakeLoop(d.Sub("live"));
-    loop->AttachJournal(journal.value().get());
-    Bind(*loop, store.value().get(), Env::Default(), d.Sub("live"));
-    loop->Start();
-    Feed(*loop, Part(1, 1));
-    const uint64_t t0 = StatusOf(*loop)["tick"].get<uint64_t>();
-    auto p = std::make_shared<std::promise<InputResult>>();
-    auto f = p->get_future();
-    Input in = long_audio;
-    in.done = [p](InputResult r) { p->set_value(std::move(r)); };
-    loop->Submit(std::move(in));
-    // Wait until it is being played (journaled and buffered), then stop.
-    while (StatusOf(*loop)["tick"].get<uint64_t>() < t0 + 20) std::this_thread::yield();
-    (void)loop->Stop();
-    reply = f.get();
-  }
-  ASSERT_TRUE(reply.status.ok()) << reply.status.ToString();
-  EXPECT_FALSE(reply.shutting_down);
-  EXPECT_TRUE(reply.result.value("persisted", false)) << reply.result.dump();
-  EXPECT_GT(reply.result.value("pending_samples", uint64_t{0}), 0u) << reply.result.dump();
-  // Restart as saild does: the shutdown snapshot is the head; the rest of the
-  // audio is in its loop blob. A re-send with the key is a duplicate.
-  auto h = store.value()->GetHead();
-  ASSERT_TRUE(h.ok() && h->has_value());
-  auto row = store.value()->Get((*h)->snapshot_id);
-  ASSERT_TRUE(row.ok());
-  EXPECT_EQ(row->kind, "shutdown");
-  EXPECT_EQ(row->journal_seq, journal.value()->last_seq());
-  ASSERT_TRUE(store.value()->Restore(row->id, d.Sub("live"), 0).ok());
-  auto rec = MakeLoop(d.Sub("live"));
-  rec->AttachJournal(journal.value().get());
-  Bind(*rec, store.value().get(), Env::Default(), d.Sub("live"));
-  ASSERT_TRUE(rec->LoadSnapshot(*row).ok());
-  uint64_t n = 0;
-  ASSERT_TRUE(rec->Replay(*journal.value(), row->journal_seq, &n).ok());
-  EXPECT_EQ(n, 0u);
-  rec->Start();
-  EXPECT_TRUE(SubmitAndWait(*rec, long_audio).result.value("duplicate", false));
-  Feed(*rec, Part(2, 1));
-  const nlohmann::json got = StatusOf(*rec);
-  EXPECT_EQ(got["tick"], want["tick"]);
-  EXPECT_EQ(got["state_hash"], want["state_hash"]);
-  (void)rec->Stop();
+  const ShutdownRestart r = StopWhilePlaying("sail_tick_loop_snapshot_unplayed", Part(1, 1), long_audio, Part(2, 1));
+  ASSERT_TRUE(r.reply.status.ok()) << r.reply.status.ToString();
+  EXPECT_FALSE(r.reply.shutting_down);
+  EXPECT_TRUE(r.reply.result.value("persisted", false)) << r.reply.result.dump();
+  EXPECT_GT(r.reply.result.value("pending_samples", uint64_t{0}), 0u) << r.reply.result.dump();
+  EXPECT_EQ(r.got["tick"], r.want["tick"]);
+  EXPECT_EQ(r.got["state_hash"], r.want["state_hash"]);
 }
-
-}  // namespace
-}  // namespace sail::daemon
-
-namespace sail::daemon {
-namespace {
 
 // A silence "until idle" (protocol `silence` "until": "idle") that a shutdown
 // left half-played: its flags travel in the loop blob (version 2), so after
 // the restart it still ends at the first idle tick, as the uninterrupted run's
 // did. Without them the rest of its 60 s would play and the ticks would differ.
 TEST(TickLoopSnapshotTest, SilenceUntilIdleHalfPlayedAtShutdownEndsAtTheSameTickAfterRestart) {
-  Dirs d("sail_tick_loop_snapshot_until_idle");
-  auto impose = [] {
-    Input in;
-    in.kind = Input::Kind::kImpose;
-    in.value = 2;
-    in.ticks = 300;
-    return in;
-  };
-  auto until_idle = [] {
-    Input in;
-    in.kind = Input::Kind::kSilence;
-    in.silence_samples = 11025 * 60;
-    in.until_idle = true;
-    in.key = "wait";
-    return in;
-  };
-  nlohmann::json want;
+  std::vector<Input> before = Part(1, 1);
+  Input impose;  // the arm moves for 300 ticks: the stop comes while it does
+  impose.kind = Input::Kind::kImpose;
+  impose.value = 2;
+  impose.ticks = 300;
+  before.push_back(impose);
+  Input until_idle;
+  until_idle.kind = Input::Kind::kSilence;
+  until_idle.silence_samples = 11025 * 60;
+  until_idle.until_idle = true;
+  until_idle.want_executed = true;
+  until_idle.key = "wait";
   {
+    // Straight through it ends early, at the first idle tick.
     auto ref = MakeLoop("");
     ref->Start();
-    Feed(*ref, Part(1, 1));
-    ASSERT_TRUE(SubmitAndWait(*ref, impose()).status.ok());
-    const InputResult r = SubmitAndWait(*ref, until_idle());
-    ASSERT_TRUE(r.status.ok());
-    ASSERT_EQ(r.result["ended"], "idle") << r.result.dump();
-    Feed(*ref, Part(2, 1));
-    want = StatusOf(*ref);
+    Feed(*ref, before);
+    const InputResult done = SubmitAndWait(*ref, until_idle);
+    EXPECT_EQ(done.result["ended"], "idle") << done.result.dump();
     (void)ref->Stop();
   }
-  auto store = storage::SnapshotStore::Open(Env::Default(), d.Sub("store"));
-  ASSERT_TRUE(store.ok());
-  auto journal = storage::Journal::Open(Env::Default(), d.Sub("journal"));
-  ASSERT_TRUE(journal.ok());
-  {
-    auto loop = MakeLoop(d.Sub("live"));
-    loop->AttachJournal(journal.value().get());
-    Bind(*loop, store.value().get(), Env::Default(), d.Sub("live"));
-    loop->Start();
-    Feed(*loop, Part(1, 1));
-    ASSERT_TRUE(SubmitAndWait(*loop, impose()).status.ok());
-    const uint64_t t0 = StatusOf(*loop)["tick"].get<uint64_t>();
-    auto p = std::make_shared<std::promise<InputResult>>();
-    auto f = p->get_future();
-    Input in = until_idle();
-    in.done = [p](InputResult r) { p->set_value(std::move(r)); };
-    loop->Submit(std::move(in));
-    // Stop while the arm still moves (the imposed action lasts 300 ticks).
-    while (StatusOf(*loop)["tick"].get<uint64_t>() < t0 + 20) std::this_thread::yield();
-    (void)loop->Stop();
-    const InputResult reply = f.get();
-    ASSERT_TRUE(reply.status.ok()) << reply.status.ToString();
-    ASSERT_GT(reply.result.value("pending_samples", uint64_t{0}), 0u) << reply.result.dump();
-  }
-  auto h = store.value()->GetHead();
-  ASSERT_TRUE(h.ok() && h->has_value());
-  auto row = store.value()->Get((*h)->snapshot_id);
-  ASSERT_TRUE(row.ok());
-  ASSERT_EQ(row->kind, "shutdown");
-  ASSERT_TRUE(store.value()->Restore(row->id, d.Sub("live"), 0).ok());
-  auto rec = MakeLoop(d.Sub("live"));
-  rec->AttachJournal(journal.value().get());
-  Bind(*rec, store.value().get(), Env::Default(), d.Sub("live"));
-  ASSERT_TRUE(rec->LoadSnapshot(*row).ok());
-  uint64_t n = 0;
-  ASSERT_TRUE(rec->Replay(*journal.value(), row->journal_seq, &n).ok());
-  rec->Start();
-  Feed(*rec, Part(2, 1));
-  const nlohmann::json got = StatusOf(*rec);
-  EXPECT_EQ(got["tick"], want["tick"]);
-  EXPECT_EQ(got["state_hash"], want["state_hash"]);
-  (void)rec->Stop();
+  const ShutdownRestart r = StopWhilePlaying("sail_tick_loop_snapshot_until_idle", before, until_idle, Part(2, 1));
+  ASSERT_TRUE(r.reply.status.ok()) << r.reply.status.ToString();
+  EXPECT_GT(r.reply.result.value("pending_samples", uint64_t{0}), 0u) << r.reply.result.dump();
+  EXPECT_EQ(r.got["tick"], r.want["tick"]);
+  EXPECT_EQ(r.got["state_hash"], r.want["state_hash"]);
 }
 
 }  // namespace
