@@ -101,6 +101,49 @@ void TwoLevelCore::Compact(std::span<const float> ctx, std::vector<float>* out) 
   }
 }
 
+namespace {
+// The action a frame's effector sensors show: 1 + argmax, 0 if all are zero.
+int FrameAction(std::span<const float> frame, const audio::ContextLayout& cl) {
+  int best = 0;
+  float best_v = 0.0f;
+  for (int a = 0; a < cl.effectors; ++a) {
+    const float v = frame[static_cast<size_t>(cl.effector_offset() + a)];
+    if (v > best_v) {
+      best_v = v;
+      best = a + 1;
+    }
+  }
+  return best;
+}
+}  // namespace
+
+void TwoLevelCore::MaskOlderActionRuns(std::span<const float> ctx) {
+  // The run is found in the raw window (x1_ may already have the action
+  // channel zeroed): newest first, skip the idle frames after the run, then
+  // the frames of the run's action. Everything older loses its action channel.
+  const audio::ContextLayout& cl = window_.layout();
+  const int fd = cl.frame_dim();
+  int f = audio::ContextLayout::kFrames - 1;
+  auto frame = [&](int i) { return ctx.subspan(static_cast<size_t>(i * fd), static_cast<size_t>(fd)); };
+  while (f >= 0 && FrameAction(frame(f), cl) == 0) --f;
+  if (f < 0) return;  // no action in the window: nothing to hide
+  const int run = FrameAction(frame(f), cl);
+  while (f >= 0 && FrameAction(frame(f), cl) == run) --f;
+  // Only a window that also holds an older run of another action is changed:
+  // a context with runs of one action only (basic training's) stays as it was.
+  bool older_run = false;
+  for (int g = f; g >= 0 && !older_run; --g) {
+    const int a = FrameAction(frame(g), cl);
+    older_run = a != 0 && a != run;
+  }
+  if (!older_run) return;
+  const bool attention_too = params_.context.attention_in_action != 0;
+  for (; f >= 0; --f) {
+    for (int a = 0; a < cl.effectors; ++a) x1_[static_cast<size_t>(f * fd + cl.effector_offset() + a)] = 0.0f;
+    if (attention_too) x1_[static_cast<size_t>(f * fd + cl.attention_offset())] = 0.0f;
+  }
+}
+
 Status TwoLevelCore::Tick(const CoreInput& in, CoreTelemetry* out) {
   // Validate everything before touching any state.
   if (in.audio.size() != static_cast<size_t>(audio::ContextLayout::kMfcc)) {
@@ -149,6 +192,7 @@ Status TwoLevelCore::Tick(const CoreInput& in, CoreTelemetry* out) {
       }
     }
   }
+  if (cp.action_history != 0) MaskOlderActionRuns(ctx);
 
   // 3. Level 1.
   l1_->Recall(x1_, &rec1_);

@@ -124,6 +124,9 @@ class TwoLevelCore {
   TwoLevelCore(const CoreConfig& config, std::unique_ptr<Lbe> l1, std::unique_ptr<Lbe> l2);
   // Block means of a context over params.primed.sensation_blocks blocks.
   void Compact(std::span<const float> ctx, std::vector<float>* out) const;
+  // context.action_history = 1: zeroes, in x1_, the action channel of every
+  // frame older than the most recent action run of the raw window ctx.
+  void MaskOlderActionRuns(std::span<const float> ctx);
 
   int k_;
   Ablations ablate_;

@@ -48,6 +48,7 @@ Status ValidateParams(const AgentParams& p) {
   if (v.r_support != 0 && v.r_support != 1) return bad("value.r_support");
   if (v.inherit < 0 || v.inherit > 2) return bad("value.inherit");
   if (p.context.attention_in_action != 0 && p.context.attention_in_action != 1) return bad("context.attention_in_action");
+  if (p.context.action_history != 0 && p.context.action_history != 1) return bad("context.action_history");
   if (!(p.attention.beta > 0 && p.attention.beta <= 1)) return bad("attention.beta");
   if (!(p.attention.beta_mean > 0 && p.attention.beta_mean <= 1)) return bad("attention.beta_mean");
   if (!(p.attention.audio_scale > 0)) return bad("attention.audio_scale");
@@ -95,6 +96,7 @@ std::vector<std::pair<std::string, FieldPtr>> Fields(AgentParams& p) {
   f.emplace_back("context.action_gain", &p.context.action_gain);
   f.emplace_back("context.attention_gain", &p.context.attention_gain);
   f.emplace_back("context.attention_in_action", &p.context.attention_in_action);
+  f.emplace_back("context.action_history", &p.context.action_history);
   f.emplace_back("context.mfcc_scale", &p.context.mfcc_scale);
   for (auto [pre, t] : {std::pair{"trees.l1.", &p.trees.l1}, std::pair{"trees.l2.", &p.trees.l2}}) {
     f.emplace_back(std::string(pre) + "delta_x", &t->delta_x);
@@ -181,6 +183,7 @@ void HashParams(const AgentParams& p, Hasher& h) {
   h.UpdateI64(p.value.r_support);
   h.UpdateI64(p.value.inherit);
   h.UpdateI64(p.context.attention_in_action);
+  h.UpdateI64(p.context.action_history);
   h.UpdateI64(p.primed.capacity);
   h.UpdateI64(p.primed.sensation_blocks);
   h.UpdateF64(p.primed.action_match);

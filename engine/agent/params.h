@@ -86,6 +86,14 @@ struct ContextParams {
   // 1: the attention component (the internal effector's sensation) belongs to
   // the action channel and is zeroed with it when audition wins; 0: never zeroed.
   int attention_in_action = 0;
+  // 1: the action channel of the context (the effector sensors, and the
+  // attention bit when attention_in_action = 1) shows only the most recent
+  // action run: when the window also holds an older run of another action,
+  // every frame older than the recent run's first frame has those components
+  // zeroed, so "action b running for k ticks" (and b's tail) looks the same
+  // whatever action preceded b. A window whose runs are all of one action is
+  // unchanged. 0: all 30 frames.
+  int action_history = 0;
   // The agent (audio-facing wrapper) multiplies normalised MFCC by this before
   // the core sees them (normalised c0 spans ~[-40, 5]).
   double mfcc_scale = 0.1;
