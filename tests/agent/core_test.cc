@@ -1,6 +1,7 @@
 // The agent core: attention (item 2, Fig. 18), determinism, freeze, input
 // validation, on synthetic sensory streams.
 #include <cstdio>
+#include <vector>
 
 #include <gtest/gtest.h>
 
@@ -98,6 +99,54 @@ TEST(AttentionTest, TreesSeeTheLosingChannelZeroed) {
   ctx = h.core().last_context();
   EXPECT_EQ(audio::ChannelNorm(layout, ctx, audio::Channel::kAction), 0.0);
   EXPECT_GT(audio::ChannelNorm(layout, ctx, audio::Channel::kAudition), 0.0);
+}
+
+// context.action_history = 1: when action 2 directly follows action 1, the
+// context shows only action 2's run (action 1's frames lose their action
+// channel); a window holding a single run is exactly the unmasked one.
+std::vector<float> ContextAfter(int action_history, bool second_action) {
+  Options o;
+  o.ablate.ihdr = true;
+  o.params.context.action_history = action_history;
+  o.params.context.attention_in_action = 1;
+  Harness h(o);
+  h.Silence(40);
+  h.Play(Pattern::Make(1));
+  h.Impose(1, 12);
+  if (second_action) h.Impose(2, 6);
+  const auto ctx = h.core().last_context();
+  return {ctx.begin(), ctx.end()};
+}
+
+TEST(ContextTest, ActionHistoryShowsOnlyTheRecentRun) {
+  const audio::ContextLayout layout{3};
+  const int fd = layout.frame_dim();
+  auto effector = [&](const std::vector<float>& ctx, int frame, int action) {
+    return ctx[static_cast<size_t>(frame * fd + layout.effector_offset() + action - 1)];
+  };
+  const int newest = audio::ContextLayout::kFrames - 1;
+  // Unmasked: action 1's frames are still in the window behind action 2's.
+  const std::vector<float> full = ContextAfter(0, true);
+  int ones = 0;
+  for (int f = 0; f <= newest; ++f) ones += effector(full, f, 1) > 0 ? 1 : 0;
+  EXPECT_GT(ones, 0);
+  // Masked: no frame shows action 1, and nothing older than action 2's run
+  // keeps an action component or an attention bit.
+  const std::vector<float> masked = ContextAfter(1, true);
+  int first_two = newest;
+  while (first_two > 0 && effector(masked, first_two - 1, 2) > 0) --first_two;
+  EXPECT_GT(effector(masked, newest, 2), 0.0f);
+  EXPECT_LT(first_two, newest);
+  for (int f = 0; f <= newest; ++f) {
+    EXPECT_EQ(effector(masked, f, 1), 0.0f) << "frame " << f;
+    if (f < first_two) {
+      EXPECT_EQ(masked[static_cast<size_t>(f * fd + layout.attention_offset())], 0.0f) << "frame " << f;
+    }
+  }
+  // Action 2's own frames are untouched.
+  for (int f = first_two; f <= newest; ++f) EXPECT_EQ(effector(masked, f, 2), effector(full, f, 2));
+  // One run only: the knob changes nothing.
+  EXPECT_EQ(ContextAfter(1, false), ContextAfter(0, false));
 }
 
 TEST(AttentionTest, AblationPassesBothChannels) {
