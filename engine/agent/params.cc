@@ -183,7 +183,9 @@ void HashParams(const AgentParams& p, Hasher& h) {
   h.UpdateI64(p.value.r_support);
   h.UpdateI64(p.value.inherit);
   h.UpdateI64(p.context.attention_in_action);
-  h.UpdateI64(p.context.action_history);
+  // Hashed only when set, so that every state hash of the default agent is
+  // the one it was before this experiment existed.
+  if (p.context.action_history != 0) h.UpdateI64(p.context.action_history);
   h.UpdateI64(p.primed.capacity);
   h.UpdateI64(p.primed.sensation_blocks);
   h.UpdateF64(p.primed.action_match);

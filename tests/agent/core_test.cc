@@ -147,6 +147,17 @@ TEST(ContextTest, ActionHistoryShowsOnlyTheRecentRun) {
   for (int f = first_two; f <= newest; ++f) EXPECT_EQ(effector(masked, f, 2), effector(full, f, 2));
   // One run only: the knob changes nothing.
   EXPECT_EQ(ContextAfter(1, false), ContextAfter(0, false));
+  // But it is part of the learned state's hash.
+  uint64_t hashes[2] = {0, 0};
+  for (int v = 0; v < 2; ++v) {
+    Options o;
+    o.ablate.ihdr = true;
+    o.params.context.action_history = v;
+    Harness h(o);
+    h.Silence(5);
+    hashes[v] = h.core().LearnedHash();
+  }
+  EXPECT_NE(hashes[0], hashes[1]);
 }
 
 TEST(AttentionTest, AblationPassesBothChannels) {
