@@ -1,6 +1,8 @@
 // The agent core: attention (item 2, Fig. 18), determinism, freeze, input
 // validation, on synthetic sensory streams.
 #include <cstdio>
+#include <cstdlib>
+#include <string>
 #include <vector>
 
 #include <gtest/gtest.h>
@@ -119,6 +121,10 @@ std::vector<float> ContextAfter(int action_history, bool second_action) {
 }
 
 TEST(ContextTest, ActionHistoryShowsOnlyTheRecentRun) {
+  // The exploration override would set the knob under test in both arms.
+  if (const char* k = std::getenv("SAIL_AGENT_PARAMS"); k != nullptr && std::string(k).find("action_history") != std::string::npos) {
+    GTEST_SKIP() << "SAIL_AGENT_PARAMS sets context.action_history";
+  }
   const audio::ContextLayout layout{3};
   const int fd = layout.frame_dim();
   auto effector = [&](const std::vector<float>& ctx, int frame, int action) {
