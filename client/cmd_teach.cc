@@ -128,6 +128,13 @@ class Teacher {
   // ---- curriculum
   const std::vector<float>& Audio(const sim::CorpusEntry& e);
   const sim::CorpusEntry& Entry(const std::string& label, const std::string& speaker, int rep);
+  // 0..n-1 in the seeded order of the next phase.
+  std::vector<size_t> ShuffledOrder(size_t n) {
+    std::vector<size_t> order(n);
+    for (size_t i = 0; i < n; ++i) order[i] = i;
+    sim::SeededShuffle(order, shuffle_state_);
+    return order;
+  }
   int Delay() {  // 0..3 ticks, seeded
     rng_ = rng_ * 6364136223846793005ULL + 1442695040888963407ULL;
     return static_cast<int>((rng_ >> 33) % 4);
@@ -161,6 +168,7 @@ class Teacher {
   std::vector<double> basic_epoch_accuracy_;
   std::vector<nlohmann::json> transfer_epochs_;
   int wrong_actions_ = 0;
+  const sim::BasicSkill* extinguish_ = nullptr;  // --extinguish's skill (points into basic_)
   int hints_spoken_ = 0, hints_skipped_ = 0;  // this transfer epoch (--hint-wait skips)
   nlohmann::json trials_ = nlohmann::json::array();  // --trace: the last test's trials
   static nlohmann::json TrialJson(const char* kind, const std::string& label, const std::string& speaker, int rep,
@@ -237,9 +245,7 @@ void Teacher::BasicEpoch(int epoch) {
       for (const auto& b : basic_) items.push_back({&Entry(b.label, s, rep), b.action});
     }
   }
-  std::vector<size_t> order(items.size());
-  for (size_t i = 0; i < order.size(); ++i) order[i] = i;
-  sim::SeededShuffle(order, shuffle_state_);
+  const std::vector<size_t> order = ShuffledOrder(items.size());
   correct_ = tried_ = 0;
   const std::string phase = "basic " + std::to_string(epoch) + "/" + std::to_string(a_.basic_epochs);
   for (size_t k = 0; k < order.size(); ++k) {
@@ -283,9 +289,7 @@ void Teacher::TransferEpoch(int epoch) {
       for (const auto& c : composite_) items.push_back({&c, s, rep});
     }
   }
-  std::vector<size_t> order(items.size());
-  for (size_t i = 0; i < order.size(); ++i) order[i] = i;
-  sim::SeededShuffle(order, shuffle_state_);
+  const std::vector<size_t> order = ShuffledOrder(items.size());
   correct_ = tried_ = 0;
   hints_spoken_ = hints_skipped_ = 0;
   const std::string phase = "transfer " + std::to_string(epoch) + "/" + std::to_string(a_.transfer_epochs);
@@ -442,10 +446,7 @@ std::vector<double> Teacher::TransferTest(const std::string& plot_prefix) {
 // --extinction-quiet trials in a row without an action; trials_to_stop is
 // the first of them (null if it never stopped within --extinction-trials).
 nlohmann::json Teacher::Extinction() {
-  const sim::BasicSkill* skill = nullptr;
-  for (const auto& b : basic_) {
-    if (b.label == a_.extinguish) skill = &b;
-  }
+  const sim::BasicSkill* skill = extinguish_;
   struct Item {
     std::string speaker;
     int rep;
@@ -454,9 +455,7 @@ nlohmann::json Teacher::Extinction() {
   for (const auto& sp : speakers_) {
     for (int rep : train_reps_) items.push_back({sp, rep});
   }
-  std::vector<size_t> order(items.size());
-  for (size_t i = 0; i < order.size(); ++i) order[i] = i;
-  sim::SeededShuffle(order, shuffle_state_);
+  const std::vector<size_t> order = ShuffledOrder(items.size());
   constexpr int kPressAfter = 5;  // ticks after the onset
   const int gap_ticks = static_cast<int>(gap_samples_ / kHop);
   nlohmann::json acted_per_trial = nlohmann::json::array();
@@ -549,8 +548,9 @@ int Teacher::Run() {
     composite_ = std::move(*comp);
   }
   if (!a_.extinguish.empty()) {
-    const bool known = std::any_of(basic_.begin(), basic_.end(), [&](const auto& b) { return b.label == a_.extinguish; });
-    if (!known) throw TeachError{"--extinguish " + a_.extinguish + " is not a --basic label"};
+    const auto it = std::find_if(basic_.begin(), basic_.end(), [&](const auto& b) { return b.label == a_.extinguish; });
+    if (it == basic_.end()) throw TeachError{"--extinguish " + a_.extinguish + " is not a --basic label"};
+    extinguish_ = &*it;
     if (a_.extinction_reward != 0 && a_.extinction_reward != -1) {
       throw TeachError{"--extinction-reward must be -1 (punish) or 0 (no reward), not " +
                        std::to_string(a_.extinction_reward)};

@@ -396,6 +396,17 @@ void TickLoop::RunTick(int64_t lateness_us) {
   if (on_tick_) on_tick_();
 }
 
+nlohmann::json TickLoop::AudioReply(PendingAudio& p) const {
+  const uint64_t tick = agent_->tick();
+  nlohmann::json r = {{"first_tick", p.first_tick},
+                      {"tick", tick},
+                      {"ticks", tick > p.first_tick ? tick - p.first_tick : 0},
+                      {"pending_samples", p.end > audio_out_ ? p.end - audio_out_ : 0}};
+  if (p.want_executed) r["executed"] = std::move(p.executed);
+  if (p.until_idle) r["ended"] = p.ended_idle ? "idle" : "max";
+  return r;
+}
+
 void TickLoop::FireAudioCompletions(bool stepped_tail) {
   while (!pending_audio_.empty()) {
     PendingAudio& p = pending_audio_.front();
@@ -404,16 +415,7 @@ void TickLoop::FireAudioCompletions(bool stepped_tail) {
     // be ticked until more audio arrives; the input is as applied as it gets.
     const bool tail_only = stepped_tail && p.end - audio_out_ < static_cast<uint64_t>(engine::kHopSamples);
     if (!applied && !tail_only) break;
-    if (p.done) {
-      const uint64_t tick = agent_->tick();
-      nlohmann::json r = {{"first_tick", p.first_tick},
-                          {"tick", tick},
-                          {"ticks", tick - p.first_tick},
-                          {"pending_samples", applied ? 0 : p.end - audio_out_}};
-      if (p.want_executed) r["executed"] = std::move(p.executed);
-      if (p.until_idle) r["ended"] = p.ended_idle ? "idle" : "max";
-      p.done({Status::Ok(), false, std::move(r)});
-    }
+    if (p.done) p.done({Status::Ok(), false, AudioReply(p)});
     pending_audio_.pop_front();
   }
 }
@@ -585,14 +587,10 @@ void TickLoop::Run() {
       p.done({Status::FailedPrecondition("saild is shutting down"), true, {}});
       continue;
     }
-    const uint64_t tick = agent_->tick();
-    p.done({Status::Ok(), false,
-            {{"first_tick", p.first_tick},
-             {"tick", tick},
-             {"ticks", tick > p.first_tick ? tick - p.first_tick : 0},
-             {"pending_samples", p.end > audio_out_ ? p.end - audio_out_ : 0},
-             {"persisted", true},
-             {"resumes_after_restart", true}}});
+    nlohmann::json r = AudioReply(p);
+    r["persisted"] = true;
+    r["resumes_after_restart"] = true;
+    p.done({Status::Ok(), false, std::move(r)});
   }
   pending_audio_.clear();
   JournalIdleTicks(true);

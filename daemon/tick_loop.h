@@ -241,6 +241,9 @@ class TickLoop {
   // silence short if this tick ended the arm's movement.
   void EndSilenceIfIdle(int executed);
   void FireAudioCompletions(bool stepped_tail);
+  // The reply of an audio input (say, silence) at the current tick; moves
+  // its executed actions out.
+  nlohmann::json AudioReply(PendingAudio& p) const;
   void AnswerQueries();
   nlohmann::json BuildStatus();
   void FailAll(std::vector<Input>& inputs);

@@ -80,16 +80,6 @@ StatusOr<AppMeta> ParseAppMeta(std::string_view blob) {
   return m;
 }
 
-// The StateHash() an agent blob was saved at (Agent::SaveState, "SAILAGS1"
-// | u32 version | u32 K | u8 ablations | u64 state_hash ...; docs/storage.md
-// §9a). false if the blob is too short or of another kind.
-bool AgentBlobHash(std::string_view blob, uint64_t* hash) {
-  constexpr size_t kHashAt = 8 + 4 + 4 + 1;
-  if (blob.size() < kHashAt + 8 || blob.substr(0, 8) != "SAILAGS1") return false;
-  std::memcpy(hash, blob.data() + kHashAt, 8);
-  return true;
-}
-
 }  // namespace
 
 nlohmann::json SnapshotTreesJson(std::string_view app_meta) {
@@ -232,11 +222,11 @@ std::string TickLoop::BuildAppMeta(uint64_t* state_hash) const {
                      {"memory_bytes", t.stats.memory_bytes}});
   }
   const std::string agent_blob = agent_->SaveState();
-  // The blob carries the StateHash() it was saved at ("SAILAGS1" | u32
-  // version | u32 K | u8 ablations | u64 state_hash ..., docs/storage.md
-  // §9a): reading it there saves a second hash over every tree record (about
-  // 100 ms per GB of trees, on the tick thread).
-  if (!AgentBlobHash(agent_blob, state_hash)) *state_hash = agent_->StateHash();
+  // The blob carries the StateHash() it was saved at: reading it there
+  // saves a second hash over every tree record (about 100 ms per GB of
+  // trees, on the tick thread).
+  auto info = engine::PeekAgentState(agent_blob);
+  *state_hash = info.ok() ? info->state_hash : agent_->StateHash();
   std::string out(kMetaMagic);
   StateWriter w;
   w.PutU32(kMetaVersion);
@@ -265,8 +255,8 @@ Status TickLoop::LoadAppMeta(std::string_view app_meta, uint64_t expect_hash) {
   // LoadState succeeds only if StateHash() then equals the hash saved in the
   // blob, so comparing that one with the row's proves the same without
   // hashing the trees again (about 100 ms per GB).
-  uint64_t saved = 0;
-  if (!AgentBlobHash(m.agent, &saved)) return Status::Corruption("snapshot state: the agent blob is not a SAILAGS1 blob");
+  SAIL_ASSIGN_OR_RETURN(engine::AgentStateInfo info, engine::PeekAgentState(m.agent));
+  const uint64_t saved = info.state_hash;
   if (saved != expect_hash) {
     return Status::FailedPrecondition("the agent blob's state_hash " + HexU64(saved) + " differs from the snapshot's " +
                                       HexU64(expect_hash));
@@ -662,21 +652,18 @@ void TickLoop::DoRollback(uint64_t id, const SnapshotDone& done) {
   for (auto& f : *files) ptrs.push_back(f.get());
   const storage::SnapshotMeta current = CurrentMeta("pre-rollback-" + std::to_string(id), "pre-rollback");
   // The agent blob: intact (its checksum) and of this agent's version and
-  // shape (K, ablations: the header bytes before the state hash equal those
-  // of the blob just saved for `current`). Whether it fits the target's trees
-  // (its state_hash) can only be known once they are live: that late failure
-  // puts the replaced state back (below).
+  // shape (K, ablations: those of the blob just saved for `current`).
+  // Whether it fits the target's trees (its state_hash) can only be known
+  // once they are live: that late failure puts the replaced state back (below).
   {
-    auto cur = ParseAppMeta(current.app_meta);
-    const std::string_view ta = parsed->agent;
-    constexpr size_t kHeader = 8 + 4 + 4 + 1;  // magic, version, K, ablation bits
-    uint64_t sum = 0;
-    if (ta.size() >= kHeader + 16) std::memcpy(&sum, ta.data() + ta.size() - 8, 8);
-    if (ta.size() < kHeader + 16 || sum != Checksum64(ta.data(), ta.size() - 8)) {
+    auto target_info = engine::PeekAgentState(parsed->agent);
+    if (!target_info.ok()) {
       if (done) done(Status::Corruption(what + ": the agent state blob is damaged"));
       return;
     }
-    if (!cur.ok() || cur->agent.size() < kHeader || ta.substr(0, kHeader) != std::string_view(cur->agent).substr(0, kHeader)) {
+    auto cur = ParseAppMeta(current.app_meta);
+    auto cur_info = cur.ok() ? engine::PeekAgentState(cur->agent) : StatusOr<engine::AgentStateInfo>(cur.status());
+    if (!cur_info.ok() || !target_info->SameShape(*cur_info)) {
       if (done) {
         done(Status::InvalidArgument(what + ": its agent state was saved by an agent of another version or shape "
                                             "(effectors, ablations) than this saild's"));

@@ -39,6 +39,30 @@ constexpr std::string_view kStateMagic = "SAILAGS1";
 constexpr uint32_t kStateVersion = 2;
 constexpr size_t kStateHeaderBytes = 8 + 4 + 4 + 1 + 8 + 8;
 
+}  // namespace
+
+StatusOr<AgentStateInfo> PeekAgentState(std::string_view blob) {
+  if (blob.size() < kStateHeaderBytes + 8 || blob.substr(0, kStateMagic.size()) != kStateMagic) {
+    return Status::Corruption("agent state: not a SAILAGS1 blob (" + std::to_string(blob.size()) + " bytes)");
+  }
+  StateReader sr(blob.substr(blob.size() - 8));
+  uint64_t sum = 0;
+  sr.GetU64(&sum);
+  if (sum != Checksum64(blob.data(), blob.size() - 8)) return Status::Corruption("agent state: checksum mismatch");
+  StateReader r(blob.substr(kStateMagic.size()));
+  AgentStateInfo info;
+  uint32_t effectors = 0;
+  r.GetU32(&info.version);
+  r.GetU32(&effectors);
+  info.effectors = static_cast<int>(effectors);
+  info.ablation_bits = static_cast<uint8_t>(blob[kStateMagic.size() + 8]);
+  StateReader h(blob.substr(kStateMagic.size() + 9));
+  h.GetU64(&info.state_hash);
+  return info;
+}
+
+namespace {
+
 uint8_t AblationBits(const Ablations& a) {
   return static_cast<uint8_t>((a.ptree ? 1 : 0) | (a.attention ? 2 : 0) | (a.level2 ? 4 : 0) | (a.ihdr ? 8 : 0));
 }

@@ -141,6 +141,23 @@ class Agent {
   virtual Status LoadState(std::string_view blob) = 0;
 };
 
+// What a SaveState() blob says of itself, read without loading it: its
+// format version, the agent's shape (effectors, ablation bits) and the
+// StateHash() at saving. Lets a caller check a blob (a rollback target)
+// before it changes anything, and get a snapshot's state hash for free.
+// Failure: kCorruption for bytes that are not an intact blob (magic, length,
+// checksum). The version is reported, not checked. Pure function, any thread.
+struct AgentStateInfo {
+  uint32_t version = 0;
+  int effectors = 0;
+  uint8_t ablation_bits = 0;
+  uint64_t state_hash = 0;
+  bool SameShape(const AgentStateInfo& o) const noexcept {
+    return version == o.version && effectors == o.effectors && ablation_bits == o.ablation_bits;
+  }
+};
+StatusOr<AgentStateInfo> PeekAgentState(std::string_view blob);
+
 }  // namespace sail::engine
 
 #endif  // SAIL_ENGINE_AGENT_AGENT_H_
