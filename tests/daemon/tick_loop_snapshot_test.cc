@@ -645,17 +645,20 @@ TEST(TickLoopSnapshotTest, AudioUnplayedAtShutdownIsAnsweredPersistedAndPlaysAft
 // A silence "until idle" (protocol `silence` "until": "idle") that a shutdown
 // left half-played: its flags travel in the loop blob (version 2), so after
 // the restart it still ends at the first idle tick, as the uninterrupted run's
-// did. Without them the rest of its 60 s would play and the ticks would differ.
+// did. Without them the rest of its 1200 s would play and the ticks would differ.
 TEST(TickLoopSnapshotTest, SilenceUntilIdleHalfPlayedAtShutdownEndsAtTheSameTickAfterRestart) {
   std::vector<Input> before = Part(1, 1);
-  Input impose;  // the arm moves for 300 ticks: the stop comes while it does
+  // The arm moves for 50,000 ticks, so the stop (20 ticks in) comes while it
+  // does even when the tick thread runs far ahead of the test's thread (with
+  // 300 it had ended the silence before the stop landed on a loaded machine).
+  Input impose;
   impose.kind = Input::Kind::kImpose;
   impose.value = 2;
-  impose.ticks = 300;
+  impose.ticks = 50000;
   before.push_back(impose);
   Input until_idle;
   until_idle.kind = Input::Kind::kSilence;
-  until_idle.silence_samples = 11025 * 60;
+  until_idle.silence_samples = 11025 * 1200;  // the most: longer than the imposed action
   until_idle.until_idle = true;
   until_idle.want_executed = true;
   until_idle.key = "wait";
