@@ -62,6 +62,9 @@ struct TeachArgs {
   int extinction_reward = -1;
   int extinction_trials = 40;
   int extinction_quiet = 3;  // stopped: this many trials in a row without an action
+  // Transfer training: reward (-1) pressed when the agent begins an action
+  // that is neither the chain's expected one nor the one after it (0: never).
+  int punish_wrong = 0;
 };
 
 // An error that ends the run: "teach: <what>".
@@ -170,6 +173,15 @@ class Teacher {
   int wrong_actions_ = 0;
   const sim::BasicSkill* extinguish_ = nullptr;  // --extinguish's skill (points into basic_)
   int hints_spoken_ = 0, hints_skipped_ = 0;  // this transfer epoch (--hint-wait skips)
+  int punished_ = 0;                          // this transfer epoch (--punish-wrong)
+  // --punish-wrong: audio and silence go in chunks of this many ticks, so
+  // that the punishment lands within a few ticks of the onset it answers
+  // (the reward is credited to the latest action start, and the P-tree's
+  // credit needs it still in the 30-tick queue).
+  static constexpr int kJudgeTicks = 5;
+  void SayJudged(const std::vector<float>& pcm, std::vector<int>* trial, size_t* seen, int expect, int next);
+  void SilenceJudged(int ticks, std::vector<int>* trial, size_t* seen, int expect, int next);
+  void Judge(const std::vector<int>& trial, size_t* seen, int expect, int next);
   nlohmann::json trials_ = nlohmann::json::array();  // --trace: the last test's trials
   static nlohmann::json TrialJson(const char* kind, const std::string& label, const std::string& speaker, int rep,
                                   const std::vector<int>& ex) {
@@ -277,6 +289,42 @@ void Teacher::WaitActionEnd(int max_ticks, std::vector<int>* executed) {
   Advance(Call("silence", args), executed);
 }
 
+void Teacher::Judge(const std::vector<int>& trial, size_t* seen, int expect, int next) {
+  const bool wrong = sim::HasWrongOnset(trial, *seen, expect, next);
+  *seen = trial.size();
+  if (wrong && a_.punish_wrong != 0) {
+    Reward(a_.punish_wrong);
+    ++punished_;
+  }
+}
+
+void Teacher::SayJudged(const std::vector<float>& pcm, std::vector<int>* trial, size_t* seen, int expect,
+                        int next) {
+  if (a_.punish_wrong == 0) {
+    Say(pcm, trial);
+    return;
+  }
+  const size_t chunk = static_cast<size_t>(kJudgeTicks) * kHop;
+  for (size_t off = 0; off < pcm.size(); off += chunk) {
+    const size_t n = std::min(chunk, pcm.size() - off);
+    Say(std::vector<float>(pcm.begin() + static_cast<std::ptrdiff_t>(off),
+                           pcm.begin() + static_cast<std::ptrdiff_t>(off + n)),
+        trial);
+    Judge(*trial, seen, expect, next);
+  }
+}
+
+void Teacher::SilenceJudged(int ticks, std::vector<int>* trial, size_t* seen, int expect, int next) {
+  if (a_.punish_wrong == 0) {
+    SilenceTicks(ticks, trial);
+    return;
+  }
+  for (int t = 0; t < ticks; t += kJudgeTicks) {
+    SilenceTicks(std::min(kJudgeTicks, ticks - t), trial);
+    Judge(*trial, seen, expect, next);
+  }
+}
+
 void Teacher::TransferEpoch(int epoch) {
   struct Item {
     const sim::Composite* c;
@@ -291,18 +339,22 @@ void Teacher::TransferEpoch(int epoch) {
   }
   const std::vector<size_t> order = ShuffledOrder(items.size());
   correct_ = tried_ = 0;
-  hints_spoken_ = hints_skipped_ = 0;
+  hints_spoken_ = hints_skipped_ = punished_ = 0;
   const std::string phase = "transfer " + std::to_string(epoch) + "/" + std::to_string(a_.transfer_epochs);
   const int wait = static_cast<int>(std::lround(a_.gap / kTickSeconds));
   for (size_t k = 0; k < order.size(); ++k) {
     const Item& it = items[order[k]];
+    const std::vector<int>& chain = it.c->chain;
+    auto next_of = [&](size_t i) { return i + 1 < chain.size() ? chain[i + 1] : 0; };
     std::vector<int> ex;
-    Say(Audio(Entry(it.c->label, it.speaker, it.rep)), &ex);
+    size_t seen = 0;
+    SayJudged(Audio(Entry(it.c->label, it.speaker, it.rep)), &ex, &seen, chain.front(), next_of(0));
     // The paper keeps consecutive commands "well separated" (its footnote
     // 2): a hint spoken with no pause after the command is, in the 30-frame
     // context, a different sound from the word the agent learned, and it
     // elicits nothing (docs/experiments.md "The teacher").
-    SilenceTicks(static_cast<int>(std::lround(a_.hint_pause / kTickSeconds)), &ex);
+    SilenceJudged(static_cast<int>(std::lround(a_.hint_pause / kTickSeconds)), &ex, &seen, chain.front(),
+                  next_of(0));
     // No imposed action: each hint as soon as the previous action ends.
     // --hint-wait (the paper's Step 2, items 2 and 4: "at the end of action
     // one, do not speak 'two'"): a hint whose action the agent has begun on
@@ -311,7 +363,7 @@ void Teacher::TransferEpoch(int epoch) {
     const int hint_wait = static_cast<int>(std::lround(a_.hint_wait / kTickSeconds));
     for (size_t i = 0; i < it.c->hints.size(); ++i) {
       if (hint_wait > 0) {
-        const int want = it.c->chain[i];
+        const int want = chain[i];
         bool began = !trial.empty() && trial.back() == want;
         for (int t = 0; t < hint_wait && !began; ++t) {
           SilenceTicks(1, &trial);
@@ -320,16 +372,23 @@ void Teacher::TransferEpoch(int epoch) {
         if (began) {
           ++hints_skipped_;
           WaitActionEnd(wait, &trial);
+          Judge(trial, &seen, chain[i], next_of(i));
           continue;
         }
       }
       ++hints_spoken_;
-      Say(Audio(Entry(it.c->hints[i], it.speaker, it.rep)), &trial);
+      SayJudged(Audio(Entry(it.c->hints[i], it.speaker, it.rep)), &trial, &seen, chain[i], next_of(i));
       WaitActionEnd(wait, &trial);
+      Judge(trial, &seen, chain[i], next_of(i));
     }
     ++tried_;
     if (sim::FirstOnsetAction(ex, 0) == it.c->chain.front()) ++correct_;
-    Silence(gap_samples_, nullptr);
+    if (a_.punish_wrong != 0) {
+      // After the chain every onset is wrong.
+      SilenceJudged(static_cast<int>(gap_samples_ / kHop), &trial, &seen, 0, 0);
+    } else {
+      Silence(gap_samples_, nullptr);
+    }
     Progress(phase, k + 1, order.size(), static_cast<double>(correct_) / tried_);
   }
   Progress(phase, order.size(), order.size(), tried_ ? static_cast<double>(correct_) / tried_ : 0, true);
@@ -625,7 +684,8 @@ int Teacher::Run() {
     for (int e = 1; e <= a_.transfer_epochs; ++e) {
       TransferEpoch(e);
       const auto cr = TransferTest(e == a_.transfer_epochs ? "transfer-test" : "");
-      epochs.push_back({{"epoch", e}, {"cr", cr}, {"hints_spoken", hints_spoken_}, {"hints_skipped", hints_skipped_}});
+      epochs.push_back({{"epoch", e}, {"cr", cr}, {"hints_spoken", hints_spoken_}, {"hints_skipped", hints_skipped_},
+                      {"punished", punished_}});
       if (series.size() < cr.size()) {
         for (size_t i = series.size(); i < cr.size(); ++i) series.push_back({"C.R." + std::to_string(i + 1), {}});
       }
@@ -706,6 +766,10 @@ void RegisterTeachCommand(CLI::App& app, Context& ctx) {
                   "transfer training: a hint whose action the agent begins on its own within this many seconds is "
                   "not spoken (the paper's Step 2; default 0: always speak it)")
       ->check(CLI::Range(0.0, 10.0));
+  cmd->add_option("--punish-wrong", a->punish_wrong,
+                  "transfer training: press this reward (-1) when the agent begins an action that is neither the "
+                  "chain's next nor the one after it (default 0: never)")
+      ->check(CLI::Range(-1, 0));
   cmd->add_option("--gap", a->gap, "seconds of silence after each trial (default 3.5)")->check(CLI::Range(0.5, 60.0));
   cmd->add_option("--action-ticks", a->action_ticks, "ticks an imposed action is held (default 20)")
       ->check(CLI::Range(1, 10000));

@@ -176,6 +176,15 @@ int ChainPrefix(std::span<const int> sequence, std::span<const int> chain) {
   return static_cast<int>(i);
 }
 
+bool HasWrongOnset(std::span<const int> executed, size_t from, int expect, int next) {
+  for (size_t i = from; i < executed.size(); ++i) {
+    const int a = executed[i];
+    const int before = i == 0 ? 0 : executed[i - 1];
+    if (a != 0 && a != before && a != expect && a != next) return true;
+  }
+  return false;
+}
+
 StatusOr<std::string> DrawRatesPng(const std::string& title, std::span<const RateSeries> series, int width,
                                    int height) {
   if (width < 320 || height < 240 || width > 8192 || height > 8192) {

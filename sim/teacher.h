@@ -90,6 +90,12 @@ int FirstOnsetAction(std::span<const int> executed, int before);
 // Transfer test: the largest i such that sequence[0..i) == chain[0..i).
 int ChainPrefix(std::span<const int> sequence, std::span<const int> chain);
 
+// Transfer training (--punish-wrong): whether executed[from..] holds an onset
+// (a tick whose action is not 0 and differs from the tick before; the tick
+// before `from` is executed[from − 1], or 0 at the start) of an action that is
+// neither `expect` nor `next`. REQUIRES: from <= executed.size().
+bool HasWrongOnset(std::span<const int> executed, size_t from, int expect, int next);
+
 // A correct-rate-per-epoch chart (PNG): one line per series, epochs on x,
 // rate 0..1 on y, with a legend. Series may have different lengths.
 struct RateSeries {

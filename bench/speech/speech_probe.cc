@@ -38,11 +38,22 @@ struct Probe {
   std::string label;
   int trial = 0;
   std::vector<int> executed;
+  // Transfer training with --punish-wrong: the action the teacher expects
+  // next (0: none), and the reward given on the tick after the agent begins
+  // any other action.
+  int expect = -1;       // -1: punish nothing
+  int expect_next = 0;   // the action after it (an early start of it is not punished)
+  int punish = 0;
+  int pending_reward = 0;
+  int last_executed = 0;
+  int punished = 0;
 
   void Tick(const float* samples, int imposed) {
     sail::engine::TickInput in;
     in.audio = std::span<const float>(samples, kHopSamples);
     in.imposed_action = imposed;
+    in.reward = pending_reward;
+    pending_reward = 0;
     sail::engine::TickTelemetry t;
     sail::Status s = agent->Tick(in, &t);
     if (!s.ok()) {
@@ -50,12 +61,19 @@ struct Probe {
       std::exit(1);
     }
     executed.push_back(t.executed_action);
+    const int pair[2] = {last_executed, t.executed_action};
+    if (punish != 0 && expect >= 0 && sail::sim::HasWrongOnset(pair, 1, expect, expect_next)) {
+      pending_reward = punish;
+      ++punished;
+    }
+    last_executed = t.executed_action;
     if (csv.is_open()) {
       csv << t.tick << ',' << phase << ',' << label << ',' << trial << ',' << t.energy << ',' << t.imposed_action
           << ',' << t.executed_action << ',' << t.proposed_action << ',' << t.winner_tree << ',' << t.r_action << ','
           << t.r_confidence << ',' << t.p_action << ',' << t.p_confidence << ',' << t.l2_value << ','
           << (t.gated ? 1 : 0) << ',' << t.attention << ',' << t.eligibility_audio << ',' << t.eligibility_action
-          << ',' << t.r_value << ',' << t.r_strength << ',' << t.p_value << ',' << t.p_strength << '\n';
+          << ',' << t.r_value << ',' << t.r_strength << ',' << t.p_value << ',' << t.p_strength << ',' << t.l1_prototype
+          << '\n';
     }
   }
   void Say(const std::vector<float>& pcm) {
@@ -81,6 +99,7 @@ int main(int argc, char** argv) {
   double hint_pause = 0;
   int hint_wait = 0;
   int hints_skipped = 0;
+  int punish_wrong = 0;
   std::string corpus_dir, basic_spec, train_list = "0,1,2", test_list = "3,4,5", speakers_list, csv_path;
   std::vector<std::string> params, ablate;
   int epochs = 1, action_ticks = 20;
@@ -94,6 +113,8 @@ int main(int argc, char** argv) {
   app.add_option("--hint-wait", hint_wait,
                  "ticks the teacher waits for the agent to begin a hint's action on its own before speaking the hint "
                  "(0: always speak it)");
+  app.add_option("--punish-wrong", punish_wrong,
+                 "transfer training: reward (-1) given when the agent begins an action other than the chain's next");
   app.add_option("--train-reps", train_list);
   app.add_option("--test-reps", test_list);
   app.add_option("--speakers", speakers_list);
@@ -146,7 +167,7 @@ int main(int argc, char** argv) {
   if (!csv_path.empty()) {
     probe.csv.open(csv_path);
     probe.csv << "tick,phase,label,trial,energy,imposed,executed,proposed,winner,r_action,r_conf,p_action,p_conf,"
-                 "l2_value,gated,attention,elig_audio,elig_action,r_value,r_strength,p_value,p_strength\n";
+                 "l2_value,gated,attention,elig_audio,elig_action,r_value,r_strength,p_value,p_strength,proto\n";
   }
   std::map<std::string, std::vector<float>> cache;
   auto audio = [&](const std::string& label, const std::string& spk, int rep) -> const std::vector<float>& {
@@ -229,11 +250,16 @@ int main(int argc, char** argv) {
       const auto& [s, rep] = items[k / composite.size()];
       probe.label = c.label;
       ++probe.trial;
+      probe.punish = punish_wrong;
+      probe.expect = c.chain[0];
+      probe.expect_next = c.chain.size() > 1 ? c.chain[1] : 0;
       probe.Say(audio(c.label, s, rep));
       probe.executed.clear();
       probe.Silence(static_cast<int>(hint_pause * kSampleRate / kHopSamples));
       for (size_t hi = 0; hi < c.hints.size(); ++hi) {
         const std::string& h = c.hints[hi];
+        probe.expect = c.chain[hi];
+        probe.expect_next = hi + 1 < c.chain.size() ? c.chain[hi + 1] : 0;
         // --hint-wait: the paper's step 2)/4) teacher does not speak a hint
         // whose action the agent already began on its own (at the end of the
         // previous action, or after the command).
@@ -257,8 +283,12 @@ int main(int argc, char** argv) {
           if (seen && probe.executed.back() == 0) break;
         }
       }
+      probe.expect = 0;
+      probe.expect_next = 0;
       probe.Silence(gap_ticks);
+      probe.expect = -1;
     }
+    probe.punish = 0;
     probe.agent->SetFrozen(true);
     probe.phase = "transfer-test";
     std::vector<int> holds(4, 0);
@@ -283,6 +313,8 @@ int main(int argc, char** argv) {
       }
     }
     if (hint_wait > 0) std::printf(" hints skipped %d", hints_skipped);
+    if (punish_wrong != 0) std::printf(" punished %d", probe.punished);
+    probe.punished = 0;
     hints_skipped = 0;
     std::printf(" C.R. %.2f %.2f %.2f %.2f\n", 1.0 * holds[0] / n, 1.0 * holds[1] / n, 1.0 * holds[2] / n,
                 1.0 * holds[3] / n);

@@ -153,6 +153,7 @@ class AgentImpl final : public Agent {
       out->r_value = ct.r_value;
       out->p_value = ct.p_value;
       out->r_strength = ct.r_strength;
+      out->l1_prototype = ct.l1_prototype;
       out->p_strength = ct.p_strength;
     }
     return Status::Ok();

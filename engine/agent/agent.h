@@ -92,6 +92,7 @@ struct TickTelemetry {
   int winner_tree = -1;          // whose primed context won: 0 = R, 1 = P, -1 none
   float r_value = 0, p_value = 0;        // the two trees' best entries' primed values
   float r_strength = 0, p_strength = 0;  // and their largest primed-action components
+  uint32_t l1_prototype = 0xffffffffu;   // level 1's recalled P-tree prototype (R if no P-tree)
 };
 
 class Agent {

@@ -8,16 +8,20 @@ namespace sail::engine {
 
 namespace {
 
-int ArgmaxAction(std::span<const float> a, double action_min) {
+int ArgmaxAction(std::span<const float> a, double action_min, double action_share) {
   int best = -1;
   float bv = 0;
+  double positive = 0;
   for (size_t i = 0; i < a.size(); ++i) {
+    if (a[i] > 0) positive += a[i];
     if (best < 0 || a[i] > bv) {
       best = static_cast<int>(i);
       bv = a[i];
     }
   }
-  return (best >= 0 && bv >= action_min) ? best + 1 : 0;
+  if (best < 0 || bv < action_min) return 0;
+  if (action_share > 0 && bv < action_share * positive) return 0;
+  return best + 1;
 }
 
 void Blend(std::span<float> dst, std::span<const float> src, double w) {
@@ -73,7 +77,7 @@ void Lbe::RecallTree(Regressor* tree, std::span<const float> x, TreeRecall* out,
     }
   }
   const PrimedEntry best = list.at(out->slot);
-  out->action = ArgmaxAction(best.action(), params_.value.action_min);
+  out->action = ArgmaxAction(best.action(), params_.value.action_min, params_.value.action_share);
   for (float a : best.action()) out->strength = std::max(out->strength, a);
   sensation->assign(best.sensation().begin(), best.sensation().end());
 }
@@ -160,7 +164,90 @@ StatusOr<Lbe::Ref> Lbe::LearnTree(Regressor* tree, bool is_p, const LbeLearnInpu
   return Ref{res.prototype, slot, e.stamp()};
 }
 
+void Lbe::SweepLookahead() {
+  if (puq_.size() < puq_.length() || puq_.size() < 2) return;
+  PrimedEntry oldest(nullptr, layout_);
+  const PuqItem& first = puq_.at(0);
+  if (!Resolve(ptree_.get(), Ref{first.prototype, first.slot, first.stamp}, &oldest)) return;
+  const double g = puq_params_.gamma;
+  const bool support = params_.value.r_support != 0;
+  const bool exclude_self = puq_params_.lookahead == 2;
+  // Value, right to left: B_j = max(v(j), r_j + γ·B_(j+1)), B_newest =
+  // v(newest): the best discounted value reachable from item j. Item 0's
+  // target is r_0 + γ·B_1.
+  double best = 0;
+  // Action: the item j that maximises γ^j · (its clear strength), the largest
+  // component of a_p(j) when it passes action_share (else 0). The value's
+  // winner is often an ambiguous context (a word onset that precedes every
+  // word): taking the action from it would blur a clear one behind it.
+  double clear_best = 0;
+  int clear_from = -1;
+  // The sensation travels with the value's winner (−1: none).
+  int from = -1;
+  PrimedEntry e(nullptr, layout_);
+  for (int j = puq_.size() - 1; j >= 1; --j) {
+    const PuqItem& it = puq_.at(j);
+    const bool ok = Resolve(ptree_.get(), Ref{it.prototype, it.slot, it.stamp}, &e);
+    // lookahead = 2: the oldest entry's own later visits relay but are not a
+    // source, so an entry cannot be its own future (a long silence would keep
+    // whatever value it once had, and a context shared by consecutive trials
+    // would close a loop from one trial to the next).
+    const bool self =
+        exclude_self && it.prototype == first.prototype && it.slot == first.slot && it.stamp == first.stamp;
+    if (ok && !self) {
+      double top = 0, positive = 0;
+      for (float a : e.action()) {
+        top = std::max<double>(top, a);
+        if (a > 0) positive += a;
+      }
+      const double share = params_.value.action_share;
+      const double clear = (share > 0 && top < share * positive) ? 0.0 : top * std::pow(g, j);
+      if (clear > 0 && clear >= clear_best) {
+        clear_best = clear;
+        clear_from = j;
+      }
+    }
+    double v = ok && !self ? e.value() : -HUGE_VAL;
+    if (support && !self) v = std::max<double>(v, it.support);
+    if (j == puq_.size() - 1) {
+      const bool source = v > -HUGE_VAL;
+      best = source ? v : it.reward;
+      from = source && ok ? j : -1;
+      continue;
+    }
+    const double ahead = it.reward + g * best;
+    if (v >= ahead) {
+      best = v;
+      from = ok ? j : -1;
+    } else {
+      best = ahead;
+    }
+  }
+  const double target = first.reward + g * best;
+  const uint32_t n = std::min(oldest.n() + 1, puq_params_.n_cap);
+  oldest.set_n(n);
+  const double w = PuqWeight(n, puq_params_);
+  oldest.set_value(static_cast<float>((1.0 - w) * oldest.value() + w * target));
+  if (from >= 1) {
+    const PuqItem& src = puq_.at(from);
+    if (Resolve(ptree_.get(), Ref{src.prototype, src.slot, src.stamp}, &e)) {
+      PuqBlend(oldest.sensation(), e.sensation(), std::pow(g, from), w);
+    }
+  }
+  const PuqItem& src = puq_.at(clear_from >= 1 ? clear_from : 0);
+  if (clear_from >= 1 && Resolve(ptree_.get(), Ref{src.prototype, src.slot, src.stamp}, &e)) {
+    PuqBlend(oldest.action(), e.action(), std::pow(g, clear_from), w);
+  } else {
+    // Nothing clear follows within the queue: the primed action fades.
+    for (float& a : oldest.action()) a = static_cast<float>((1.0 - w) * a);
+  }
+}
+
 void Lbe::Sweep() {
+  if (puq_params_.lookahead != 0) {
+    SweepLookahead();
+    return;
+  }
   for (int i = puq_.size() - 2; i >= 0; --i) {
     const PuqItem& a = puq_.at(i);
     const PuqItem& b = puq_.at(i + 1);

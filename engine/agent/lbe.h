@@ -117,6 +117,8 @@ class Lbe {
   // Learns x in `tree`, returns the entry serving the executed action.
   StatusOr<Ref> LearnTree(Regressor* tree, bool is_p, const LbeLearnInput& in);
   void Sweep();
+  // puq.lookahead = 1: updates the oldest item of a full queue (params.h).
+  void SweepLookahead();
 
   std::string name_;
   PrimedLayout layout_;

@@ -30,6 +30,7 @@ Status ValidateParams(const AgentParams& p) {
     if (!(q->gamma > 0 && q->gamma <= 1)) return bad("puq.gamma");
     if (!(q->mu >= 0 && q->mu < 100)) return bad("puq.mu");
     if (q->n_cap < 1) return bad("puq.n_cap");
+    if (q->lookahead < 0 || q->lookahead > 2) return bad("puq.lookahead");
   }
   if (p.primed.capacity < 1 || p.primed.capacity > 64) return bad("primed.capacity");
   const int b = p.primed.sensation_blocks;
@@ -40,6 +41,7 @@ Status ValidateParams(const AgentParams& p) {
   if (!(v.epsilon > 0)) return bad("value.epsilon");
   if (!std::isfinite(v.theta)) return bad("value.theta");
   if (!(v.action_min >= 0)) return bad("value.action_min");
+  if (!(v.action_share >= 0 && v.action_share <= 1)) return bad("value.action_share");
   if (!std::isfinite(v.gate)) return bad("value.gate");
   if (!(v.credit_weight >= 0 && v.credit_weight <= 1)) return bad("value.credit_weight");
   if (!(v.internal_weight >= 0 && v.internal_weight <= 1)) return bad("value.internal_weight");
@@ -72,6 +74,7 @@ std::vector<std::pair<std::string, FieldPtr>> Fields(AgentParams& p) {
     f.emplace_back(std::string(pre) + "gamma", &q->gamma);
     f.emplace_back(std::string(pre) + "mu", &q->mu);
     f.emplace_back(std::string(pre) + "n_cap", &q->n_cap);
+    f.emplace_back(std::string(pre) + "lookahead", &q->lookahead);
   }
   f.emplace_back("primed.capacity", &p.primed.capacity);
   f.emplace_back("primed.sensation_blocks", &p.primed.sensation_blocks);
@@ -80,6 +83,7 @@ std::vector<std::pair<std::string, FieldPtr>> Fields(AgentParams& p) {
   f.emplace_back("value.epsilon", &p.value.epsilon);
   f.emplace_back("value.theta", &p.value.theta);
   f.emplace_back("value.action_min", &p.value.action_min);
+  f.emplace_back("value.action_share", &p.value.action_share);
   f.emplace_back("value.gate", &p.value.gate);
   f.emplace_back("value.credit_weight", &p.value.credit_weight);
   f.emplace_back("value.internal_weight", &p.value.internal_weight);
@@ -186,6 +190,10 @@ void HashParams(const AgentParams& p, Hasher& h) {
   // Hashed only when set, so that every state hash of the default agent is
   // the one it was before this experiment existed.
   if (p.context.action_history != 0) h.UpdateI64(p.context.action_history);
+  for (const PuqParams* q : {&p.puq1, &p.puq2}) {
+    if (q->lookahead != 0) h.UpdateI64(q->lookahead + 100);
+  }
+  if (p.value.action_share != 0) h.UpdateF64(p.value.action_share);
   h.UpdateI64(p.primed.capacity);
   h.UpdateI64(p.primed.sensation_blocks);
   h.UpdateF64(p.primed.action_match);

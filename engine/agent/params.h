@@ -27,6 +27,22 @@ struct PuqParams {
   // least (1 + μ)/n_cap (the amnesic mean's "plasticity floor"); without it an
   // entry updated thousands of times could never be re-taught or extinguished.
   uint32_t n_cap = 60;
+  // 0: eq. (13)/(14) as above, every held entry updated on every tick (the
+  // paper's kernel, Fig. 11). 1: "look-ahead" (docs/agent.md, session 4): each
+  // entry is updated once per pass, when it is the oldest of a full queue:
+  //   value  towards r_0 + γ·B_1,  B_j = max(v(j), r_j + γ·B_(j+1)),
+  //          B_newest = v(newest): the best discounted value that followed
+  //          it within the queue, so value crosses the whole queue in one
+  //          pass (eq. 13's sweep moves it ~1.5 ticks per pass on speech);
+  //   action towards γ^j·a_p(j) of the item j that maximises γ^j times its
+  //          clear strength (the largest component of a_p(j) if it passes
+  //          value.action_share, else 0), so an ambiguous context on the
+  //          way (a word onset) does not blur a clear action behind it; with
+  //          no clear item, a_p fades by (1 − w);
+  //   n counts these updates. 2: as 1, and an entry's own later visits in
+  //   the queue are not a source of its value or action (a long silence or a
+  //   context shared by consecutive trials cannot sustain itself).
+  int lookahead = 0;
 };
 
 // Each prototype's list of primed contexts (its payload).
@@ -42,6 +58,11 @@ struct ValueParams {
   double epsilon = 2.0;    // ε, context units (docs/agent.md "Speech": why not "a small number")
   double theta = 0.12;     // θ: an action fires iff the best c > θ
   double action_min = 0.3; // the winning entry's largest action component must reach this
+  // The winning entry's largest action component must also be at least this
+  // share of the sum of its positive components (0: off). An entry primed by
+  // several different actions (a context shared by several words) is then
+  // ambiguous and proposes nothing.
+  double action_share = 0;
   double gate = -0.05;     // level 2 passes level 1's action iff v(p2) > gate
   // Reward credit (Fig. 15): weight with which a reward overwrites the value of
   // the entry where the most recent action started (then backpropagated).

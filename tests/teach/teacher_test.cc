@@ -64,6 +64,17 @@ TEST(TeacherScoringTest, ChainPrefixCountsActionsInOrder) {
   EXPECT_EQ(ChainPrefix(std::vector<int>{}, chain), 0);
 }
 
+TEST(TeacherScoringTest, WrongOnsetIsAnActionStartOutsideExpectAndNext) {
+  const std::vector<int> ex = {0, 1, 1, 0, 2, 2, 3, 0};
+  EXPECT_TRUE(HasWrongOnset(ex, 0, 1, 2));   // 3 starts at tick 6
+  EXPECT_FALSE(HasWrongOnset(std::span<const int>(ex).first(6), 0, 1, 2));  // only 1 and 2
+  EXPECT_TRUE(HasWrongOnset(ex, 0, 2, 3));   // the onset of 1 at tick 1
+  EXPECT_FALSE(HasWrongOnset(ex, 2, 2, 3));  // from tick 2: 1 is running, not starting
+  EXPECT_TRUE(HasWrongOnset(ex, 0, 0, 0));   // after the chain every onset is wrong
+  EXPECT_FALSE(HasWrongOnset(ex, ex.size(), 0, 0));
+  EXPECT_FALSE(HasWrongOnset(std::vector<int>{0, 0, 0}, 0, 0, 0));
+}
+
 TEST(TeacherOrderTest, SeededShuffleIsAPermutationAndReproducible) {
   std::vector<size_t> a(50), b(50);
   for (size_t i = 0; i < 50; ++i) a[i] = b[i] = i;

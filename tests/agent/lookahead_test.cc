@@ -1,0 +1,207 @@
+// The look-ahead PUQ (puq.lookahead = 1, 2) and the action-share rule
+// (value.action_share), on one Lbe with brute-force trees and hand-made
+// inputs: each input is its own prototype, so every figure below follows from
+// the update rules in engine/agent/params.h alone.
+#include <cmath>
+#include <memory>
+#include <vector>
+
+#include <gtest/gtest.h>
+
+#include "engine/agent/core.h"
+#include "engine/agent/lbe.h"
+
+namespace sail::engine {
+namespace {
+
+constexpr int kK = 2;         // effectors
+constexpr int kS = 2;         // sensation floats
+constexpr int kDim = 8;       // input dimension
+constexpr int kLength = 5;    // PUQ length
+
+class LookaheadTest : public ::testing::Test {
+ protected:
+  void Make(int lookahead, double share = 0) {
+    params_ = DefaultAgentParams();
+    params_.value.action_share = share;
+    PuqParams puq = params_.puq1;
+    puq.length = kLength;
+    puq.lookahead = lookahead;
+    layout_.effectors = kK;
+    layout_.sensation_dim = kS;
+    layout_.capacity = params_.primed.capacity;
+    TreeSpec spec;
+    spec.shape = {kDim, static_cast<uint32_t>(kK + kS), static_cast<uint32_t>(layout_.payload_bytes())};
+    spec.params = params_.trees.l1;
+    spec.brute_force = true;
+    auto factory = MakeTreeFactory("");
+    spec.name = "l1.p";
+    auto p = factory(spec);
+    ASSERT_TRUE(p.ok()) << p.status().ToString();
+    lbe_ = std::make_unique<Lbe>("l1", layout_, params_, puq, nullptr, std::move(p).value());
+  }
+
+  // Input i: far from every other (distance 10·√2), so it is its own prototype.
+  static std::vector<float> X(int i) {
+    std::vector<float> x(kDim, 0.0f);
+    x[static_cast<size_t>(i % kDim)] = 10.0f;
+    return x;
+  }
+
+  // One tick: recall, then learn with `action` executed (0 = none).
+  LbeRecall Tick(int input, int action = 0, bool imposed = false) {
+    const std::vector<float> x = X(input);
+    LbeRecall rec;
+    lbe_->Recall(x, &rec);
+    std::vector<float> executed(kK, 0.0f), sensation(kS, 0.0f);
+    if (action > 0) executed[static_cast<size_t>(action - 1)] = 1.0f;
+    LbeLearnInput in;
+    in.x = x;
+    in.sensation = sensation;
+    in.executed = executed;
+    in.imposed = imposed;
+    in.action_start = imposed;
+    EXPECT_TRUE(lbe_->Learn(in).ok());
+    return rec;
+  }
+
+  LbeRecall Recall(int input) {
+    const std::vector<float> x = X(input);
+    LbeRecall rec;
+    lbe_->Recall(x, &rec);
+    return rec;
+  }
+
+  // The first entry of the prototype `input` was learned as.
+  PrimedEntry Entry(int input) {
+    const LbeRecall rec = Recall(input);
+    EXPECT_TRUE(rec.p.found);
+    PrimedList list(lbe_->ptree()->Payload(rec.p.prototype), layout_);
+    return list.at(0);
+  }
+
+  double gamma() const { return params_.puq1.gamma; }
+
+  AgentParams params_;
+  PrimedLayout layout_;
+  std::unique_ptr<Lbe> lbe_;
+};
+
+// Four idle contexts, then an imposed action: one pass carries the action's
+// value 1 back to the oldest as γ^4 (μ = 2: the first update has w = 1), and
+// the action with it. Eq. (13)'s sweep has by then updated the oldest four
+// times towards neighbours that were still 0, so it holds much less.
+TEST_F(LookaheadTest, OnePassCarriesValueAcrossTheWholeQueue) {
+  for (int mode : {1, 2}) {
+    Make(mode);
+    for (int i = 0; i < kLength - 1; ++i) Tick(i);
+    Tick(kLength - 1, 1, /*imposed=*/true);
+    const LbeRecall r = Recall(0);
+    ASSERT_TRUE(r.p.found);
+    EXPECT_NEAR(r.p.value, std::pow(gamma(), 4), 1e-5) << "mode " << mode;
+    EXPECT_EQ(r.p.action, 1) << "mode " << mode;
+    EXPECT_NEAR(r.p.strength, std::pow(gamma(), 4), 1e-5) << "mode " << mode;
+  }
+  Make(0);
+  for (int i = 0; i < kLength - 1; ++i) Tick(i);
+  Tick(kLength - 1, 1, true);
+  const LbeRecall r = Recall(0);
+  ASSERT_TRUE(r.p.found);
+  EXPECT_LT(r.p.value, 0.6 * std::pow(gamma(), 4));
+}
+
+// A valued but ambiguous context (primed half to action 1, half to 2) sits
+// between the oldest and a clear action 2: the value comes from the ambiguous
+// one (it is worth more), the action from the clear one.
+TEST_F(LookaheadTest, AnAmbiguousContextDoesNotBlurAClearActionBehindIt) {
+  Make(1, /*share=*/0.6);
+  Tick(1);  // creates the prototype of input 1, then make it ambiguous
+  PrimedEntry amb = Entry(1);
+  amb.set_value(0.999f);
+  amb.action()[0] = 0.5f;
+  amb.action()[1] = 0.5f;
+  lbe_->ResetChains();
+  Tick(0);
+  Tick(1);
+  Tick(2);
+  Tick(3);
+  Tick(4, 2, /*imposed=*/true);
+  const LbeRecall r = Recall(0);
+  ASSERT_TRUE(r.p.found);
+  EXPECT_NEAR(r.p.value, gamma() * 0.999, 1e-5);  // via the ambiguous context
+  EXPECT_EQ(r.p.action, 2);
+  EXPECT_NEAR(r.p.strength, std::pow(gamma(), 4), 1e-5);
+  // Nearer and stronger than the clear one (0.5·γ against 0.45·γ³), the
+  // ambiguous context would win the action without the share rule. (Both
+  // entries stay within action_match of "no action", so the idle ticks of
+  // the pass learn them and not new entries.)
+  for (double share : {0.0, 0.6}) {
+    Make(1, share);
+    Tick(1);
+    Tick(3);
+    amb = Entry(1);
+    amb.set_value(0.999f);
+    amb.action()[0] = 0.5f;
+    amb.action()[1] = 0.5f;
+    PrimedEntry weak = Entry(3);
+    weak.set_value(0.5f);
+    weak.action()[1] = 0.45f;
+    lbe_->ResetChains();
+    for (int i = 0; i < kLength; ++i) Tick(i);
+    PrimedEntry e = Entry(0);
+    EXPECT_NEAR(e.action()[0], share == 0 ? gamma() * 0.5 : 0.0, 1e-5) << "share " << share;
+    EXPECT_NEAR(e.action()[1], share == 0 ? gamma() * 0.5 : std::pow(gamma(), 3) * 0.45, 1e-5) << "share " << share;
+  }
+}
+
+// A run of one context with value 0.8: mode 1 lets the run sustain itself
+// (target γ·0.8), mode 2 does not (nothing else follows: target 0).
+TEST_F(LookaheadTest, ModeTwoKeepsAnEntryFromBeingItsOwnFuture) {
+  for (int mode : {1, 2}) {
+    Make(mode);
+    Tick(0);
+    Entry(0).set_value(0.8f);
+    lbe_->ResetChains();
+    for (int i = 0; i < kLength; ++i) Tick(0);
+    EXPECT_NEAR(Entry(0).value(), mode == 1 ? gamma() * 0.8 : 0.0, 1e-5) << "mode " << mode;
+  }
+}
+
+// value.action_share: an entry primed 0.5 / 0.45 proposes action 1 without
+// the rule and nothing with share 0.6 (0.5 < 0.6 · 0.95).
+TEST_F(LookaheadTest, ActionShareSilencesAnAmbiguousEntry) {
+  for (double share : {0.0, 0.6}) {
+    Make(0, share);
+    Tick(0);
+    PrimedEntry e = Entry(0);
+    e.set_value(1.0f);
+    e.action()[0] = 0.5f;
+    e.action()[1] = 0.45f;
+    const LbeRecall r = Recall(0);
+    ASSERT_TRUE(r.p.found);
+    EXPECT_EQ(r.p.action, share == 0 ? 1 : 0) << "share " << share;
+  }
+}
+
+TEST(LookaheadParamsTest, ValidatedAndHashedOnlyWhenSet) {
+  AgentParams p = DefaultAgentParams();
+  Hasher h0;
+  HashParams(p, h0);
+  ASSERT_TRUE(SetParam(&p, "puq1.lookahead", "3").ok());
+  EXPECT_FALSE(ValidateParams(p).ok());
+  ASSERT_TRUE(SetParam(&p, "puq1.lookahead", "1").ok());
+  EXPECT_TRUE(ValidateParams(p).ok());
+  Hasher h1;
+  HashParams(p, h1);
+  EXPECT_NE(h0.Digest(), h1.Digest());
+  p = DefaultAgentParams();
+  ASSERT_TRUE(SetParam(&p, "value.action_share", "1.5").ok());
+  EXPECT_FALSE(ValidateParams(p).ok());
+  // The defaults hash as they did before these knobs existed: both are off.
+  p = DefaultAgentParams();
+  EXPECT_EQ(p.puq1.lookahead, 0);
+  EXPECT_EQ(p.value.action_share, 0);
+}
+
+}  // namespace
+}  // namespace sail::engine
