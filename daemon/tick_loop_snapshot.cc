@@ -357,6 +357,15 @@ bool IsArena(const std::vector<std::string>& names, const std::string& n) {
   return std::binary_search(names.begin(), names.end(), n + ".sum");
 }
 
+// The arena whose side file n is ("<arena>.sum" with "<arena>" among names),
+// or "" if n is not one.
+std::string IsSideFile(const std::vector<std::string>& names, const std::string& n) {
+  constexpr std::string_view kSuffix = ".sum";
+  if (n.size() <= kSuffix.size() || std::string_view(n).substr(n.size() - kSuffix.size()) != kSuffix) return "";
+  std::string arena = n.substr(0, n.size() - kSuffix.size());
+  return std::binary_search(names.begin(), names.end(), arena) ? arena : "";
+}
+
 }  // namespace
 
 StatusOr<std::vector<std::unique_ptr<storage::PagedFile>>> TickLoop::OpenLiveFiles(ArenaSums* sums_now,
@@ -396,6 +405,24 @@ StatusOr<std::vector<std::unique_ptr<storage::PagedFile>>> TickLoop::OpenLiveFil
           marked = true;
         }
         if (sums_now != nullptr) (*sums_now)[name] = std::move(*sums);
+      }
+    } else if (const std::string arena = IsSideFile(names, name); !arena.empty() && sums_now != nullptr) {
+      // The side file of an arena diffed above (names sort "<a>" before
+      // "<a>.sum"): "SAILSUM1" | u64 chunks | chunks x u64 | u64 checksum.
+      // Entry c sits at 16 + 8c, so only the pages of changed entries, the
+      // count field and the tail (new entries, the trailing checksum) can
+      // differ from the head's copy.
+      const auto base = sums_base_.find(arena);
+      const auto now = sums_now->find(arena);
+      if (base != sums_base_.end() && now != sums_now->end() && now->second.size() >= base->second.size()) {
+        const std::vector<uint64_t>& b = base->second;
+        const std::vector<uint64_t>& n = now->second;
+        f->MarkDirty(0, 16);
+        for (uint64_t c = 0; c < b.size(); ++c) {
+          if (b[c] != n[c]) f->MarkDirty(16 + c * 8, 8);
+        }
+        f->MarkDirty(16 + b.size() * 8, (n.size() - b.size()) * 8 + 8);
+        marked = true;
       }
     }
     if (!marked) f->MarkAllDirty();

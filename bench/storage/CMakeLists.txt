@@ -5,7 +5,7 @@ sail_warnings(snapshot_bench)
 # A saild memory directory with >= N MiB of trees (daemon_gb_bench.sh).
 if(TARGET sail_agent)
   add_executable(prefill_trees prefill_trees.cc)
-  target_link_libraries(prefill_trees PRIVATE sail_daemon sail_agent sail_storage_live CLI11::CLI11)
+  target_link_libraries(prefill_trees PRIVATE sail_daemon sail_agent sail_audio sail_storage_live CLI11::CLI11)
   sail_warnings(prefill_trees)
   target_compile_options(prefill_trees PRIVATE -Wno-null-dereference)
 endif()

@@ -7,8 +7,11 @@
 # impose, silence); then three `snapshot create --json` report capture_ms (the
 # tick thread is held for that long), commit_ms (writer thread), bytes and
 # written_bytes; a rollback to the base snapshot and its undo are timed.
-#   bash bench/storage/daemon_gb_bench.sh [BUILD_DIR] [MEMORY_MB] [SECONDS] [WAV_DIR]
-# Defaults: build/release, 1024, 60, /work/shared/fsdd/recordings (by path only).
+#   bash bench/storage/daemon_gb_bench.sh [BUILD_DIR] [MEMORY_MB] [SECONDS] [WAV_DIR] [PREFILL]
+# Defaults: build/release, 1024, 60, /work/shared/fsdd/recordings (by path only),
+# synthetic. PREFILL = synthetic (direct Learn of clustered vectors: deep
+# trees) or speech (the agent itself learns WAV_DIR's recordings until the
+# size is reached: the trees it really builds); prefill_trees.cc explains both.
 # Needs ~3x MEMORY_MB of free disk under ${TMPDIR:-/tmp}.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
@@ -16,12 +19,13 @@ build=${1:-build/release}
 memory_mb=${2:-1024}
 seconds=${3:-60}
 wavs=${4:-/work/shared/fsdd/recordings}
+prefill=${5:-synthetic}
 SAIL_BUILD_DIR=$build SAIL_JOBS=${SAIL_JOBS:-2} bash scripts/build.sh release saild sailctl prefill_trees >/dev/null
 tmp=$(mktemp -d)
 pid=
 trap '[ -n "$pid" ] && kill $pid 2>/dev/null; wait 2>/dev/null || true; rm -rf "$tmp"' EXIT
 t0=$(date +%s.%N)
-"$build/bench/storage/prefill_trees" --memory "$tmp/mem" --memory-mb "$memory_mb" 2>/dev/null
+"$build/bench/storage/prefill_trees" --memory "$tmp/mem" --memory-mb "$memory_mb" --data "$prefill" --wavs "$wavs"
 echo "prefill + base snapshot: $(python3 -c "print(round($(date +%s.%N) - $t0, 1))") s"
 t0=$(date +%s.%N)
 "$build/daemon/saild" --memory "$tmp/mem" --clock stepped 2>"$tmp/saild.log" &

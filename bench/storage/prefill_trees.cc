@@ -5,18 +5,33 @@
 // What it does, in the order saild would see it:
 //  1. opens the agent once over DIR/live (as saild does: the no-sync live file
 //     system), which creates the trees with their real shapes and parameters;
-//  2. closes it and pre-fills each tree by direct Learn() calls (as
-//     bench/agent/agent_bench does) with synthetic clustered vectors of the
-//     trees' own dimensions, round-robin over the trees, until the trees'
-//     files hold --memory-mb MiB (sum of Stats().memory_bytes);
+//  2. pre-fills the trees until their files hold --memory-mb MiB (sum of
+//     Stats().memory_bytes), with --data
+//     - synthetic (default): closes the agent and calls each tree's Learn()
+//       directly (as bench/agent/agent_bench does) with synthetic clustered
+//       vectors of the trees' own dimensions, round-robin over the trees. Such
+//       vectors make deep trees (depth 74-78 at 1 GB): every Learn rewrites
+//       the node records along a path that long;
+//     - speech: the agent itself learns, tick by tick through Agent::Tick
+//       (front end, attention, both levels, PUQ), from the recordings in
+//       --wavs (read by path, e.g. the FSDD; never copied), each followed by
+//       10 ticks of an imposed action (digit % K + 1, as daemon_gb_bench.sh
+//       teaches) and 0.3 s of silence. The corpus is replayed until the size
+//       is reached; pass p starts every recording (p * 53) % 200 samples later
+//       in the hop and at gain 1 - 0.05 (p % 7), so a replay gives new frames
+//       as a re-utterance would, not the same contexts again. The trees are
+//       then the ones the agent builds from real speech (--max-ticks bounds
+//       it: if the size is not reached, the size reached is reported);
 //  3. reopens the agent over them (every chunk verified), builds the real
 //     TickLoop with the journal and the snapshot store bound exactly as
 //     daemon/main.cc binds them, and takes snapshot "base" through
 //     TickLoop::SnapshotCreate. saild --memory DIR then starts from it.
-// The prefill is not learning the agent did; only the sizes matter here.
+// The synthetic prefill is not learning the agent did; the speech one is.
 //
 //   build/release/bench/storage/prefill_trees --memory DIR --memory-mb 1024
+#include <algorithm>
 #include <chrono>
+#include <cstdlib>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -28,6 +43,7 @@
 
 #include <CLI/CLI.hpp>
 
+#include "audio/audio_file.h"
 #include "daemon/tick_loop.h"
 #include "engine/agent/agent.h"
 #include "engine/ihdr/open_regressor.h"
@@ -49,7 +65,103 @@ int Fail(const std::string& what, const Status& s) {
   return 1;
 }
 
-int Run(const std::string& memory, uint64_t memory_mb, int effectors, uint64_t seed) {
+uint64_t TreeBytes(const engine::Agent& a) {
+  uint64_t b = 0;
+  for (const auto& t : a.Trees()) b += t.stats.memory_bytes;
+  return b;
+}
+
+void PrintTrees(const engine::Agent& a) {
+  for (const auto& t : a.Trees()) {
+    std::printf("prefill_trees: %s: %llu prototypes, %llu nodes, depth %u, %.1f MiB\n", t.name.c_str(),
+                static_cast<unsigned long long>(t.stats.prototypes), static_cast<unsigned long long>(t.stats.nodes),
+                t.stats.depth, static_cast<double>(t.stats.memory_bytes) / (1 << 20));
+  }
+}
+
+// The speech prefill (header comment, --data speech): the agent learns from
+// the recordings until its trees hold target bytes or max_ticks ran.
+int SpeechPrefill(const engine::AgentConfig& cfg, const std::string& wavs, uint64_t target, uint64_t max_ticks) {
+  std::vector<fs::path> files;
+  for (const auto& e : fs::directory_iterator(wavs)) {
+    if (e.path().extension() == ".wav") files.push_back(e.path());
+  }
+  std::sort(files.begin(), files.end());
+  if (files.empty()) {
+    std::fprintf(stderr, "prefill_trees: no .wav files in %s\n", wavs.c_str());
+    return 1;
+  }
+  std::vector<std::vector<float>> audio;
+  std::vector<int> digit;
+  for (const auto& f : files) {
+    auto b = audio::ReadAudioFile(f.string());
+    if (!b.ok()) return Fail("reading " + f.string(), b.status());
+    audio.push_back(std::move(b->samples));
+    digit.push_back(std::atoi(f.filename().string().c_str()));
+  }
+  auto a = engine::Agent::Open(cfg);
+  if (!a.ok()) return Fail("opening the agent", a.status());
+  engine::Agent& agent = **a;
+  const int k = agent.effectors();
+  const auto t0 = Clock::now();
+  std::vector<float> hop(engine::kHopSamples, 0.0f);
+  uint64_t ticks = 0, bytes = TreeBytes(agent), utterances = 0;
+  engine::TickTelemetry tel;
+  auto tick = [&](int imposed) -> Status {
+    engine::TickInput in;
+    in.audio = hop;
+    in.imposed_action = imposed;
+    SAIL_RETURN_IF_ERROR(agent.Tick(in, &tel));
+    if (++ticks % 2000 == 0) {
+      bytes = TreeBytes(agent);
+      if (ticks % 20000 == 0) {
+        std::fprintf(stderr, "prefill_trees: %llu ticks, %llu utterances, %.0f MiB, %.0f s\n",
+                     static_cast<unsigned long long>(ticks), static_cast<unsigned long long>(utterances),
+                     static_cast<double>(bytes) / (1 << 20), Seconds(t0));
+      }
+    }
+    return Status::Ok();
+  };
+  for (uint64_t pass = 0; bytes < target && ticks < max_ticks; ++pass) {
+    const size_t lead = (pass * 53) % engine::kHopSamples;
+    const float gain = 1.0f - 0.05f * static_cast<float>(pass % 7);
+    for (size_t u = 0; u < audio.size() && bytes < target && ticks < max_ticks; ++u) {
+      // The utterance, after `lead` zeros, cut into hops (the last one
+      // zero-padded, as the tick loop pads with silence).
+      std::vector<float> x(lead, 0.0f);
+      for (float v : audio[u]) x.push_back(gain * v);
+      for (size_t at = 0; at < x.size(); at += engine::kHopSamples) {
+        std::fill(hop.begin(), hop.end(), 0.0f);
+        std::copy(x.begin() + static_cast<std::ptrdiff_t>(at),
+                  x.begin() + static_cast<std::ptrdiff_t>(std::min(x.size(), at + engine::kHopSamples)), hop.begin());
+        if (Status s = tick(0); !s.ok()) return Fail("tick", s);
+      }
+      std::fill(hop.begin(), hop.end(), 0.0f);
+      for (int i = 0; i < 10; ++i) {
+        if (Status s = tick(digit[u] % k + 1); !s.ok()) return Fail("tick", s);
+      }
+      for (int i = 0; i < 16; ++i) {  // 0.3 s
+        if (Status s = tick(0); !s.ok()) return Fail("tick", s);
+      }
+      ++utterances;
+    }
+  }
+  bytes = TreeBytes(agent);
+  if (Status s = agent.Flush(); !s.ok()) return Fail("flushing the trees", s);
+  PrintTrees(agent);
+  std::printf("prefill_trees: speech: %llu ticks (%.0f s of agent time), %llu utterances from %zu files, %.1f MiB in "
+              "%.1f s%s\n",
+              static_cast<unsigned long long>(ticks), static_cast<double>(ticks) * engine::kHopSamples / engine::kSampleRate,
+              static_cast<unsigned long long>(utterances), files.size(), static_cast<double>(bytes) / (1 << 20),
+              Seconds(t0), bytes < target ? " (size NOT reached: --max-ticks)" : "");
+  return 0;
+}
+
+int SyntheticPrefill(const engine::AgentConfig& cfg, const std::string& live, uint64_t target, uint64_t seed);
+int BaseSnapshot(const engine::AgentConfig& cfg, const std::string& memory, const std::string& live);
+
+int Run(const std::string& memory, uint64_t memory_mb, int effectors, uint64_t seed, const std::string& data,
+        const std::string& wavs, uint64_t max_ticks) {
   const std::string live = memory + "/live";
   if (fs::exists(memory)) {
     std::fprintf(stderr, "prefill_trees: %s exists; give a new directory\n", memory.c_str());
@@ -64,6 +176,16 @@ int Run(const std::string& memory, uint64_t memory_mb, int effectors, uint64_t s
     if (!a.ok()) return Fail("creating the agent", a.status());
     if (Status s = (*a)->Flush(); !s.ok()) return Fail("flushing the new trees", s);
   }
+  if (data == "speech") {
+    if (int rc = SpeechPrefill(cfg, wavs, memory_mb << 20, max_ticks); rc != 0) return rc;
+  } else if (int rc = SyntheticPrefill(cfg, live, memory_mb << 20, seed); rc != 0) {
+    return rc;
+  }
+  return BaseSnapshot(cfg, memory, live);
+}
+
+// The synthetic prefill (header comment, --data synthetic).
+int SyntheticPrefill(const engine::AgentConfig& cfg, const std::string& live, uint64_t target, uint64_t seed) {
   std::vector<std::unique_ptr<engine::Regressor>> trees;
   std::vector<std::string> names;
   for (const auto& e : fs::directory_iterator(live)) {
@@ -89,7 +211,6 @@ int Run(const std::string& memory, uint64_t memory_mb, int effectors, uint64_t s
       for (float& v : c) v = 4.0f * nd(g);
     }
   }
-  const uint64_t target = memory_mb << 20;
   const auto t0 = Clock::now();
   uint64_t bytes = 0, samples = 0;
   std::vector<float> x, y;
@@ -124,9 +245,12 @@ int Run(const std::string& memory, uint64_t memory_mb, int effectors, uint64_t s
   trees.clear();
   std::printf("prefill_trees: %llu samples per tree, %.1f MiB in %.1f s\n", static_cast<unsigned long long>(samples),
               static_cast<double>(bytes) / (1 << 20), Seconds(t0));
+  return 0;
+}
 
-  // The base snapshot, through the daemon's own code (TickLoop), bound as
-  // daemon/main.cc binds it.
+// The base snapshot, through the daemon's own code (TickLoop), bound as
+// daemon/main.cc binds it.
+int BaseSnapshot(const engine::AgentConfig& cfg, const std::string& memory, const std::string& live) {
   Env* env = Env::Default();
   auto store = storage::SnapshotStore::Open(env, memory + "/store");
   if (!store.ok()) return Fail("opening the store", store.status());
@@ -172,6 +296,13 @@ int main(int argc, char** argv) {
   app.add_option("--memory-mb", memory_mb, "MiB the trees' files hold at least");
   app.add_option("--effectors", effectors, "K (saild's default is 4)");
   app.add_option("--seed", seed, "RNG seed of the synthetic data");
+  std::string data = "synthetic";
+  std::string wavs = "/work/shared/fsdd/recordings";
+  uint64_t max_ticks = 5'000'000;
+  app.add_option("--data", data, "synthetic (direct Learn of clustered vectors) or speech (the agent learns --wavs)")
+      ->check(CLI::IsMember({"synthetic", "speech"}));
+  app.add_option("--wavs", wavs, "directory of .wav recordings for --data speech (read by path)");
+  app.add_option("--max-ticks", max_ticks, "--data speech stops after this many ticks even below --memory-mb");
   CLI11_PARSE(app, argc, argv);
-  return sail::Run(memory, memory_mb, effectors, seed);
+  return sail::Run(memory, memory_mb, effectors, seed, data, wavs, max_ticks);
 }

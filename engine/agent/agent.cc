@@ -36,7 +36,10 @@ namespace {
 //   u64 StateHash at save | u64 body length | body | u64 Checksum64(all before)
 constexpr std::string_view kStateMagic = "SAILAGS1";
 // v2: PUQ items carry the R-tree support (value.r_support).
-constexpr uint32_t kStateVersion = 2;
+// v3: the saved StateHash is "sail.agent.v2" (trees hashed through their
+// arenas' chunk checksums, docs/agent.md "Determinism"); the body is v2's, but
+// a v2 blob's hash cannot be checked by this build, so it is refused by version.
+constexpr uint32_t kStateVersion = 3;
 constexpr size_t kStateHeaderBytes = 8 + 4 + 4 + 1 + 8 + 8;
 
 }  // namespace
@@ -165,7 +168,7 @@ class AgentImpl final : public Agent {
 
   uint64_t StateHash() const override {
     Hasher h;
-    h.UpdateString("sail.agent.v1");
+    h.UpdateString("sail.agent.v2");
     core_->HashState(h);
     mfcc_.HashState(h);
     norm_.HashState(h);

@@ -279,7 +279,7 @@ void TwoLevelCore::SetFrozen(bool frozen) {
 
 uint64_t TwoLevelCore::LearnedHash() const {
   Hasher h;
-  h.UpdateString("sail.agent.learned.v1");
+  h.UpdateString("sail.agent.learned.v2");
   h.UpdateI64(k_);
   h.UpdateU64((ablate_.ptree ? 1u : 0u) | (ablate_.attention ? 2u : 0u) | (ablate_.level2 ? 4u : 0u) |
               (ablate_.ihdr ? 8u : 0u));

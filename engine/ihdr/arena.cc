@@ -9,7 +9,9 @@ namespace sail::engine::ihdr {
 namespace {
 
 constexpr size_t kPage = 4096;
-constexpr uint64_t kChunkTargetBytes = 64 * 1024;
+// One chunk ≈ one page: a changed record costs its own page in Flush(),
+// HashContent() and a snapshot's diff, not 64 KiB (docs/storage.md §8c).
+constexpr uint64_t kChunkTargetBytes = kPage;
 constexpr uint64_t kMaxGrowthBytes = 256ull << 20;
 constexpr char kSumMagic[8] = {'S', 'A', 'I', 'L', 'S', 'U', 'M', '1'};
 
@@ -189,7 +191,7 @@ uint64_t Arena::ChunkChecksum(uint64_t c) const noexcept {
 
 void Arena::ClearDirty() noexcept { std::fill(dirty_.begin(), dirty_.end(), 0); }
 
-Status Arena::Flush() {
+void Arena::RefreshSums() const noexcept {
   const uint64_t chunks = chunk_count();
   for (uint64_t w = 0; w < stale_.size(); ++w) {
     uint64_t bits = stale_[w];
@@ -200,6 +202,21 @@ Status Arena::Flush() {
     }
     stale_[w] = 0;
   }
+}
+
+void Arena::HashContent(Hasher& h) const noexcept {
+  RefreshSums();
+  const uint64_t chunks = chunk_count();
+  h.UpdateString("sail.arena.v1");
+  h.UpdateU64(stride_);
+  h.UpdateU64(count_);
+  h.UpdateU64(records_per_chunk_);
+  if (chunks > 0) h.Update(sums_.data(), chunks * sizeof(uint64_t));
+}
+
+Status Arena::Flush() {
+  RefreshSums();
+  const uint64_t chunks = chunk_count();
   if (fd_ < 0) return Status::Ok();
   SAIL_RETURN_IF_ERROR(fs_->SyncMapped(base_, mapped_));
   const std::vector<std::byte> sum = SumFile(sums_, chunks);

@@ -7,10 +7,13 @@
 // and a side file "<path>.sum": the XXH3 checksum (Checksum64) of every chunk of
 // records_per_chunk records, written atomically at Flush(). Open() verifies the
 // header checksum, the side file's own checksum and every chunk, so a flipped
-// byte anywhere is reported as kCorruption.
+// byte anywhere is reported as kCorruption. A new arena's chunk is about one
+// 4 KiB page of records (max(1, 4096 / stride) records); a file keeps the
+// records_per_chunk it was created with (older files: 64 KiB chunks).
 //
 // Change tracking: every mutable access marks its chunk in two bitmaps:
-//   stale  — checksum must be recomputed at the next Flush() (cleared by it);
+//   stale  — checksum must be recomputed at the next Flush() or HashContent()
+//            (cleared by either);
 //   dirty  — changed since the last ClearDirty() (for page snapshots, storage/).
 //
 // Spans/pointers returned by record()/mutable_record() stay valid until the next
@@ -27,6 +30,7 @@
 #include <vector>
 
 #include "engine/ihdr/file.h"
+#include "util/hash.h"
 #include "util/status.h"
 
 namespace sail::engine::ihdr {
@@ -96,6 +100,15 @@ class Arena {
   // header. No-op for anonymous arenas except clearing the stale bits.
   Status Flush();
 
+  // Folds the records' content into h: "sail.arena.v1", stride, count,
+  // records_per_chunk, then the Checksum64 of every chunk in order. Only the
+  // chunks marked since the last Flush()/HashContent() are checksummed again
+  // (the others' checksums are kept current in memory), so the cost follows
+  // what changed plus 8 bytes per chunk. Equal records (and chunking) give an
+  // equal hash whether the arena was just written, reopened or restored.
+  // Not thread-safe even though const (it refreshes the checksum cache).
+  void HashContent(Hasher& h) const noexcept;
+
   uint32_t records_per_chunk() const noexcept { return records_per_chunk_; }
   uint64_t chunk_count() const noexcept { return (count_ + records_per_chunk_ - 1) / records_per_chunk_; }
   // Bit c set: chunk c changed since ClearDirty().
@@ -109,6 +122,9 @@ class Arena {
   Status MapCapacity(uint64_t capacity);
   Status WriteHeader();
   uint64_t ChunkChecksum(uint64_t c) const noexcept;
+  // Recomputes the checksum of every stale chunk below chunk_count() and
+  // clears the stale bits.
+  void RefreshSums() const noexcept;
   void GrowBitmaps();
 
   FileSystem* fs_;
@@ -123,8 +139,11 @@ class Arena {
   std::byte* base_ = nullptr;
   uint64_t mapped_ = 0;
   std::vector<std::byte> meta_;
-  std::vector<uint64_t> sums_;
-  std::vector<uint64_t> stale_, dirty_;
+  // sums_ (and the stale bits saying which entries are out of date) are a
+  // cache of the records' content, refreshed by the const HashContent().
+  mutable std::vector<uint64_t> sums_;
+  mutable std::vector<uint64_t> stale_;
+  std::vector<uint64_t> dirty_;
 };
 
 }  // namespace sail::engine::ihdr

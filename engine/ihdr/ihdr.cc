@@ -1370,10 +1370,11 @@ void IhdrRegressor::HashState(Hasher& h) const {
   for (uint8_t c : cursor_) h.UpdateU64(c);
   h.UpdateU64(queue_.size());
   for (uint32_t q : queue_) h.UpdateU64(q);
-  h.UpdateU64(internal_->size());
-  for (uint64_t i = 0; i < internal_->size(); ++i) h.Update(internal_->record(i), internal_->stride());
-  h.UpdateU64(leaves_->size());
-  for (uint64_t i = 0; i < leaves_->size(); ++i) h.Update(leaves_->record(i), leaves_->stride());
+  // The arenas hash their chunk checksums, kept current for the chunks
+  // written since the last hash: the cost follows what changed, not the
+  // memory size (docs/storage.md §9c "The state hash").
+  internal_->HashContent(h);
+  leaves_->HashContent(h);
   store_->HashState(h);
 }
 

@@ -80,11 +80,10 @@ class PrototypeStore {
     for (uint32_t i = 0; i < shape_.y_dim; ++i) ym[i] = wo * ym[i] + wn * ys[i];
   }
 
-  // Hashes every record byte-for-byte in id order.
-  void HashState(Hasher& h) const {
-    h.UpdateU64(size());
-    for (uint64_t i = 0; i < size(); ++i) h.Update(arena_->record(i), arena_->stride());
-  }
+  // Hashes every record's bytes in id order, through the arena's chunk
+  // checksums (Arena::HashContent: only chunks written since the last hash
+  // are read again).
+  void HashState(Hasher& h) const { arena_->HashContent(h); }
 
  private:
   static float* F(std::byte* r) noexcept { return reinterpret_cast<float*>(r + kHeaderBytes); }

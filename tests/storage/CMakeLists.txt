@@ -6,3 +6,4 @@ sail_test(storage_idempotency_test SOURCES idempotency_test.cc DEPS sail_storage
 sail_test(storage_catalog_test SOURCES catalog_test.cc DEPS sail_storage SQLite::SQLite3)
 sail_test(storage_snapshot_store_test SOURCES snapshot_store_test.cc DEPS sail_storage)
 sail_test(storage_paged_file_test SOURCES paged_file_test.cc DEPS sail_storage)
+sail_test(storage_arena_hash_test SOURCES arena_hash_test.cc DEPS sail_ihdr)
