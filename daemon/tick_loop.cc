@@ -85,6 +85,7 @@ Status TickLoop::Stop() {
   cv_.notify_all();
   if (thread_.joinable()) thread_.join();
   if (writer_.joinable()) writer_.join();  // only if the loop never ran its shutdown
+  if (buffer_warmer_.joinable()) buffer_warmer_.join();
   stopped_ = true;
   return flush_status_;
 }

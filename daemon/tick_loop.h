@@ -309,6 +309,7 @@ class TickLoop {
   std::atomic<bool> timer_pending_{false};
   ArenaSums sums_base_;            // tick thread: the arenas' chunk checksums as of the head  // a "timer" snapshot is queued or being written
   std::thread writer_;             // commits the last capture
+  std::thread buffer_warmer_;      // SnapshotStore::PrepareCaptureBuffer at attach (joined by Stop)
   uint64_t snapshots_taken_ = 0;   // by this process
   uint64_t snapshots_committed_ = 0;  // writer thread only (writers are joined in turn)
   uint64_t snapshot_errors_ = 0;

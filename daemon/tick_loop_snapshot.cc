@@ -93,6 +93,16 @@ void TickLoop::AttachSnapshots(SnapshotBinding binding) {
   if (snap_.store != nullptr) {
     auto head = snap_.store->GetHead();
     if (head.ok() && head->has_value()) head_id_.store((*head)->snapshot_id);
+    // The first capture after a start would otherwise fault its segment
+    // buffer in on the tick thread (~0.6 s for 64 MB on the dev VM, §8c).
+    // 1/16 of the trees holds any snapshot within issue 6's 5 % bar; a
+    // bigger one grows the buffer as before.
+    uint64_t memory = 0;
+    for (const auto& t : agent_->Trees()) memory += t.stats.memory_bytes;
+    if (buffer_warmer_.joinable()) buffer_warmer_.join();
+    buffer_warmer_ = std::thread([store = snap_.store, bytes = static_cast<size_t>(memory / 16)] {
+      store->PrepareCaptureBuffer(bytes);
+    });
   }
 }
 

@@ -679,6 +679,18 @@ StatusOr<SnapshotRow> SnapshotStore::Commit(std::unique_ptr<PendingSnapshot> p) 
   return p->built_.row;
 }
 
+void SnapshotStore::PrepareCaptureBuffer(size_t bytes) {
+  {
+    auto lock = Lock();
+    if (spare_.capacity() >= bytes) return;
+  }
+  std::string b;
+  b.resize(bytes);  // writes every byte: the pages are faulted in here
+  b.clear();        // keeps the capacity (SegmentWriter appends into it)
+  auto lock = Lock();
+  if (b.capacity() > spare_.capacity()) spare_ = std::move(b);
+}
+
 StatusOr<std::vector<SnapshotRow>> SnapshotStore::List() {
   auto lock = Lock();
   return catalog_->ListSnapshots(false);

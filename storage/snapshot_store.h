@@ -168,6 +168,14 @@ class SnapshotStore {
   StatusOr<std::unique_ptr<PendingSnapshot>> Capture(std::span<PagedFile* const> files, const SnapshotMeta& meta,
                                                      bool set_head = true, CreateStats* stats = nullptr);
   StatusOr<SnapshotRow> Commit(std::unique_ptr<PendingSnapshot> pending);
+  // Makes the buffer the next Capture builds its segment in hold `bytes`,
+  // with every page of it touched, so that a Capture of up to that size takes
+  // no page faults on the owner's thread (tens of µs per 4 KiB page on some
+  // VMs: ~0.6 s for the 64 MB of a first capture at 1 GB, docs/storage.md
+  // §8c). Any thread: allocates and touches without the mutex, which it takes
+  // only to swap the buffer in (a bigger buffer already there wins). Memory:
+  // `bytes` more resident, as after a Capture of that size anyway.
+  void PrepareCaptureBuffer(size_t bytes);
 
   StatusOr<std::vector<SnapshotRow>> List();  // ascending id, without blobs
   StatusOr<SnapshotRow> Get(uint64_t id);     // with blobs; kNotFound
