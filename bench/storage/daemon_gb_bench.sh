@@ -38,6 +38,8 @@ done
 echo "saild start (restore of the head, every page compared; trees reopened): $(python3 -c "print(round($(date +%s.%N) - $t0, 1))") s"
 ctl() { "$build/client/sailctl" "$@"; }
 field() { python3 -c "import json,sys; d=json.load(sys.stdin); print(d$1)"; }
+trees() { python3 -c "import json,sys; d=json.load(sys.stdin); print(', '.join('%s %d prototypes %d nodes depth %d' % (t['name'], t['prototypes'], t['nodes'], t['depth']) for t in d['trees']))"; }
+echo "trees at the start: $(ctl status --json | trees)"
 want=$(python3 -c "print(int($seconds * 11025 / 200))")
 tick=0
 t0=$(date +%s.%N)
@@ -53,6 +55,7 @@ done
 echo "learning: $tick ticks ($(python3 -c "print(round($tick * 200 / 11025, 1))") s of agent time) in $(python3 -c "print(round($(date +%s.%N) - $t0, 1))") s wall"
 st=$(ctl status --json)
 echo "memory_bytes $(echo "$st" | field "['memory_bytes']"), rss $(echo "$st" | field "['rss_bytes']")"
+echo "trees after the learning: $(echo "$st" | trees)"
 for i in 1 2 3; do
   t0=$(date +%s.%N)
   s=$(ctl snapshot create --label "after-$i" --json)
