@@ -233,8 +233,8 @@ std::string TickLoop::BuildAppMeta(uint64_t* state_hash) const {
   }
   const std::string agent_blob = agent_->SaveState();
   // The blob carries the StateHash() it was saved at: reading it there
-  // saves a second hash over every tree record (about 100 ms per GB of
-  // trees, on the tick thread).
+  // saves a second hash (cheap since the hash is incremental, but it still
+  // hashes every arena's checksum table: ~1 ms per GB on the tick thread).
   auto info = engine::PeekAgentState(agent_blob);
   *state_hash = info.ok() ? info->state_hash : agent_->StateHash();
   std::string out(kMetaMagic);
@@ -264,7 +264,7 @@ Status TickLoop::LoadAppMeta(std::string_view app_meta, uint64_t expect_hash) {
   SAIL_ASSIGN_OR_RETURN(AppMeta m, ParseAppMeta(app_meta));
   // LoadState succeeds only if StateHash() then equals the hash saved in the
   // blob, so comparing that one with the row's proves the same without
-  // hashing the trees again (about 100 ms per GB).
+  // hashing the trees again.
   SAIL_ASSIGN_OR_RETURN(engine::AgentStateInfo info, engine::PeekAgentState(m.agent));
   const uint64_t saved = info.state_hash;
   if (saved != expect_hash) {

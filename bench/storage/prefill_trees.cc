@@ -21,7 +21,9 @@
 //       in the hop and at gain 1 - 0.05 (p % 7), so a replay gives new frames
 //       as a re-utterance would, not the same contexts again. The trees are
 //       then the ones the agent builds from real speech (--max-ticks bounds
-//       it: if the size is not reached, the size reached is reported);
+//       it: if the size is not reached, the size reached is reported). Only
+//       the trees are kept: the base snapshot below starts a fresh agent (tick
+//       0, empty PUQs) over them, as in the synthetic case;
 //  3. reopens the agent over them (every chunk verified), builds the real
 //     TickLoop with the journal and the snapshot store bound exactly as
 //     daemon/main.cc binds them, and takes snapshot "base" through

@@ -124,7 +124,7 @@ class Agent {
   virtual Status Flush() = 0;
 
   // Everything of the agent's state that is NOT in the trees' files, as a
-  // versioned, checksummed blob (format "SAILAGS1" v2, docs/storage.md §9a):
+  // versioned, checksummed blob (format "SAILAGS1" v3, docs/storage.md §9a):
   // tick, frozen, both PUQs and the deferred primed writes, attention, the
   // context window, last action and attention, the MFCC extractor's
   // streaming state, the normaliser and the last MFCC frame; plus the
