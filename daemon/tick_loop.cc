@@ -96,6 +96,7 @@ void TickLoop::Submit(Input input) {
     std::lock_guard lk(mu_);
     if (!stop_) {
       inputs_.push_back(std::move(input));
+      ++inputs_queued_;
       cv_.notify_one();
       return;
     }
@@ -524,7 +525,11 @@ void TickLoop::Run() {
     if (stopping) break;
     RunControls();
     if (realtime) {
-      for (auto& in : batch) Apply(in);
+      for (auto& in : batch) {
+        Apply(in);
+        ++inputs_passed_;
+        RunControls();  // those queued behind this input
+      }
       batch.clear();
       for (auto now = Clock::now(); now >= t0_ + GridOffset(grid_index_); now = Clock::now()) {
         const auto scheduled = t0_ + GridOffset(grid_index_);
@@ -559,12 +564,14 @@ void TickLoop::Run() {
           }
         }
         FireAudioCompletions(true);
+        ++inputs_passed_;
         if (stop_requested()) {
           std::vector<Input> rest(std::make_move_iterator(batch.begin() + static_cast<std::ptrdiff_t>(i + 1)),
                                   std::make_move_iterator(batch.end()));
           FailAll(rest);
           break;
         }
+        RunControls();  // those queued behind this input (after its ticks)
       }
       batch.clear();
     }
@@ -608,14 +615,14 @@ void TickLoop::Run() {
   }
   {
     // Snapshot requests that came too late are refused (closing_).
-    std::vector<std::function<void()>> late;
+    std::vector<Control> late;
     {
       std::lock_guard lk(mu_);
       closing_ = true;
       late.swap(controls_);
       has_controls_.store(false);
     }
-    for (auto& fn : late) fn();
+    for (auto& c : late) c.fn();
   }
   flush_status_ = agent_->Flush();
   if (!flush_status_.ok()) spdlog::error("flush at shutdown failed: {}", flush_status_.ToString());

@@ -251,6 +251,10 @@ class TickLoop {
   // Realtime: journals the ticks run since journaled_tick_ as one idle record.
   void JournalIdleTicks(bool force);
   // Snapshot internals (tick_loop_snapshot.cc), all on the tick thread.
+  // Runs the writer results, then the queued controls in order, each only
+  // once every input queued before it has been applied (inputs_passed_ has
+  // reached its mark): a snapshot or rollback requested after an input never
+  // overtakes it (docs/storage.md §11 known problem 5). The rest stay queued.
   void RunControls();
   bool PushControl(std::function<void()> fn);  // false when closing
   void RunWriterResults();
@@ -300,7 +304,13 @@ class TickLoop {
   std::atomic<uint64_t> backlog_{0};
   std::atomic<int64_t> heartbeat_ns_{0};
 
-  std::vector<std::function<void()>> controls_;                  // GUARDED_BY(mu_)
+  struct Control {
+    uint64_t after = 0;  // inputs_queued_ when it was pushed
+    std::function<void()> fn;
+  };
+  std::vector<Control> controls_;                                 // GUARDED_BY(mu_)
+  uint64_t inputs_queued_ = 0;  // GUARDED_BY(mu_): inputs accepted by Submit
+  uint64_t inputs_passed_ = 0;  // tick thread: of those, applied (or refused by Apply), in order
   std::vector<std::function<void()>> writer_results_;            // GUARDED_BY(mu_)
   std::atomic<bool> has_controls_{false};  // controls_ or writer_results_ non-empty
   bool closing_ = false;  // GUARDED_BY(mu_) (written once, at shutdown); read on the tick thread

@@ -459,7 +459,7 @@ bool TickLoop::PushControl(std::function<void()> fn) {
   {
     std::lock_guard lk(mu_);
     if (closing_) return false;
-    controls_.push_back(std::move(fn));
+    controls_.push_back(Control{inputs_queued_, std::move(fn)});
     has_controls_.store(true);
   }
   cv_.notify_one();
@@ -508,9 +508,17 @@ void TickLoop::RunControls() {
   std::vector<std::function<void()>> r, c;
   {
     std::lock_guard lk(mu_);
-    has_controls_.store(false);
     r.swap(writer_results_);
-    c.swap(controls_);
+    // Controls leave the queue in order, and only once the inputs queued
+    // before them have passed: those still in inputs_ or later in this batch
+    // are applied first (every such input passes in this batch or the next,
+    // so a control left here never waits on the cv for nothing: inputs_ is
+    // non-empty, or the batch being applied will call this again).
+    size_t n = 0;
+    while (n < controls_.size() && controls_[n].after <= inputs_passed_) ++n;
+    for (size_t i = 0; i < n; ++i) c.push_back(std::move(controls_[i].fn));
+    controls_.erase(controls_.begin(), controls_.begin() + static_cast<std::ptrdiff_t>(n));
+    has_controls_.store(!controls_.empty());
   }
   // Writer results first: they never start another snapshot.
   for (auto& fn : r) fn();

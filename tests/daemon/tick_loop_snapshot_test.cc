@@ -237,6 +237,68 @@ TEST(TickLoopSnapshotTest, ConcurrentRequestsQueueBehindTheWriter) {
   (void)loop->Stop();
 }
 
+// Known problem 5 (docs/storage.md §11): a snapshot requested after an input
+// must not overtake it when both wait in the same wake-up of the tick thread.
+// The tick thread is held in a status query while audio A, snapshot S1, audio
+// B and snapshot S2 are queued in that order; before the fix both snapshots
+// ran first, at the tick before A.
+TEST(TickLoopSnapshotTest, ControlsDoNotOvertakeInputsQueuedBeforeThem) {
+  Dirs d("sail_tick_loop_snapshot_order");
+  auto store = storage::SnapshotStore::Open(Env::Default(), d.Sub("store"));
+  ASSERT_TRUE(store.ok());
+  auto journal = storage::Journal::Open(Env::Default(), d.Sub("journal"));
+  ASSERT_TRUE(journal.ok());
+  auto loop = MakeLoop(d.Sub("live"));
+  loop->AttachJournal(journal.value().get());
+  Bind(*loop, store.value().get(), Env::Default(), d.Sub("live"));
+  loop->Start();
+  Feed(*loop, Part(1, 1));
+  const uint64_t before = StatusOf(*loop)["tick"].get<uint64_t>();
+  std::promise<void> entered, gate;
+  std::shared_future<void> open = gate.get_future().share();
+  loop->Query([&entered, open](const nlohmann::json&) {
+    entered.set_value();
+    open.wait();
+  });
+  entered.get_future().wait();  // the tick thread is inside the query now
+  auto audio = [](int hops, float level) {
+    Input in;
+    in.kind = Input::Kind::kAudio;
+    in.samples.assign(static_cast<size_t>(hops) * engine::kHopSamples, level);
+    return in;
+  };
+  auto submit = [&](Input in) {
+    auto p = std::make_shared<std::promise<InputResult>>();
+    auto f = p->get_future();
+    in.done = [p](InputResult r) { p->set_value(std::move(r)); };
+    loop->Submit(std::move(in));
+    return f;
+  };
+  auto snapshot = [&](const std::string& label) {
+    auto p = std::make_shared<std::promise<StatusOr<nlohmann::json>>>();
+    auto f = p->get_future();
+    loop->SnapshotCreate(label, "manual", [p](StatusOr<nlohmann::json> r) { p->set_value(std::move(r)); });
+    return f;
+  };
+  auto a = submit(audio(20, 0.05f));
+  auto s1 = snapshot("after-a");
+  auto b = submit(audio(30, -0.05f));
+  auto s2 = snapshot("after-b");
+  gate.set_value();
+  const InputResult ra = a.get(), rb = b.get();
+  ASSERT_TRUE(ra.status.ok()) << ra.status.ToString();
+  ASSERT_TRUE(rb.status.ok()) << rb.status.ToString();
+  StatusOr<nlohmann::json> r1 = s1.get(), r2 = s2.get();
+  ASSERT_TRUE(r1.ok()) << r1.status().ToString();
+  ASSERT_TRUE(r2.ok()) << r2.status().ToString();
+  // Part() leaves 123 samples buffered: A plays 20 whole hops, B 30 more.
+  EXPECT_EQ((*r1)["tick"].get<uint64_t>(), before + 20);
+  EXPECT_EQ((*r2)["tick"].get<uint64_t>(), before + 50);
+  // And each snapshot's journal position covers exactly the inputs before it.
+  EXPECT_EQ((*r2)["journal_seq"].get<uint64_t>(), (*r1)["journal_seq"].get<uint64_t>() + 1);
+  (void)loop->Stop();
+}
+
 TEST(TickLoopSnapshotTest, FaultAtEverySnapshotSiteIsReportedAndChangesNothing) {
   Dirs d("sail_tick_loop_snapshot_faults");
   FaultInjectionEnv env(Env::Default());
