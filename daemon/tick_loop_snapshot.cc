@@ -93,6 +93,16 @@ void TickLoop::AttachSnapshots(SnapshotBinding binding) {
   if (snap_.store != nullptr) {
     auto head = snap_.store->GetHead();
     if (head.ok() && head->has_value()) head_id_.store((*head)->snapshot_id);
+    // The first capture after a start would otherwise fault its segment
+    // buffer in on the tick thread (~0.6 s for 64 MB on the dev VM, §8c).
+    // 1/16 of the trees holds any snapshot within issue 6's 5 % bar; a
+    // bigger one grows the buffer as before.
+    uint64_t memory = 0;
+    for (const auto& t : agent_->Trees()) memory += t.stats.memory_bytes;
+    if (buffer_warmer_.joinable()) buffer_warmer_.join();
+    buffer_warmer_ = std::thread([store = snap_.store, bytes = static_cast<size_t>(memory / 16)] {
+      store->PrepareCaptureBuffer(bytes);
+    });
   }
 }
 
@@ -223,8 +233,8 @@ std::string TickLoop::BuildAppMeta(uint64_t* state_hash) const {
   }
   const std::string agent_blob = agent_->SaveState();
   // The blob carries the StateHash() it was saved at: reading it there
-  // saves a second hash over every tree record (about 100 ms per GB of
-  // trees, on the tick thread).
+  // saves a second hash (cheap since the hash is incremental, but it still
+  // hashes every arena's checksum table: ~1 ms per GB on the tick thread).
   auto info = engine::PeekAgentState(agent_blob);
   *state_hash = info.ok() ? info->state_hash : agent_->StateHash();
   std::string out(kMetaMagic);
@@ -254,7 +264,7 @@ Status TickLoop::LoadAppMeta(std::string_view app_meta, uint64_t expect_hash) {
   SAIL_ASSIGN_OR_RETURN(AppMeta m, ParseAppMeta(app_meta));
   // LoadState succeeds only if StateHash() then equals the hash saved in the
   // blob, so comparing that one with the row's proves the same without
-  // hashing the trees again (about 100 ms per GB).
+  // hashing the trees again.
   SAIL_ASSIGN_OR_RETURN(engine::AgentStateInfo info, engine::PeekAgentState(m.agent));
   const uint64_t saved = info.state_hash;
   if (saved != expect_hash) {
@@ -357,6 +367,15 @@ bool IsArena(const std::vector<std::string>& names, const std::string& n) {
   return std::binary_search(names.begin(), names.end(), n + ".sum");
 }
 
+// The arena whose side file n is ("<arena>.sum" with "<arena>" among names),
+// or "" if n is not one.
+std::string IsSideFile(const std::vector<std::string>& names, const std::string& n) {
+  constexpr std::string_view kSuffix = ".sum";
+  if (n.size() <= kSuffix.size() || std::string_view(n).substr(n.size() - kSuffix.size()) != kSuffix) return "";
+  std::string arena = n.substr(0, n.size() - kSuffix.size());
+  return std::binary_search(names.begin(), names.end(), arena) ? arena : "";
+}
+
 }  // namespace
 
 StatusOr<std::vector<std::unique_ptr<storage::PagedFile>>> TickLoop::OpenLiveFiles(ArenaSums* sums_now,
@@ -397,6 +416,24 @@ StatusOr<std::vector<std::unique_ptr<storage::PagedFile>>> TickLoop::OpenLiveFil
         }
         if (sums_now != nullptr) (*sums_now)[name] = std::move(*sums);
       }
+    } else if (const std::string arena = IsSideFile(names, name); !arena.empty() && sums_now != nullptr) {
+      // The side file of an arena diffed above (names sort "<a>" before
+      // "<a>.sum"): "SAILSUM1" | u64 chunks | chunks x u64 | u64 checksum.
+      // Entry c sits at 16 + 8c, so only the pages of changed entries, the
+      // count field and the tail (new entries, the trailing checksum) can
+      // differ from the head's copy.
+      const auto base = sums_base_.find(arena);
+      const auto now = sums_now->find(arena);
+      if (base != sums_base_.end() && now != sums_now->end() && now->second.size() >= base->second.size()) {
+        const std::vector<uint64_t>& b = base->second;
+        const std::vector<uint64_t>& n = now->second;
+        f->MarkDirty(0, 16);
+        for (uint64_t c = 0; c < b.size(); ++c) {
+          if (b[c] != n[c]) f->MarkDirty(16 + c * 8, 8);
+        }
+        f->MarkDirty(16 + b.size() * 8, (n.size() - b.size()) * 8 + 8);
+        marked = true;
+      }
     }
     if (!marked) f->MarkAllDirty();
     files.push_back(std::move(f));
@@ -422,7 +459,7 @@ bool TickLoop::PushControl(std::function<void()> fn) {
   {
     std::lock_guard lk(mu_);
     if (closing_) return false;
-    controls_.push_back(std::move(fn));
+    controls_.push_back(Control{inputs_queued_, std::move(fn)});
     has_controls_.store(true);
   }
   cv_.notify_one();
@@ -471,9 +508,17 @@ void TickLoop::RunControls() {
   std::vector<std::function<void()>> r, c;
   {
     std::lock_guard lk(mu_);
-    has_controls_.store(false);
     r.swap(writer_results_);
-    c.swap(controls_);
+    // Controls leave the queue in order, and only once the inputs queued
+    // before them have passed: those still in inputs_ or later in this batch
+    // are applied first (every such input passes in this batch or the next,
+    // so a control left here never waits on the cv for nothing: inputs_ is
+    // non-empty, or the batch being applied will call this again).
+    size_t n = 0;
+    while (n < controls_.size() && controls_[n].after <= inputs_passed_) ++n;
+    for (size_t i = 0; i < n; ++i) c.push_back(std::move(controls_[i].fn));
+    controls_.erase(controls_.begin(), controls_.begin() + static_cast<std::ptrdiff_t>(n));
+    has_controls_.store(!controls_.empty());
   }
   // Writer results first: they never start another snapshot.
   for (auto& fn : r) fn();
