@@ -33,22 +33,25 @@ struct TeachRun {
   std::string out;
 };
 
-// One `sailctl teach` session on a fresh corpus and a fresh stepped daemon.
-TeachRun RunTeach() {
+// One `sailctl teach` session on a fresh corpus and a fresh stepped daemon
+// (started with `saild_flags`; `teach_flags` replace the transfer epochs).
+TeachRun RunTeach(const std::vector<std::string>& saild_flags = {},
+                  const std::vector<std::string>& teach_flags = {"--transfer-epochs", "2"}) {
   TeachRun t;
   t.dir = MakeTempDir();
   const std::string corpus = t.dir + "/corpus";
   const RunResult synth = Sailctl("", {"corpus", "synth", "--out", corpus, "--speakers", "1", "--reps", "5",
                                        "--words", "one,two,three,four,start", "--seed", "1"});
   EXPECT_EQ(synth.exit_code, 0) << synth.err;
-  Daemon d("stepped");
+  Daemon d("stepped", saild_flags);
   EXPECT_TRUE(d.ok()) << d.log();
   if (!d.ok()) return t;
-  const RunResult r =
-      Sailctl(d.socket(), {"teach", "--corpus", corpus, "--basic", "one=1,two=2,three=3,four=4", "--composite",
-                           "start=one+two+three+four", "--train-reps", "0,1,2", "--test-reps", "3,4",
-                           "--basic-epochs", "1", "--transfer-epochs", "2", "--seed", "1", "--silence-test", "20",
-                           "--plot-dir", t.dir + "/plots", "--json", "--no-progress"});
+  std::vector<std::string> args = {"teach", "--corpus", corpus, "--basic", "one=1,two=2,three=3,four=4",
+                                   "--composite", "start=one+two+three+four", "--train-reps", "0,1,2",
+                                   "--test-reps", "3,4", "--basic-epochs", "1", "--seed", "1", "--silence-test",
+                                   "20", "--plot-dir", t.dir + "/plots", "--json", "--no-progress"};
+  args.insert(args.end(), teach_flags.begin(), teach_flags.end());
+  const RunResult r = Sailctl(d.socket(), args);
   EXPECT_EQ(r.exit_code, 0) << r.err << "\n" << d.log();
   t.out = r.out;
   t.j = json::parse(r.out, nullptr, false);
@@ -102,6 +105,30 @@ TEST(TeachEndToEndTest, TransferOnTheBuiltInCorpus) {
   ASSERT_EQ(last["cr"].size(), 4u);
   EXPECT_GE(last["cr"][0].get<double>(), kMinCr1) << t.out;
   EXPECT_GE(last["cr"][1].get<double>(), kMinCr2) << t.out;
+  std::filesystem::remove_all(t.dir);
+}
+
+// The look-ahead PUQ (docs/agent.md "Session 4"; off by default): "start"
+// -> action 1 transfers on this corpus, with punishment of unexpected
+// onsets, within 8 transfer epochs (measured: C.R.1 0 in epochs 1-5, 1.0 in
+// 6-8; C.R.2 0.5 in 6, 0 after; the defaults give 0, teach_transfer_test).
+// Basic skills stay whole and silence stays silent.
+TEST(TeachEndToEndTest, LookaheadPuqTransfersStartToActionOne) {
+  const TeachRun t = RunTeach(
+      {"--param", "puq1.lookahead=1", "--param", "puq2.lookahead=1", "--param", "value.action_share=0.6", "--param",
+       "puq1.n_cap=3000", "--param", "puq2.n_cap=3000", "--param", "puq1.mu=0", "--param", "puq2.mu=0", "--param",
+       "context.attention_in_action=1"},
+      {"--transfer-epochs", "8", "--hint-pause", "0.2", "--hint-wait", "0.06", "--punish-wrong", "-1"});
+  ASSERT_TRUE(t.j.is_object()) << t.out;
+  EXPECT_GE(t.j["basic"]["accuracy"].get<double>(), 0.95) << t.out;
+  EXPECT_EQ(t.j["basic"]["silence_fires"].get<int>(), 0) << t.out;
+  const json& epochs = t.j["transfer"]["epochs"];
+  ASSERT_EQ(epochs.size(), 8u) << t.out;
+  EXPECT_GE(epochs.back()["cr"][0].get<double>(), kMinCr1) << t.out;
+  ASSERT_TRUE(epochs.back().contains("punished")) << t.out;
+  std::printf("lookahead transfer: C.R.1/C.R.2 per epoch:");
+  for (const json& e : epochs) std::printf(" %.2f/%.2f", e["cr"][0].get<double>(), e["cr"][1].get<double>());
+  std::printf("\n");
   std::filesystem::remove_all(t.dir);
 }
 
