@@ -24,12 +24,14 @@
 #include <hnswlib/hnswlib.h>
 
 #include <CLI/CLI.hpp>
+#include <Eigen/Core>
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <nlohmann/json.hpp>
 #include <random>
 #include <string>
@@ -39,6 +41,7 @@
 #include "audio/audio_file.h"
 #include "audio/front_end.h"
 #include "engine/ihdr/brute_force.h"
+#include "engine/ihdr/ihdr.h"
 #include "engine/ihdr/open_regressor.h"
 
 namespace {
@@ -223,6 +226,17 @@ class Method {
   std::vector<uint8_t> labels_;
 };
 
+// Experiments (docs/ihdr.md): IHDR_REGION="levels,budget,margin" overrides the
+// primary region of IHDR's answer (IhdrRegressor::set_primary_region).
+inline void ApplyRegionEnv(sail::engine::Regressor* r) {
+  auto* t = dynamic_cast<sail::engine::ihdr::IhdrRegressor*>(r);
+  const char* v = std::getenv("IHDR_REGION");
+  if (t == nullptr || v == nullptr) return;
+  unsigned levels = 0, budget = 0;
+  double margin = 0;
+  if (std::sscanf(v, "%u,%u,%lf", &levels, &budget, &margin) == 3) t->set_primary_region(levels, budget, margin);
+}
+
 // IHDR or brute force behind the Regressor interface.
 class RegressorMethod final : public Method {
  public:
@@ -239,6 +253,7 @@ class RegressorMethod final : public Method {
     }
     params_ = o.params;
     r_ = std::move(sail::engine::OpenRegressor(o)).value();
+    ApplyRegionEnv(r_.get());
   }
   std::string name() const override {
     return kind_ == sail::engine::RegressorKind::kIhdr ? "ihdr" : "brute_force";
@@ -423,7 +438,12 @@ nlohmann::json RunMethod(Method& m, const Dataset& d, const std::vector<size_t>&
         break;
       }
     }
-    // Skip the rest of this checkpoint's query block so every method sees the same queries.
+    // Brute force out of budget: it still stores the rest of this checkpoint's
+    // query block (untimed, unscored), so that at every checkpoint every method
+    // holds the same prototypes (the training prefix and all earlier queries).
+    for (; qat < std::min((si + 1) * timed, d.n_query()); ++qat, ++total) {
+      m.Load(d.query.data() + qat * kDim, d.qy(qat), d.query_label[qat]);
+    }
     qat = (si + 1) * timed;
     double acc = 0;
     for (int c : correct) acc += c;
@@ -457,6 +477,103 @@ nlohmann::json RunMethod(Method& m, const Dataset& d, const std::vector<size_t>&
   return out;
 }
 
+
+// The quality reference: the exact nearest neighbour (Euclidean) of every
+// query, prequential like the methods (the memory at query i of a checkpoint:
+// the training prefix and all earlier queries, which every method holds).
+// Untimed. An Eigen GEMM over blocks of the memory ranks by |m|² − 2m·q (float)
+// and keeps 8 candidates per query; they are re-ranked by the distance summed
+// in double, together with the earlier queries of the block. So its answers
+// are brute force's up to float ties. Returns rows like RunMethod's (method
+// "exact_nn"), with quality only.
+nlohmann::json ExactReference(const Dataset& d, const std::vector<size_t>& sizes, size_t timed) {
+  using RowMat = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+  using ConstRows = Eigen::Map<const RowMat>;
+  nlohmann::json out = nlohmann::json::array();
+  auto y_of = [&](size_t id) { return id < d.n_train() ? d.ty(id) : d.qy(id - d.n_train()); };
+  auto x_of = [&](size_t id) {
+    return id < d.n_train() ? d.train.data() + id * kDim : d.query.data() + (id - d.n_train()) * kDim;
+  };
+  auto label_of = [&](size_t id) { return id < d.n_train() ? d.train_label[id] : d.query_label[id - d.n_train()]; };
+  auto dist = [&](const float* a, const float* b) {
+    double s = 0;
+    for (uint32_t k = 0; k < kDim; ++k) s += (double(a[k]) - b[k]) * (double(a[k]) - b[k]);
+    return s;
+  };
+  constexpr int kCand = 8;
+  constexpr size_t kBlock = 4096;
+  const auto t0 = Clock::now();
+  size_t qat = 0;
+  for (size_t si = 0; si < sizes.size(); ++si) {
+    const size_t loaded = std::min(sizes[si], d.n_train());
+    const size_t from = qat, n = std::min(timed, d.n_query() - std::min(from, d.n_query()));
+    if (n == 0) break;
+    const ConstRows Q(d.query.data() + from * kDim, static_cast<Eigen::Index>(n), kDim);
+    // Candidates per query: (score, id), ascending, kCand slots.
+    std::vector<std::pair<float, size_t>> cand(n * kCand, {std::numeric_limits<float>::infinity(), 0});
+    auto scan = [&](const float* rows, size_t count, size_t id0) {
+      for (size_t b = 0; b < count; b += kBlock) {
+        const size_t m = std::min(kBlock, count - b);
+        const ConstRows M(rows + b * kDim, static_cast<Eigen::Index>(m), kDim);
+        const Eigen::VectorXf norms = M.rowwise().squaredNorm();
+        const Eigen::MatrixXf dots = M * Q.transpose();  // m × n
+        for (size_t i = 0; i < n; ++i) {
+          auto* c = cand.data() + i * kCand;
+          for (size_t r = 0; r < m; ++r) {
+            const float sc = norms[static_cast<Eigen::Index>(r)] - 2.0f * dots(static_cast<Eigen::Index>(r), static_cast<Eigen::Index>(i));
+            if (!(sc < c[kCand - 1].first)) continue;
+            int at = kCand - 1;
+            while (at > 0 && c[at - 1].first > sc) c[at] = c[at - 1], --at;
+            c[at] = {sc, id0 + b + r};
+          }
+        }
+      }
+    };
+    scan(d.train.data(), loaded, 0);
+    scan(d.query.data(), from, d.n_train());
+    std::vector<int> correct;
+    std::vector<double> sq_err;
+    for (size_t i = 0; i < n; ++i) {
+      const float* x = d.query.data() + (from + i) * kDim;
+      double best = std::numeric_limits<double>::infinity();
+      size_t bid = 0;
+      bool found = false;
+      for (int c = 0; c < kCand; ++c) {
+        const auto& [sc, id] = cand[i * kCand + c];
+        if (!(sc < std::numeric_limits<float>::infinity())) continue;
+        const double e = dist(x, x_of(id));
+        if (e < best) best = e, bid = id, found = true;
+      }
+      for (size_t j = from; j < from + i; ++j) {
+        const double e = dist(x, d.query.data() + j * kDim);
+        if (e < best) best = e, bid = d.n_train() + j, found = true;
+      }
+      double e = 0;
+      for (uint32_t k = 0; k < d.y_dim; ++k) {
+        const double t = (found ? y_of(bid)[k] : 0.0) - d.qy(from + i)[k];
+        e += t * t;
+      }
+      sq_err.push_back(e);
+      correct.push_back(found && label_of(bid) == d.query_label[from + i] ? 1 : 0);
+    }
+    qat = from + n;
+    double acc = 0, mse = 0;
+    for (int c : correct) acc += c;
+    for (double e : sq_err) mse += e;
+    mse = sq_err.empty() ? 0.0 : mse / static_cast<double>(sq_err.size());
+    nlohmann::json j = {{"method", "exact_nn"}, {"dataset", d.name}, {"prototypes", loaded + from},
+                        {"timed_samples", 0}, {"quality_samples", n},
+                        {"accuracy", correct.empty() ? 0.0 : acc / static_cast<double>(correct.size())},
+                        {"correct", correct}, {"sq_err", sq_err}, {"mse", mse},
+                        {"nmse", mse / YVariance(d, from, timed)},
+                        {"reference_seconds", std::chrono::duration<double>(Clock::now() - t0).count()}};
+    std::fprintf(stderr, "%s exact_nn N=%zu acc=%.3f nmse=%.3f (%zu) %.0fs\n", d.name.c_str(), loaded + from,
+                 j["accuracy"].get<double>(), j["nmse"].get<double>(), n, j["reference_seconds"].get<double>());
+    out.push_back(j);
+  }
+  return out;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -482,6 +599,8 @@ int main(int argc, char** argv) {
                  "largest size measured for hnswlib/FAISS on synthetic (their builds on high-intrinsic-dimension data take hours at 1e6 here)");
   app.add_option("--faiss-max", faiss_max,
                  "largest size measured for FAISS (both datasets; 0 = as --hnsw-max / --hnsw-max-synthetic)");
+  bool exact = true;
+  app.add_option("--exact", exact, "also compute the exact nearest neighbour's quality on every query (untimed)");
   CLI11_PARSE(app, argc, argv);
   std::string command;
   for (int i = 0; i < argc; ++i) command += (i ? " " : "") + std::string(argv[i]);
@@ -515,10 +634,18 @@ int main(int argc, char** argv) {
       }
       std::ofstream(json_path + ".partial") << results.dump(2) << "\n";  // survives an interrupted run
     }
+    if (exact) {
+      for (auto& r : ExactReference(d, sizes, timed)) {
+        r["load_average"] = LoadAverage();
+        results.push_back(r);
+      }
+      std::ofstream(json_path + ".partial") << results.dump(2) << "\n";
+    }
   }
   // Quality on the queries that brute force was timed on (a common subset),
   // and the speed ratio brute force p50 / method p50.
   for (auto& r : results) {
+    if (r["method"] == "exact_nn") continue;
     for (const auto& b : results) {
       if (b["method"] == "brute_force" && b["dataset"] == r["dataset"] && b["prototypes"] == r["prototypes"]) {
         const size_t n = b["correct"].size();
@@ -552,6 +679,12 @@ int main(int argc, char** argv) {
   std::printf("| dataset | method | prototypes | learn+retrieve p50 µs | p99 µs | retrieve p50 µs | BF p50 / p50 | NMSE | accuracy (queries) | NMSE / acc. on BF queries | bytes/prototype | depth |\n");
   std::printf("|---|---|---|---|---|---|---|---|---|---|---|---|\n");
   for (const auto& r : results) {
+    if (r["method"] == "exact_nn") {
+      std::printf("| %s | exact_nn (untimed reference) | %zu | — | — | — | — | %.3f | %.3f (%zu) | — | — | — |\n",
+                  r["dataset"].get<std::string>().c_str(), r["prototypes"].get<size_t>(), r["nmse"].get<double>(),
+                  r["accuracy"].get<double>(), r["quality_samples"].get<size_t>());
+      continue;
+    }
     std::printf("| %s | %s | %zu | %.1f | %.1f | %.1f | %.1f | %.3f | %.3f (%zu) | %.3f / %.3f | %.0f | %s |\n",
                 r["dataset"].get<std::string>().c_str(), r["method"].get<std::string>().c_str(),
                 r["prototypes"].get<size_t>(), r["learn_retrieve_us_p50"].get<double>(),

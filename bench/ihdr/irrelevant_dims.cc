@@ -7,10 +7,25 @@
 #include <CLI/CLI.hpp>
 #include <chrono>
 #include <cstdio>
+#include <cstdlib>
 #include <nlohmann/json.hpp>
 #include <random>
 
+#include "engine/ihdr/ihdr.h"
 #include "engine/ihdr/open_regressor.h"
+
+namespace {
+// Experiments (docs/ihdr.md): IHDR_REGION="levels,budget,margin" overrides the
+// primary region of IHDR's answer (IhdrRegressor::set_primary_region).
+inline void ApplyRegionEnv(sail::engine::Regressor* r) {
+  auto* t = dynamic_cast<sail::engine::ihdr::IhdrRegressor*>(r);
+  const char* v = std::getenv("IHDR_REGION");
+  if (t == nullptr || v == nullptr) return;
+  unsigned levels = 0, budget = 0;
+  double margin = 0;
+  if (std::sscanf(v, "%u,%u,%lf", &levels, &budget, &margin) == 3) t->set_primary_region(levels, budget, margin);
+}
+}  // namespace
 
 int main(int argc, char** argv) {
   CLI::App app{"ihdr_irrelevant_dims: prequential error with 530 irrelevant noisy dimensions"};
@@ -25,6 +40,7 @@ int main(int argc, char** argv) {
     o.kind = std::move(sail::engine::ParseRegressorKind(kind)).value();
     o.shape = {540, 10, 0};
     auto r = std::move(sail::engine::OpenRegressor(o)).value();
+    ApplyRegionEnv(r.get());
     std::mt19937_64 rng(42);
     std::normal_distribution<float> g(0.0f, 1.0f);
     std::uniform_int_distribution<int> pick(0, 9);

@@ -35,6 +35,13 @@ constexpr double kDriftFraction = 0.5;
 // (needs q − 1 ≥ 3): E_i at (0,1) bounds ‖W_i⁻¹(t) − W_i⁻¹(t')‖₂ and G_i at
 // (0,2) bounds |ln|W_i(t)| − ln|W_i(t')||/2 for any two times since the snapshot.
 constexpr uint32_t kDriftE = 1, kDriftG = 2;
+// Retrieve's primary region (docs/ihdr.md, Retrieval, "Answer"): the subtree
+// kRegionLevels above the primary leaf, read up to kRegionBudget prototypes;
+// its nearest replaces the primary leaf's when its squared distance is below
+// (1 − kRegionMargin) × the primary leaf's nearest.
+constexpr uint32_t kRegionLevels = 1;
+constexpr uint32_t kRegionBudget = 192;
+constexpr double kRegionMargin = 0.1;
 
 
 bool IsLeaf(uint32_t ref) { return (ref & kLeafBit) != 0; }
@@ -132,6 +139,9 @@ IhdrRegressor::IhdrRegressor(const ModelConfig& config, std::unique_ptr<Prototyp
                              std::unique_ptr<Arena> internal, std::unique_ptr<Arena> leaves)
     : config_(config), store_(std::move(store)), internal_(std::move(internal)),
       leaves_(std::move(leaves)), layout_(std::make_unique<Layout>(config.shape, config.params)) {
+  region_levels_ = kRegionLevels;
+  region_budget_ = kRegionBudget;
+  region_margin_ = kRegionMargin;
   InitScratch();
 }
 
@@ -148,6 +158,7 @@ void IhdrRegressor::InitScratch() {
   scores_.resize(kMaxQ);
   old_linv_.reserve(size_t{q} * kMaxQ * kMaxQ);
   path_.reserve(64);
+  region_stack_.reserve(64 * q);
   cache_x_.assign(config_.shape.x_dim, 0.0f);
 }
 
@@ -266,6 +277,27 @@ void IhdrRegressor::Project(uint32_t node, const float* x, double* xp) const {
   using SmallF = Eigen::Matrix<float, Eigen::Dynamic, 1, 0, kMaxDim, 1>;
   const SmallF v = Eigen::Map<const RowMat>(basis, dim, L.X) * ConstVecMap(x, L.X);
   for (uint32_t k = 0; k < dim; ++k) xp[k] = static_cast<double>(v[k]) - bc[k];
+}
+
+void IhdrRegressor::PrefetchRef(uint32_t ref) const {
+  // The descent is a chain of dependent reads: a child is known only once its
+  // parent's scores are. Requesting every line the search will read of the
+  // child's record at once overlaps their DRAM latencies (the hardware
+  // prefetcher ramps up line by line and stops at page boundaries); at 1e6
+  // prototypes the records are not in cache.
+  auto lines = [](const std::byte* a, size_t n) {
+    for (size_t o = 0; o < n; o += 64) __builtin_prefetch(a + o);
+  };
+  if (IsLeaf(ref)) {
+    const std::byte* lr = leaves_->record(Index(ref));
+    lines(lr, 16 + 4ull * L.bl);
+    return;
+  }
+  const std::byte* r = CNODE(Index(ref));
+  lines(r, L.xmean);                                    // header, child refs, counts
+  lines(r + L.basis, 4ull * L.d * L.X);                 // the projection
+  lines(r + L.bc, L.cproj + 4ull * L.q * L.d - L.bc);   // Mᵀc̄, c'
+  lines(r + L.linv, L.stride - L.linv);                 // the routing factors
 }
 
 uint32_t IhdrRegressor::BestChild(uint32_t node, const double* xp, double* scores) const {
@@ -598,6 +630,7 @@ void IhdrRegressor::Search(const float* x, SearchResult& out) {
     next_.clear();
     if (greedy != kNoNode) {
       const uint32_t child = U32(CNODE(Index(entries_[greedy_parent].ref)) + L.child)[greedy_slot];
+      PrefetchRef(child);
       entries_.push_back({child, static_cast<int32_t>(greedy_parent), greedy_slot, greedy_score});
       primary = static_cast<uint32_t>(entries_.size() - 1);
       next_.push_back(primary);
@@ -648,8 +681,13 @@ void IhdrRegressor::Search(const float* x, SearchResult& out) {
     const uint32_t m = LeafCount(lr);
     const uint32_t* ids = LeafIds(lr);
     const bool is_primary = static_cast<int32_t>(e) == out.primary;
+    // The first block of 64 dims of every microcluster (most distances are
+    // abandoned after it), requested at once for the same reason as PrefetchRef.
     for (uint32_t j = 0; j < m; ++j) {
-      if (j + 1 < m) __builtin_prefetch(store_->x(ids[j + 1]));
+      const std::byte* px = reinterpret_cast<const std::byte*>(store_->x(ids[j]));
+      for (uint32_t o = 0; o < 256; o += 64) __builtin_prefetch(px + o);
+    }
+    for (uint32_t j = 0; j < m; ++j) {
       float bound = out.best == kNoPrototype ? kInf : out.best_d2;
       if (!is_primary && out.primary_best != kNoPrototype) bound = std::min(bound, dx2);
       const float d2 = SquaredDistanceBounded(store_->x(ids[j]), x, X, bound);
@@ -686,10 +724,57 @@ Retrieval IhdrRegressor::Retrieve(std::span<const float> x) {
   const float dx = config_.params.delta_x;
   if (s.best != kNoPrototype && s.best_d2 <= dx * dx) {
     id = s.best, d2 = s.best_d2;
-  } else if (s.primary_best != kNoPrototype) {
-    id = s.primary_best, d2 = s.primary_d2;
-  } else if (s.best != kNoPrototype) {
-    id = s.best, d2 = s.best_d2;
+  } else {
+    if (s.primary_best != kNoPrototype) {
+      id = s.primary_best, d2 = s.primary_d2;
+    } else if (s.best != kNoPrototype) {
+      id = s.best, d2 = s.best_d2;  // the primary leaf is empty
+    }
+    // The primary region: an input not seen before is answered from the
+    // neighbourhood of its primary leaf, not from that leaf alone (a leaf
+    // boundary cuts through the neighbours of a point near it). The margin
+    // keeps the primary leaf's (discriminant) answer unless the region's is
+    // clearly nearer: where noise dimensions dominate Euclidean distances
+    // (issue 3 item 2), all candidates are about equally far.
+    int32_t top = s.primary;
+    for (uint32_t l = 0; top >= 0 && l < region_levels_ && entries_[top].parent >= 0; ++l) top = entries_[top].parent;
+    if (top != s.primary && region_budget_ > 0) {
+      const uint32_t X = config_.shape.x_dim;
+      const uint32_t primary_leaf = entries_[s.primary].ref;
+      // With an empty primary leaf (and beam) the region's nearest is the answer.
+      float bound = id == kNoPrototype ? std::numeric_limits<float>::infinity()
+                                       : static_cast<float>((1.0 - region_margin_) * d2);
+      uint32_t read = 0;
+      region_stack_.clear();
+      region_stack_.push_back(entries_[top].ref);
+      // Depth first, children in slot order; a deterministic walk of the
+      // tree's records, which it does not change.
+      while (!region_stack_.empty() && read < region_budget_) {
+        const uint32_t ref = region_stack_.back();
+        region_stack_.pop_back();
+        if (!IsLeaf(ref)) {
+          const std::byte* nr = CNODE(Index(ref));
+          const uint32_t* ch = U32(nr + L.child);
+          for (uint32_t c = NodeNc(nr); c-- > 0;) region_stack_.push_back(ch[c]);
+          continue;
+        }
+        if (ref == primary_leaf) continue;
+        const std::byte* lr = leaves_->record(Index(ref));
+        const uint32_t m = std::min(LeafCount(lr), region_budget_ - read);
+        const uint32_t* ids = LeafIds(lr);
+        read += m;
+        for (uint32_t j = 0; j < m; ++j) {
+          const std::byte* px = reinterpret_cast<const std::byte*>(store_->x(ids[j]));
+          for (uint32_t o = 0; o < 256; o += 64) __builtin_prefetch(px + o);
+        }
+        for (uint32_t j = 0; j < m; ++j) {
+          const float dj = SquaredDistanceBounded(store_->x(ids[j]), x.data(), X, bound);
+          if (!(dj < bound)) continue;
+          bound = dj;
+          id = ids[j], d2 = dj;
+        }
+      }
+    }
   }
   if (id == kNoPrototype) return r;
   r.prototype = id;

@@ -101,6 +101,19 @@ class IhdrRegressor final : public Regressor {
     margin_scale_ = margin_scale;
     cache_valid_ = false;
   }
+  // The primary region of Retrieve's discriminant answer (docs/ihdr.md,
+  // Retrieval, "Answer"): the leaves of the subtree `levels` levels above the
+  // primary leaf, scanned in depth-first order until `budget` prototypes have
+  // been read; a prototype there is the answer only when its squared distance
+  // is below (1 − margin) × the primary leaf's nearest. levels = 0: the primary
+  // leaf alone (version 3's answer). Not persisted (it changes no state, only
+  // what Retrieve answers); the defaults are kRegionLevels, kRegionBudget and
+  // kRegionMargin (ihdr.cc). A seam for experiments.
+  void set_primary_region(uint32_t levels, uint32_t budget, double margin) noexcept {
+    region_levels_ = levels;
+    region_budget_ = budget;
+    region_margin_ = margin;
+  }
   // Checks structural invariants (every prototype in exactly one leaf, leaf
   // back-pointers, child refs in range). For tests; O(size).
   Status CheckInvariants() const;
@@ -129,6 +142,8 @@ class IhdrRegressor final : public Regressor {
   // Search, or the last search's result when x equals its input and the tree
   // has not changed since (every Learn clears the cache).
   void CachedSearch(const float* x, SearchResult& out);
+  // Prefetches what Search reads of a node or leaf record (ref as in Entry).
+  void PrefetchRef(uint32_t ref) const;
   // Fits the routing factors (L_i⁻¹ and ln|W_i|/2) of node's snapshot.
   // changed ≥ 0: refit after one more sample in that cluster (the factor-drift
   // bounds accumulate); −1: a new snapshot (they restart at 0).
@@ -203,6 +218,9 @@ class IhdrRegressor final : public Regressor {
   bool cache_valid_ = false;
   bool prune_ = true;
   double margin_scale_ = 1.0;
+  uint32_t region_levels_, region_budget_;
+  double region_margin_;
+  std::vector<uint32_t> region_stack_;  // Retrieve's region walk (node refs)
   // Incremental re-homing (persisted in the tree metadata, docs/ihdr.md).
   uint32_t active_ = 0xffffffffu;   // node whose re-homing is in progress, or none
   uint32_t shadow_ = 0xffffffffu;   // internal record holding active_'s previous routing

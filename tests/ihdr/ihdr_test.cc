@@ -423,6 +423,46 @@ TEST(IhdrTest, BeamPruningNeverMissesAMatchWithinDeltaX) {
   }
   EXPECT_GT(unsound, 0) << "an unsound margin went unnoticed";
 }
+// Retrieve's primary region (v4): an input not seen before is answered by the
+// nearest prototype of the primary region when that is nearer than (1 −
+// margin) × the primary leaf's nearest, else by the primary leaf's. So the
+// region's answer is never farther than the primary leaf's, margin 1 gives
+// back the primary leaf's answer exactly, and retrieval changes no state.
+TEST(IhdrTest, PrimaryRegionAnswerIsNeverFartherAndChangesNoState) {
+  const Stream s = Clustered(31, 4500, 64, 4, 150, 0.6f);
+  IhdrParams p;
+  p.delta_x = 0.0f;  // every sample a prototype: the answers are never "seen before"
+  auto r = Make(RegressorKind::kIhdr, {64, 4, 0}, p);
+  for (size_t i = 0; i < 4000; ++i) ASSERT_TRUE(r->Learn(s.x[i], s.y[i]).ok());
+  ASSERT_GE(r->Stats().depth, 3u);
+  auto* t = dynamic_cast<IhdrRegressor*>(r.get());
+  const uint64_t before = HashOf(*r);
+  int nearer = 0, farther = 0, margin_differs = 0, empty = 0;
+  for (size_t i = 4000; i < s.x.size(); ++i) {
+    t->set_primary_region(0, 0, 0.0);
+    const Retrieval leaf = r->Retrieve(s.x[i]);
+    t->set_primary_region(1, 384, 1.0);
+    const Retrieval never = r->Retrieve(s.x[i]);
+    t->set_primary_region(2, 1024, 0.0);
+    const Retrieval region = r->Retrieve(s.x[i]);
+    // An empty primary leaf (children may stay empty at a spawn) answers
+    // nothing by itself; the region then answers.
+    if (!leaf.found()) {
+      ++empty;
+      EXPECT_TRUE(region.found());
+      continue;
+    }
+    ASSERT_TRUE(never.found() && region.found());
+    if (never.prototype != leaf.prototype) ++margin_differs;
+    if (region.distance > leaf.distance) ++farther;
+    if (region.distance < leaf.distance) ++nearer;
+  }
+  std::printf("primary region: nearer for %d of 500 queries, %d with an empty primary leaf\n", nearer, empty);
+  EXPECT_EQ(margin_differs, 0) << "margin 1 must keep the primary leaf's answer";
+  EXPECT_EQ(farther, 0) << "the region's answer must never be farther than the primary leaf's";
+  EXPECT_GT(nearer, 0) << "the region scan found nothing nearer: it is not searched";
+  EXPECT_EQ(HashOf(*r), before) << "retrieval changed the state";
+}
 // Incremental re-homing: a migration in progress is part of the persisted
 // state. Closing and reopening the model between any two Learn calls (here
 // every 700 samples and at some samples where a migration is in progress) gives the state of the uninterrupted run,
