@@ -240,7 +240,10 @@ inline void ApplyRegionEnv(sail::engine::Regressor* r) {
 // IHDR or brute force behind the Regressor interface.
 class RegressorMethod final : public Method {
  public:
-  RegressorMethod(sail::engine::RegressorKind kind, uint32_t y_dim) : Method(y_dim), kind_(kind) {
+  // leaf_only: IHDR answering from the primary leaf alone (version 3's answer,
+  // no primary region), reported as "ihdr_leaf" to show the region's cost.
+  RegressorMethod(sail::engine::RegressorKind kind, uint32_t y_dim, bool leaf_only = false)
+      : Method(y_dim), kind_(kind), leaf_only_(leaf_only) {
     sail::engine::RegressorOptions o;
     o.kind = kind;
     o.shape = {kDim, y_dim, 0};
@@ -254,9 +257,10 @@ class RegressorMethod final : public Method {
     params_ = o.params;
     r_ = std::move(sail::engine::OpenRegressor(o)).value();
     ApplyRegionEnv(r_.get());
+    if (leaf_only_) static_cast<sail::engine::ihdr::IhdrRegressor*>(r_.get())->set_primary_region(0, 0, 0.0);
   }
   std::string name() const override {
-    return kind_ == sail::engine::RegressorKind::kIhdr ? "ihdr" : "brute_force";
+    return kind_ == sail::engine::RegressorKind::kIhdr ? (leaf_only_ ? "ihdr_leaf" : "ihdr") : "brute_force";
   }
   void Load(const float* x, const float* y, uint8_t label) override {
     if (kind_ == sail::engine::RegressorKind::kIhdr) return Learn(x, y, label);
@@ -283,6 +287,7 @@ class RegressorMethod final : public Method {
 
  private:
   sail::engine::RegressorKind kind_;
+  bool leaf_only_ = false;
   sail::engine::IhdrParams params_;
   std::unique_ptr<sail::engine::Regressor> r_;
 };
@@ -583,7 +588,7 @@ int main(int argc, char** argv) {
   std::string json_path = "ihdr_bench.json", fsdd = "/work/shared/fsdd/recordings";
   std::vector<size_t> sizes{10000, 100000, 1000000};
   std::vector<std::string> datasets{"speech", "synthetic"};
-  std::vector<std::string> methods{"ihdr", "brute_force", "hnswlib", "faiss_hnswflat"};
+  std::vector<std::string> methods{"ihdr", "ihdr_leaf", "brute_force", "hnswlib", "faiss_hnswflat"};
   size_t timed = 2000;
   double bf_seconds = 20;
   size_t hnsw_max = 1000000, hnsw_max_synthetic = 100000, faiss_max = 0;
@@ -591,7 +596,7 @@ int main(int argc, char** argv) {
   app.add_option("--fsdd", fsdd, "FSDD recordings folder (dataset a)");
   app.add_option("--sizes", sizes, "prototype counts to measure at")->delimiter(',');
   app.add_option("--datasets", datasets, "speech,synthetic")->delimiter(',');
-  app.add_option("--methods", methods, "ihdr,brute_force,hnswlib,faiss_hnswflat")->delimiter(',');
+  app.add_option("--methods", methods, "ihdr,ihdr_leaf,brute_force,hnswlib,faiss_hnswflat")->delimiter(',');
   app.add_option("--timed", timed, "timed learn+retrieve queries per checkpoint");
   app.add_option("--bf-seconds", bf_seconds, "time budget of brute force per checkpoint");
   app.add_option("--hnsw-max", hnsw_max, "largest size measured for hnswlib/FAISS on speech");
@@ -617,6 +622,8 @@ int main(int argc, char** argv) {
     for (const std::string& mn : methods) {
       std::unique_ptr<Method> m;
       if (mn == "ihdr") m = std::make_unique<RegressorMethod>(sail::engine::RegressorKind::kIhdr, d.y_dim);
+      else if (mn == "ihdr_leaf")
+        m = std::make_unique<RegressorMethod>(sail::engine::RegressorKind::kIhdr, d.y_dim, true);
       else if (mn == "brute_force")
         m = std::make_unique<RegressorMethod>(sail::engine::RegressorKind::kNearestNeighbor, d.y_dim);
       else if (mn == "hnswlib") m = std::make_unique<HnswMethod>(n_train + n_query + 16, d.y_dim);

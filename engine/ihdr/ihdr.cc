@@ -300,6 +300,35 @@ void IhdrRegressor::PrefetchRef(uint32_t ref) const {
   lines(r + L.linv, L.stride - L.linv);                 // the routing factors
 }
 
+void IhdrRegressor::PrefetchUpdates(const float* y) const {
+  // Learn's descent updates, per node of path_, the y-means (to find the
+  // label), the labelled pair's x-mean row and the live projected statistics:
+  // at 1e6 prototypes each a DRAM miss, one node after the other. Requesting
+  // them for all levels first overlaps those misses; the labels found here are
+  // only a guess for the prefetch (the descent decides).
+  auto lines = [](const std::byte* a, size_t n) {
+    for (size_t o = 0; o < n; o += 64) __builtin_prefetch(a + o);
+  };
+  if (L.Y == 0) return;
+  for (size_t i = 0; i + 1 < path_.size(); ++i) {
+    const std::byte* r = CNODE(Index(entries_[path_[i]].ref));
+    lines(r, 64);
+    lines(r + L.ymean, 4ull * L.q * L.Y);
+    lines(r + L.cproj_live, L.gamma_live + 4ull * L.q * L.d * L.d - L.cproj_live);
+  }
+  for (size_t i = 0; i + 1 < path_.size(); ++i) {
+    const std::byte* r = CNODE(Index(entries_[path_[i]].ref));
+    const uint32_t nc = NodeNc(r);
+    uint32_t j = 0;
+    float best = std::numeric_limits<float>::infinity();
+    for (uint32_t c = 0; c < nc; ++c) {
+      const float d2 = SquaredDistance(Fl(r + L.ymean) + size_t{c} * L.Y, y, L.Y);
+      if (d2 < best) best = d2, j = c;
+    }
+    lines(r + L.xmean + 4ull * j * L.X, 4ull * L.X);
+  }
+}
+
 uint32_t IhdrRegressor::BestChild(uint32_t node, const double* xp, double* scores) const {
   Scores(node, xp, scores);
   const uint32_t nc = NodeNc(CNODE(node));
@@ -1401,6 +1430,7 @@ StatusOr<LearnResult> IhdrRegressor::Learn(std::span<const float> x, std::span<c
   // Until some routing changes during this call, the descent is the search's
   // greedy (primary) path, whose projections the search already made.
   path_to(s.primary);
+  PrefetchUpdates(y.data());
   size_t step = 0;
   bool same_route = true;
   for (;;) {

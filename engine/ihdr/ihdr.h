@@ -144,6 +144,8 @@ class IhdrRegressor final : public Regressor {
   void CachedSearch(const float* x, SearchResult& out);
   // Prefetches what Search reads of a node or leaf record (ref as in Entry).
   void PrefetchRef(uint32_t ref) const;
+  // Prefetches what Learn's descent along path_ will update (a hint only).
+  void PrefetchUpdates(const float* y) const;
   // Fits the routing factors (L_i⁻¹ and ln|W_i|/2) of node's snapshot.
   // changed ≥ 0: refit after one more sample in that cluster (the factor-drift
   // bounds accumulate); −1: a new snapshot (they restart at 0).
