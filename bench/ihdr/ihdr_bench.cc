@@ -510,8 +510,10 @@ nlohmann::json ExactReference(const Dataset& d, const std::vector<size_t>& sizes
   const auto t0 = Clock::now();
   size_t qat = 0;
   for (size_t si = 0; si < sizes.size(); ++si) {
-    const size_t loaded = std::min(sizes[si], d.n_train());
+    // The methods' memory at this checkpoint: sizes[si] prototypes in all, of
+    // which the queries of the earlier checkpoints (RunMethod counts both).
     const size_t from = qat, n = std::min(timed, d.n_query() - std::min(from, d.n_query()));
+    const size_t loaded = std::min(sizes[si] - std::min(sizes[si], from), d.n_train());
     if (n == 0) break;
     const ConstRows Q(d.query.data() + from * kDim, static_cast<Eigen::Index>(n), kDim);
     // Candidates per query: (score, id), ascending, kCand slots.

@@ -17,7 +17,10 @@
 // always kept and ends in the "primary" leaf. The answer is the Euclidean-
 // nearest prototype over all beam leaves if it lies within delta_x (the input
 // was seen), else the nearest prototype in the primary leaf (the discriminant
-// answer), else the nearest over the beam.
+// answer; the nearest over the beam if that leaf is empty), replaced by the
+// nearest of the primary region (the subtree one level above the primary
+// leaf, ≤ 192 prototypes read) when that is clearly nearer (squared distance
+// < 0.9 × the answer's; set_primary_region).
 // Learning: the same search; within delta_x → amnesic update of that
 // prototype's x̄ and ȳ (leaf_amnesic) and of the x/y-clusters on its path
 // (node_amnesic); else a new prototype in the primary leaf (or in the new leaf
