@@ -17,7 +17,10 @@
 // always kept and ends in the "primary" leaf. The answer is the Euclidean-
 // nearest prototype over all beam leaves if it lies within delta_x (the input
 // was seen), else the nearest prototype in the primary leaf (the discriminant
-// answer), else the nearest over the beam.
+// answer; the nearest over the beam if that leaf is empty), replaced by the
+// nearest of the primary region (the subtree one level above the primary
+// leaf, ≤ 192 prototypes read) when that is clearly nearer (squared distance
+// < 0.9 × the answer's; set_primary_region).
 // Learning: the same search; within delta_x → amnesic update of that
 // prototype's x̄ and ȳ (leaf_amnesic) and of the x/y-clusters on its path
 // (node_amnesic); else a new prototype in the primary leaf (or in the new leaf
@@ -101,6 +104,19 @@ class IhdrRegressor final : public Regressor {
     margin_scale_ = margin_scale;
     cache_valid_ = false;
   }
+  // The primary region of Retrieve's discriminant answer (docs/ihdr.md,
+  // Retrieval, "Answer"): the leaves of the subtree `levels` levels above the
+  // primary leaf, scanned in depth-first order until `budget` prototypes have
+  // been read; a prototype there is the answer only when its squared distance
+  // is below (1 − margin) × the primary leaf's nearest. levels = 0: the primary
+  // leaf alone (version 3's answer). Not persisted (it changes no state, only
+  // what Retrieve answers); the defaults are kRegionLevels, kRegionBudget and
+  // kRegionMargin (ihdr.cc). A seam for experiments.
+  void set_primary_region(uint32_t levels, uint32_t budget, double margin) noexcept {
+    region_levels_ = levels;
+    region_budget_ = budget;
+    region_margin_ = margin;
+  }
   // Checks structural invariants (every prototype in exactly one leaf, leaf
   // back-pointers, child refs in range). For tests; O(size).
   Status CheckInvariants() const;
@@ -129,6 +145,10 @@ class IhdrRegressor final : public Regressor {
   // Search, or the last search's result when x equals its input and the tree
   // has not changed since (every Learn clears the cache).
   void CachedSearch(const float* x, SearchResult& out);
+  // Prefetches what Search reads of a node or leaf record (ref as in Entry).
+  void PrefetchRef(uint32_t ref) const;
+  // Prefetches what Learn's descent along path_ will update (a hint only).
+  void PrefetchUpdates(const float* y) const;
   // Fits the routing factors (L_i⁻¹ and ln|W_i|/2) of node's snapshot.
   // changed ≥ 0: refit after one more sample in that cluster (the factor-drift
   // bounds accumulate); −1: a new snapshot (they restart at 0).
@@ -203,6 +223,9 @@ class IhdrRegressor final : public Regressor {
   bool cache_valid_ = false;
   bool prune_ = true;
   double margin_scale_ = 1.0;
+  uint32_t region_levels_, region_budget_;
+  double region_margin_;
+  std::vector<uint32_t> region_stack_;  // Retrieve's region walk (node refs)
   // Incremental re-homing (persisted in the tree metadata, docs/ihdr.md).
   uint32_t active_ = 0xffffffffu;   // node whose re-homing is in progress, or none
   uint32_t shadow_ = 0xffffffffu;   // internal record holding active_'s previous routing
