@@ -110,8 +110,8 @@ TEST(TeachEndToEndTest, TransferOnTheBuiltInCorpus) {
 
 // The look-ahead PUQ (docs/agent.md "Session 4"; off by default): "start"
 // -> action 1 transfers on this corpus, with punishment of unexpected
-// onsets, within 8 transfer epochs (measured: C.R.1 0 in epochs 1-5, 1.0 in
-// 6-8; C.R.2 0.5 in 6, 0 after; the defaults give 0, teach_transfer_test).
+// onsets, within 8 transfer epochs (measured: C.R.1 0 in epochs 1-2, 0.5 in 3,
+// 1.0 in 4-8; C.R.2 1.0 in 6-8; the defaults give 0, teach_transfer_test).
 // Basic skills stay whole and silence stays silent.
 TEST(TeachEndToEndTest, LookaheadPuqTransfersStartToActionOne) {
   const TeachRun t = RunTeach(
