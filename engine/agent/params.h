@@ -42,6 +42,8 @@ struct PuqParams {
   //   n counts these updates. 2: as 1, and an entry's own later visits in
   //   the queue are not a source of its value or action (a long silence or a
   //   context shared by consecutive trials cannot sustain itself).
+  //   Items still queued when the chain breaks (freeze, ResetChains) are
+  //   dropped without their update, as eq. (13)'s last sweep would leave them.
   int lookahead = 0;
 };
 
