@@ -40,6 +40,7 @@
 
 #include "audio/audio_file.h"
 #include "audio/front_end.h"
+#include "bench/ihdr/region_env.h"
 #include "engine/ihdr/brute_force.h"
 #include "engine/ihdr/ihdr.h"
 #include "engine/ihdr/open_regressor.h"
@@ -226,16 +227,7 @@ class Method {
   std::vector<uint8_t> labels_;
 };
 
-// Experiments (docs/ihdr.md): IHDR_REGION="levels,budget,margin" overrides the
-// primary region of IHDR's answer (IhdrRegressor::set_primary_region).
-inline void ApplyRegionEnv(sail::engine::Regressor* r) {
-  auto* t = dynamic_cast<sail::engine::ihdr::IhdrRegressor*>(r);
-  const char* v = std::getenv("IHDR_REGION");
-  if (t == nullptr || v == nullptr) return;
-  unsigned levels = 0, budget = 0;
-  double margin = 0;
-  if (std::sscanf(v, "%u,%u,%lf", &levels, &budget, &margin) == 3) t->set_primary_region(levels, budget, margin);
-}
+using sail::bench::ApplyRegionEnv;
 
 // IHDR or brute force behind the Regressor interface.
 class RegressorMethod final : public Method {

@@ -1,0 +1,27 @@
+// Experiments (docs/ihdr.md "Session 4"): IHDR_REGION="levels,budget,margin"
+// overrides the primary region of IHDR's answer
+// (IhdrRegressor::set_primary_region) in the IHDR benchmarks. A regressor that
+// is not IHDR, an unset variable or text that does not parse leaves it as is.
+#ifndef SAIL_BENCH_IHDR_REGION_ENV_H_
+#define SAIL_BENCH_IHDR_REGION_ENV_H_
+
+#include <cstdio>
+#include <cstdlib>
+
+#include "engine/ihdr/ihdr.h"
+#include "engine/regressor.h"
+
+namespace sail::bench {
+
+inline void ApplyRegionEnv(sail::engine::Regressor* r) {
+  auto* t = dynamic_cast<sail::engine::ihdr::IhdrRegressor*>(r);
+  const char* v = std::getenv("IHDR_REGION");
+  if (t == nullptr || v == nullptr) return;
+  unsigned levels = 0, budget = 0;
+  double margin = 0;
+  if (std::sscanf(v, "%u,%u,%lf", &levels, &budget, &margin) == 3) t->set_primary_region(levels, budget, margin);
+}
+
+}  // namespace sail::bench
+
+#endif  // SAIL_BENCH_IHDR_REGION_ENV_H_
