@@ -426,7 +426,12 @@ void TickLoop::JournalIdleTicks(bool force) {
   if (journal_ == nullptr || config_.clock != ClockMode::kRealtime) return;
   const uint64_t now = agent_->tick();
   if (now == journaled_tick_ || (!force && now - journaled_tick_ < kIdleRecordTicks)) return;
-  auto seq = journal_->Append(static_cast<uint8_t>(JournalType::kIdle), "", EncodeIdle(journaled_tick_, now - journaled_tick_));
+  // Without an fdatasync (but synced at shutdown): an idle record acknowledges
+  // nothing, and the next input's synced append makes it durable with itself.
+  // A sync here, ~9 per second on the realtime tick thread, made every slow
+  // disk flush a deadline miss (docs/storage.md "Idle records").
+  auto seq = journal_->Append(static_cast<uint8_t>(JournalType::kIdle), "",
+                              EncodeIdle(journaled_tick_, now - journaled_tick_), /*sync=*/force);
   if (!seq.ok()) {
     // Time cannot be refused; the next idle record covers these ticks too.
     ++idle_errors_;

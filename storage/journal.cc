@@ -283,17 +283,17 @@ Status Journal::Repair() {
 
 uint64_t Journal::first_seq() const { return segments_.empty() ? next_seq_ : segments_.front(); }
 
-StatusOr<uint64_t> Journal::Append(uint8_t type, std::string_view key, std::string_view payload) {
+StatusOr<uint64_t> Journal::Append(uint8_t type, std::string_view key, std::string_view payload, bool sync) {
   Entry e{type, key, payload};
-  return WriteRecords(std::span<const Entry>(&e, 1));
+  return WriteRecords(std::span<const Entry>(&e, 1), sync);
 }
 
 StatusOr<uint64_t> Journal::AppendBatch(std::span<const Entry> entries) {
   if (entries.empty()) return Status::InvalidArgument("journal: empty batch");
-  return WriteRecords(entries);
+  return WriteRecords(entries, true);
 }
 
-StatusOr<uint64_t> Journal::WriteRecords(std::span<const Entry> entries) {
+StatusOr<uint64_t> Journal::WriteRecords(std::span<const Entry> entries, bool sync) {
   for (const Entry& e : entries) {
     if (e.type == 0) return Status::InvalidArgument("journal: record type 0 is reserved");
     if (e.key.size() > kMaxKeyBytes) return Status::InvalidArgument("journal: idempotency key longer than 256 bytes");
@@ -308,6 +308,16 @@ StatusOr<uint64_t> Journal::WriteRecords(std::span<const Entry> entries) {
     }
   }
   if (durable_size_ >= options_.max_segment_bytes && durable_size_ > kJournalHeaderBytes) {
+    // Records of the old segment written without a sync become durable
+    // before any record of the new one can.
+    if (unsynced_ && options_.sync) {
+      Status s = active_->Sync();
+      if (!s.ok()) {
+        health_ = s;
+        return s.WithContext("journal: syncing the segment before a roll");
+      }
+      unsynced_ = false;
+    }
     std::unique_ptr<WritableFile> old = std::move(active_);
     Status s = StartSegment(next_seq_);
     if (!s.ok()) {
@@ -322,7 +332,8 @@ StatusOr<uint64_t> Journal::WriteRecords(std::span<const Entry> entries) {
   uint64_t seq = next_seq_;
   for (const Entry& e : entries) EncodeRecord(&buf, seq++, e);
   Status s = active_->Write(durable_size_, buf);
-  if (s.ok() && options_.sync) s = active_->Sync();
+  if (s.ok() && options_.sync && sync) s = active_->Sync();
+  if (s.ok() && options_.sync) unsynced_ = !sync;
   if (!s.ok()) {
     needs_repair_ = true;
     (void)Repair();  // best effort now; Append retries it

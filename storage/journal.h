@@ -101,9 +101,15 @@ class Journal {
   Journal& operator=(const Journal&) = delete;
 
   // Appends one record and (options.sync) makes it durable; returns its seq.
+  // sync = false writes it without the fdatasync: it is durable once a later
+  // synced Append/AppendBatch (or a segment roll) has synced the file, and a
+  // power loss before that may lose it (a kill -9 does not: the write is in
+  // the page cache). Only for records whose loss acknowledges nothing: the
+  // daemon's idle-tick records, so that no fdatasync sits on the realtime
+  // tick thread between inputs.
   // REQUIRES: type != 0, key.size() <= kMaxKeyBytes, payload.size() <= kMaxPayloadBytes
   // (else kInvalidArgument, nothing written).
-  StatusOr<uint64_t> Append(uint8_t type, std::string_view key, std::string_view payload);
+  StatusOr<uint64_t> Append(uint8_t type, std::string_view key, std::string_view payload, bool sync = true);
   // Group commit: one write and one sync for all entries; all or none become
   // durable. Returns the seq of the last one. REQUIRES: !entries.empty().
   StatusOr<uint64_t> AppendBatch(std::span<const Entry> entries);
@@ -128,7 +134,7 @@ class Journal {
   Status OpenActive();
   Status StartSegment(uint64_t first_seq);
   Status Repair();
-  StatusOr<uint64_t> WriteRecords(std::span<const Entry> entries);
+  StatusOr<uint64_t> WriteRecords(std::span<const Entry> entries, bool sync);
 
   Env* env_;
   std::string dir_;
@@ -138,6 +144,7 @@ class Journal {
   uint64_t durable_size_ = 0;  // size of the active segment's valid prefix
   uint64_t next_seq_ = 1;
   bool needs_repair_ = false;
+  bool unsynced_ = false;  // the active segment holds records written with sync = false
   Status health_;
 };
 

@@ -340,6 +340,64 @@ TEST(JournalTest, FaultAtEveryWriteAndSyncSite) {
   }
 }
 
+// Append(…, sync = false) (the daemon's idle records): no fdatasync; a power
+// loss may drop such records, never a synced one, and the next synced append
+// makes them durable with itself.
+TEST(JournalTest, UnsyncedAppendsBecomeDurableWithTheNextSyncedOne) {
+  TempDir d;
+  FaultInjectionEnv env(Env::Default());
+  {
+    auto j = Journal::Open(&env, d.Sub("j"));
+    ASSERT_TRUE(j.ok());
+    AppendN(j->get(), 1, 3);
+    const uint64_t syncs = env.Count(FaultOp::kSync);
+    ASSERT_TRUE((*j)->Append(Type(4), Key(4), Payload(4), /*sync=*/false).ok());
+    ASSERT_TRUE((*j)->Append(Type(5), Key(5), Payload(5), /*sync=*/false).ok());
+    EXPECT_EQ(env.Count(FaultOp::kSync), syncs);
+    // A failing sync does not fail an unsynced append.
+    env.SetError(FaultOp::kSync, EIO);
+    EXPECT_TRUE((*j)->Append(Type(6), Key(6), Payload(6), /*sync=*/false).ok());
+    env.ClearFaults();
+  }
+  ASSERT_SAIL_OK(env.DropUnsyncedData());  // power loss
+  {
+    auto j = Journal::Open(&env, d.Sub("j"));
+    ASSERT_TRUE(j.ok());
+    EXPECT_EQ((*j)->last_seq(), 3u);  // the unsynced records are gone, the synced ones intact
+    ExpectPrefix(ReadAll(&env, d.Sub("j")), 3);
+    ASSERT_TRUE((*j)->Append(Type(4), Key(4), Payload(4), /*sync=*/false).ok());
+    ASSERT_TRUE((*j)->Append(Type(5), Key(5), Payload(5)).ok());
+  }
+  ASSERT_SAIL_OK(env.DropUnsyncedData());
+  auto j = Journal::Open(&env, d.Sub("j"));
+  ASSERT_TRUE(j.ok());
+  EXPECT_EQ((*j)->last_seq(), 5u);  // record 4 became durable with 5
+  ExpectPrefix(ReadAll(&env, d.Sub("j")), 5);
+}
+
+// A segment roll after unsynced records syncs the old segment first, so a
+// power loss cannot leave a gap between the segments.
+TEST(JournalTest, RollSyncsUnsyncedRecordsOfTheOldSegment) {
+  TempDir d;
+  FaultInjectionEnv env(Env::Default());
+  JournalOptions o;
+  o.max_segment_bytes = 256;
+  {
+    auto j = Journal::Open(&env, d.Sub("j"), o);
+    ASSERT_TRUE(j.ok());
+    AppendN(j->get(), 1, 1);
+    for (int i = 2; i <= 12; ++i) ASSERT_TRUE((*j)->Append(Type(i), Key(i), Payload(i), i % 4 != 0).ok());
+    ASSERT_GE((*j)->segment_count(), 2u);
+  }
+  ASSERT_SAIL_OK(env.DropUnsyncedData());
+  auto j = Journal::Open(&env, d.Sub("j"), o);
+  ASSERT_TRUE(j.ok());
+  // Records 4 and 8 were written unsynced and survive (a later synced append
+  // or roll covered them); 12, the last, was unsynced and is lost.
+  EXPECT_EQ((*j)->last_seq(), 11u);
+  ExpectPrefix(ReadAll(&env, d.Sub("j")), (*j)->last_seq());
+}
+
 // Faults while starting a new segment: the append fails cleanly (or goes on
 // in the old segment), nothing acknowledged is lost, and rolling works later.
 TEST(JournalTest, FaultsWhileRollingSegments) {
