@@ -205,33 +205,24 @@ class AgentImpl final : public Agent {
   }
 
   Status LoadState(std::string_view blob) override {
-    if (blob.size() < kStateHeaderBytes + 8 || blob.substr(0, kStateMagic.size()) != kStateMagic) {
-      return Status::Corruption("agent state: not a SAILAGS1 blob (" + std::to_string(blob.size()) + " bytes)");
-    }
-    StateReader sr(blob.substr(blob.size() - 8));
-    uint64_t sum = 0;
-    sr.GetU64(&sum);
-    if (sum != Checksum64(blob.data(), blob.size() - 8)) return Status::Corruption("agent state: checksum mismatch");
-    StateReader r(blob.substr(kStateMagic.size(), blob.size() - 8 - kStateMagic.size()));
-    uint32_t version = 0, effectors = 0;
-    r.GetU32(&version);
-    r.GetU32(&effectors);
-    if (version != kStateVersion) {
-      return Status::InvalidArgument("agent state: version " + std::to_string(version) + " (this build reads " +
+    SAIL_ASSIGN_OR_RETURN(const AgentStateInfo info, PeekAgentState(blob));
+    if (info.version != kStateVersion) {
+      return Status::InvalidArgument("agent state: version " + std::to_string(info.version) + " (this build reads " +
                                      std::to_string(kStateVersion) + ")");
     }
-    // One raw byte: the ablation bits.
-    const auto ablate = static_cast<uint8_t>(blob[kStateMagic.size() + 8]);
-    StateReader rest(blob.substr(kStateMagic.size() + 9, blob.size() - 8 - kStateMagic.size() - 9));
-    if (static_cast<int>(effectors) != core_->effectors() || ablate != AblationBits(config_.ablate)) {
-      return Status::InvalidArgument("agent state: saved by an agent with K = " + std::to_string(effectors) +
-                                     " and ablation bits " + std::to_string(ablate) + ", this one has K = " +
-                                     std::to_string(core_->effectors()) + " and " +
+    if (info.effectors != core_->effectors() || info.ablation_bits != AblationBits(config_.ablate)) {
+      return Status::InvalidArgument("agent state: saved by an agent with K = " + std::to_string(info.effectors) +
+                                     " and ablation bits " + std::to_string(info.ablation_bits) +
+                                     ", this one has K = " + std::to_string(core_->effectors()) + " and " +
                                      std::to_string(AblationBits(config_.ablate)));
     }
-    uint64_t saved_hash = 0;
+    const uint64_t saved_hash = info.state_hash;
+    // After the header (magic, version, K, ablation bits, saved hash): the
+    // length-prefixed body, then the checksum PeekAgentState has verified.
+    constexpr size_t kBodyAt = kStateHeaderBytes - 8;
+    StateReader rest(blob.substr(kBodyAt, blob.size() - 8 - kBodyAt));
     std::string body;
-    if (!rest.GetU64(&saved_hash) || !rest.GetBytes(&body) || rest.remaining() != 0) {
+    if (!rest.GetBytes(&body) || rest.remaining() != 0) {
       return Status::Corruption("agent state: bad length fields");
     }
     // Loading is not atomic component by component, so keep the current

@@ -180,10 +180,14 @@ void Lbe::SweepLookahead() {
   // component of a_p(j) when it passes action_share (else 0). The value's
   // winner is often an ambiguous context (a word onset that precedes every
   // word): taking the action from it would blur a clear one behind it.
+  // The entries below are views into the P-tree's payloads; nothing in this
+  // sweep reallocates them, so they stay valid to the end.
   double clear_best = 0;
   int clear_from = -1;
+  PrimedEntry clear_e(nullptr, layout_);
   // The sensation travels with the value's winner (−1: none).
   int from = -1;
+  PrimedEntry from_e(nullptr, layout_);
   PrimedEntry e(nullptr, layout_);
   for (int j = puq_.size() - 1; j >= 1; --j) {
     const PuqItem& it = puq_.at(j);
@@ -205,6 +209,7 @@ void Lbe::SweepLookahead() {
       if (clear > 0 && clear >= clear_best) {
         clear_best = clear;
         clear_from = j;
+        clear_e = e;
       }
     }
     double v = ok && !self ? e.value() : -HUGE_VAL;
@@ -213,12 +218,14 @@ void Lbe::SweepLookahead() {
       const bool source = v > -HUGE_VAL;
       best = source ? v : it.reward;
       from = source && ok ? j : -1;
+      if (from >= 1) from_e = e;
       continue;
     }
     const double ahead = it.reward + g * best;
     if (v >= ahead) {
       best = v;
       from = ok ? j : -1;
+      if (from >= 1) from_e = e;
     } else {
       best = ahead;
     }
@@ -228,15 +235,9 @@ void Lbe::SweepLookahead() {
   oldest.set_n(n);
   const double w = PuqWeight(n, puq_params_);
   oldest.set_value(static_cast<float>((1.0 - w) * oldest.value() + w * target));
-  if (from >= 1) {
-    const PuqItem& src = puq_.at(from);
-    if (Resolve(ptree_.get(), Ref{src.prototype, src.slot, src.stamp}, &e)) {
-      PuqBlend(oldest.sensation(), e.sensation(), std::pow(g, from), w);
-    }
-  }
-  const PuqItem& src = puq_.at(clear_from >= 1 ? clear_from : 0);
-  if (clear_from >= 1 && Resolve(ptree_.get(), Ref{src.prototype, src.slot, src.stamp}, &e)) {
-    PuqBlend(oldest.action(), e.action(), std::pow(g, clear_from), w);
+  if (from >= 1) PuqBlend(oldest.sensation(), from_e.sensation(), std::pow(g, from), w);
+  if (clear_from >= 1) {
+    PuqBlend(oldest.action(), clear_e.action(), std::pow(g, clear_from), w);
   } else {
     // Nothing clear follows within the queue: the primed action fades.
     for (float& a : oldest.action()) a = static_cast<float>((1.0 - w) * a);
