@@ -79,10 +79,22 @@ void Lbe::RecallTree(Regressor* tree, std::span<const float> x, TreeRecall* out,
   const PrimedEntry best = list.at(out->slot);
   out->action = ArgmaxAction(best.action(), params_.value.action_min, params_.value.action_share);
   for (float a : best.action()) out->strength = std::max(out->strength, a);
+  if (params_.value.rival_margin > 0) {
+    // Best c per proposed action, for Recall's rival rule.
+    std::vector<double>& per = tree == rtree_.get() ? rival_r_ : rival_p_;
+    per.assign(static_cast<size_t>(layout_.effectors) + 1, 0.0);
+    for (int s = 0; s < list.size(); ++s) {
+      const PrimedEntry e = list.at(s);
+      const int a = ArgmaxAction(e.action(), params_.value.action_min, params_.value.action_share);
+      per[static_cast<size_t>(a)] = std::max(per[static_cast<size_t>(a)], e.value() / denom);
+    }
+  }
   sensation->assign(best.sensation().begin(), best.sensation().end());
 }
 
 void Lbe::Recall(std::span<const float> x, LbeRecall* out) {
+  rival_r_.clear();
+  rival_p_.clear();
   RecallTree(rtree_.get(), x, &out->r, &sens_r_);
   RecallTree(ptree_.get(), x, &out->p, &sens_p_);
   last_r_ = out->r;
@@ -102,6 +114,17 @@ void Lbe::Recall(std::span<const float> x, LbeRecall* out) {
     out->confidence = out->p.confidence;
     out->action = out->p.action;
     out->primed_sensation = sens_p_;
+  }
+  if (params_.value.rival_margin > 0 && out->action != 0) {
+    // Any entry of either recalled prototype that proposes another action is
+    // a rival: the winner fires only if it is clearly ahead of all of them.
+    double rival = 0;
+    for (const std::vector<double>* per : {&rival_r_, &rival_p_}) {
+      for (size_t a = 1; a < per->size(); ++a) {
+        if (static_cast<int>(a) != out->action) rival = std::max(rival, (*per)[a]);
+      }
+    }
+    if (out->confidence < (1.0 + params_.value.rival_margin) * rival) out->action = 0;
   }
   if (!(out->confidence > params_.value.theta)) out->action = 0;
 }

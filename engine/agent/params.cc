@@ -42,6 +42,7 @@ Status ValidateParams(const AgentParams& p) {
   if (!std::isfinite(v.theta)) return bad("value.theta");
   if (!(v.action_min >= 0)) return bad("value.action_min");
   if (!(v.action_share >= 0 && v.action_share <= 1)) return bad("value.action_share");
+  if (!(v.rival_margin >= 0 && std::isfinite(v.rival_margin))) return bad("value.rival_margin");
   if (!std::isfinite(v.gate)) return bad("value.gate");
   if (!(v.credit_weight >= 0 && v.credit_weight <= 1)) return bad("value.credit_weight");
   if (!(v.internal_weight >= 0 && v.internal_weight <= 1)) return bad("value.internal_weight");
@@ -84,6 +85,7 @@ std::vector<std::pair<std::string, FieldPtr>> Fields(AgentParams& p) {
   f.emplace_back("value.theta", &p.value.theta);
   f.emplace_back("value.action_min", &p.value.action_min);
   f.emplace_back("value.action_share", &p.value.action_share);
+  f.emplace_back("value.rival_margin", &p.value.rival_margin);
   f.emplace_back("value.gate", &p.value.gate);
   f.emplace_back("value.credit_weight", &p.value.credit_weight);
   f.emplace_back("value.internal_weight", &p.value.internal_weight);
@@ -194,6 +196,10 @@ void HashParams(const AgentParams& p, Hasher& h) {
     if (q->lookahead != 0) h.UpdateI64(q->lookahead + 100);
   }
   if (p.value.action_share != 0) h.UpdateF64(p.value.action_share);
+  if (p.value.rival_margin != 0) {
+    h.UpdateString("rival_margin");
+    h.UpdateF64(p.value.rival_margin);
+  }
   h.UpdateI64(p.primed.capacity);
   h.UpdateI64(p.primed.sensation_blocks);
   h.UpdateF64(p.primed.action_match);

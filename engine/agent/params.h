@@ -63,8 +63,16 @@ struct ValueParams {
   // The winning entry's largest action component must also be at least this
   // share of the sum of its positive components (0: off). An entry primed by
   // several different actions (a context shared by several words) is then
-  // ambiguous and proposes nothing.
-  double action_share = 0;
+  // ambiguous and proposes nothing. 0.6 since session 5 (docs/agent.md
+  // "Parameters": 20 speakers, four words).
+  double action_share = 0.6;
+  // An action is proposed only if its confidence is at least (1 + rival_margin)
+  // times that of the best *rival*: an entry of the same prototype, or the
+  // other tree's proposal, that proposes a different action (0: off). A
+  // context two words share (the /t/ of "two" and "three") primes both
+  // actions; firing the stronger one there guesses before the word is heard.
+  // 0.5 since session 5 (docs/agent.md "Parameters").
+  double rival_margin = 0.5;
   double gate = -0.05;     // level 2 passes level 1's action iff v(p2) > gate
   // Reward credit (Fig. 15): weight with which a reward overwrites the value of
   // the entry where the most recent action started (then backpropagated).

@@ -21,9 +21,10 @@ constexpr int kLength = 5;    // PUQ length
 
 class LookaheadTest : public ::testing::Test {
  protected:
-  void Make(int lookahead, double share = 0) {
+  void Make(int lookahead, double share = 0, double rival = 0) {
     params_ = DefaultAgentParams();
     params_.value.action_share = share;
+    params_.value.rival_margin = rival;
     PuqParams puq = params_.puq1;
     puq.length = kLength;
     puq.lookahead = lookahead;
@@ -183,6 +184,36 @@ TEST_F(LookaheadTest, ActionShareSilencesAnAmbiguousEntry) {
   }
 }
 
+// value.rival_margin: a prototype primed for action 1 (value 1) and, in
+// another entry, for action 2 proposes 1 only while 1's confidence is at least
+// (1 + margin) times 2's: with margin 0.5, a rival at 0.8 silences it (1 < 1.2)
+// and a rival at 0.6 does not (1 >= 0.9).
+TEST_F(LookaheadTest, RivalMarginSilencesAContextPrimedForTwoActions) {
+  struct Case {
+    double margin;
+    float rival;
+    int expect;
+  };
+  for (const Case c : {Case{0, 0.8f, 1}, Case{0.5, 0.8f, 0}, Case{0.5, 0.6f, 1}}) {
+    Make(0, 0, c.margin);
+    Tick(0, 1, true);
+    Tick(0, 2, true);
+    const LbeRecall r0 = Recall(0);
+    ASSERT_TRUE(r0.p.found);
+    PrimedList list(lbe_->ptree()->Payload(r0.p.prototype), layout_);
+    ASSERT_EQ(list.size(), 2);
+    for (int s = 0; s < list.size(); ++s) {
+      PrimedEntry e = list.at(s);
+      e.action()[0] = s == 0 ? 1.0f : 0.0f;
+      e.action()[1] = s == 0 ? 0.0f : 1.0f;
+      e.set_value(s == 0 ? 1.0f : c.rival);
+    }
+    const LbeRecall r = Recall(0);
+    EXPECT_EQ(r.p.action, 1) << "the tree's own best entry is unchanged";
+    EXPECT_EQ(r.action, c.expect) << "margin " << c.margin << " rival " << c.rival;
+  }
+}
+
 TEST(LookaheadParamsTest, ValidatedAndHashedOnlyWhenSet) {
   AgentParams p = DefaultAgentParams();
   Hasher h0;
@@ -197,10 +228,23 @@ TEST(LookaheadParamsTest, ValidatedAndHashedOnlyWhenSet) {
   p = DefaultAgentParams();
   ASSERT_TRUE(SetParam(&p, "value.action_share", "1.5").ok());
   EXPECT_FALSE(ValidateParams(p).ok());
-  // The defaults hash as they did before these knobs existed: both are off.
+  p = DefaultAgentParams();
+  ASSERT_TRUE(SetParam(&p, "value.rival_margin", "-1").ok());
+  EXPECT_FALSE(ValidateParams(p).ok());
+  // The look-ahead is off by default; the share and rival rules are on
+  // (session 5, docs/agent.md "Parameters"), and both are in the hash.
   p = DefaultAgentParams();
   EXPECT_EQ(p.puq1.lookahead, 0);
-  EXPECT_EQ(p.value.action_share, 0);
+  EXPECT_EQ(p.value.action_share, 0.6);
+  EXPECT_EQ(p.value.rival_margin, 0.5);
+  for (const char* knob : {"value.action_share", "value.rival_margin"}) {
+    AgentParams q = DefaultAgentParams();
+    ASSERT_TRUE(SetParam(&q, knob, "0").ok());
+    Hasher ha, hb;
+    HashParams(DefaultAgentParams(), ha);
+    HashParams(q, hb);
+    EXPECT_NE(ha.Digest(), hb.Digest()) << knob;
+  }
 }
 
 }  // namespace
