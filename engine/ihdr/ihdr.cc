@@ -62,35 +62,135 @@ constexpr uint32_t kTreeMetaVersion = 3;
 
 }  // namespace
 
-// Offsets inside one internal-node record (docs/ihdr.md "internal.arena").
+namespace {
+template <class T>
+T Get(const std::byte* p) { T v; std::memcpy(&v, p, sizeof v); return v; }
+template <class T>
+void Put(std::byte* p, T v) { std::memcpy(p, &v, sizeof v); }
+inline float* Fl(std::byte* p) { return reinterpret_cast<float*>(p); }
+inline const float* Fl(const std::byte* p) { return reinterpret_cast<const float*>(p); }
+inline uint32_t* U32(std::byte* p) { return reinterpret_cast<uint32_t*>(p); }
+inline const uint32_t* U32(const std::byte* p) { return reinterpret_cast<const uint32_t*>(p); }
+inline uint64_t* U64(std::byte* p) { return reinterpret_cast<uint64_t*>(p); }
+inline double* D64(std::byte* p) { return reinterpret_cast<double*>(p); }
+inline const double* D64(const std::byte* p) { return reinterpret_cast<const double*>(p); }
+inline const uint64_t* U64(const std::byte* p) { return reinterpret_cast<const uint64_t*>(p); }
+constexpr size_t kPage = 4096;
+size_t RoundUpTo(size_t v, size_t a) { return (v + a - 1) / a * a; }
+size_t PowerOfTwoAtLeast(size_t v) {
+  size_t p = 8;
+  while (p < v) p *= 2;
+  return p;
+}
+}  // namespace
+
+// Offsets inside one internal-node record (docs/ihdr.md "Storage formats").
+// Routing fields are one array each. Per-slot fields (count, x-mean, y-mean,
+// live c', live Γ) of cluster slot i sit at `field + i * field_step`.
+//  - Version 3 (and 2): every field is one array (step = one row), in the
+//    order header, child, count, xmean, ymean, c̄, basis, Mᵀc̄, c', Γ, live c',
+//    live Γ, L⁻¹, ln|W|/2, ‖W⁻¹‖; header word 0 is n.
+//  - Version 4: the routing block first (header, child, Mᵀc̄, c', ln|W|/2,
+//    ‖W⁻¹‖, L⁻¹, basis: everything the descent reads, contiguous; then the
+//    cold Γ and c̄, written only at refits), then one block per slot holding
+//    everything a Learn updates for that slot (count, live c', live Γ, ȳ, x̄).
+//    When the record is larger than a page, the slot blocks start on a page
+//    and each occupies a power-of-two share of a page (or whole pages), so a
+//    slot's update never straddles pages and the stride is a page multiple.
+//    Header word 0 holds n − Σ count (constant between spawns), so n is
+//    derived and a Learn writes only its slot's block: one page per node of
+//    the path where v3 wrote 4–5 (measured: tests/ihdr/layout_test.cc).
 struct IhdrRegressor::Layout {
-  uint32_t X, Y, q, d, bl;
-  size_t child, count, xmean, ymean, cbar, basis, bc, cproj, gamma, cproj_live, gamma_live, linv, logdet, wnorm,
-      stride;
+  uint32_t X, Y, q, d, bl, version;
+  size_t child, cbar, basis, bc, cproj, gamma, linv, logdet, wnorm;
+  size_t count, count_step, xmean, xmean_step, ymean, ymean_step, cproj_live, cpl_step, gamma_live, gml_step;
+  size_t read_end;  // v4: the descent reads [0, read_end)
+  bool n_derived;
+  size_t stride;
   size_t leaf_stride;
 
-  Layout(const RegressorShape& s, const IhdrParams& p)
-      : X(s.x_dim), Y(s.y_dim), q(p.q), d(p.q - 1), bl(p.leaf_capacity) {
-    size_t at = 32;  // n u64, nc u32, dim u32, depth u32, reserved u32, n_route u64
+  Layout(const RegressorShape& s, const IhdrParams& p, uint32_t format_version)
+      : X(s.x_dim), Y(s.y_dim), q(p.q), d(p.q - 1), bl(p.leaf_capacity), version(format_version) {
+    leaf_stride = Align8(16 + 4ull * bl);
+    size_t at = 32;  // n (v4: n − Σ count) u64, nc u32, dim u32, depth u32, flags u32, n_route u64
+    if (version <= 3) {
+      n_derived = false;
+      child = at; at = Align8(at + 4ull * q);
+      count = at; count_step = 8; at += 8ull * q;
+      xmean = at; xmean_step = 4ull * X; at = Align8(at + 4ull * q * X);
+      ymean = at; ymean_step = 4ull * Y; at = Align8(at + 4ull * q * Y);
+      cbar = at; at = Align8(at + 4ull * X);
+      basis = at; at = Align8(at + 4ull * d * X);
+      bc = at; at = Align8(at + 4ull * d);
+      cproj = at; at = Align8(at + 4ull * q * d);
+      gamma = at; at = Align8(at + 4ull * q * d * d);
+      cproj_live = at; cpl_step = 4ull * d; at = Align8(at + 4ull * q * d);
+      gamma_live = at; gml_step = 4ull * d * d; at = Align8(at + 4ull * q * d * d);
+      // Routing factors of the snapshot (format version 2): per cluster the
+      // inverse Cholesky factor L_i⁻¹ of W_i (lower triangle, row-major d×d) and
+      // ln|W_i|/2, so an SDNLL costs d²/2 MACs instead of a Cholesky per call.
+      linv = at; at += 8ull * q * d * d;
+      logdet = at; at += 8ull * q;
+      wnorm = at; at += 8ull * q;  // ‖W_i⁻¹‖₂ = 1/λ_min(W_i), for the beam's δx bound
+      read_end = 0;
+      stride = Align8(at);
+      return;
+    }
+    n_derived = true;
     child = at; at = Align8(at + 4ull * q);
-    count = at; at += 8ull * q;
-    xmean = at; at = Align8(at + 4ull * q * X);
-    ymean = at; at = Align8(at + 4ull * q * Y);
-    cbar = at; at = Align8(at + 4ull * X);
-    basis = at; at = Align8(at + 4ull * d * X);
     bc = at; at = Align8(at + 4ull * d);
     cproj = at; at = Align8(at + 4ull * q * d);
-    gamma = at; at = Align8(at + 4ull * q * d * d);
-    cproj_live = at; at = Align8(at + 4ull * q * d);
-    gamma_live = at; at = Align8(at + 4ull * q * d * d);
-    // Routing factors of the snapshot (format version 2): per cluster the
-    // inverse Cholesky factor L_i⁻¹ of W_i (lower triangle, row-major d×d) and
-    // ln|W_i|/2, so an SDNLL costs d²/2 MACs instead of a Cholesky per call.
-    linv = at; at += 8ull * q * d * d;
     logdet = at; at += 8ull * q;
-    wnorm = at; at += 8ull * q;  // ‖W_i⁻¹‖₂ = 1/λ_min(W_i), for the beam's δx bound
-    stride = Align8(at);
-    leaf_stride = Align8(16 + 4ull * bl);
+    wnorm = at; at += 8ull * q;
+    linv = at; at += 8ull * q * d * d;
+    basis = at; at = Align8(at + 4ull * d * X);
+    read_end = at;
+    gamma = at; at = Align8(at + 4ull * q * d * d);
+    cbar = at; at = Align8(at + 4ull * X);
+    const size_t routing = at;
+    size_t b = 0;
+    const size_t s_count = b; b += 8;
+    const size_t s_cpl = b; b = Align8(b + 4ull * d);
+    const size_t s_gml = b; b = Align8(b + 4ull * d * d);
+    const size_t s_ym = b; b = Align8(b + 4ull * Y);
+    const size_t s_xm = b; b = Align8(b + 4ull * X);
+    size_t base = routing, step = b;
+    const bool paged = routing + q * b > kPage;
+    if (paged) {
+      base = RoundUpTo(routing, kPage);
+      step = b <= kPage ? PowerOfTwoAtLeast(b) : RoundUpTo(b, kPage);
+    }
+    count = base + s_count; cproj_live = base + s_cpl; gamma_live = base + s_gml;
+    ymean = base + s_ym; xmean = base + s_xm;
+    count_step = cpl_step = gml_step = ymean_step = xmean_step = step;
+    stride = paged ? RoundUpTo(base + q * step, kPage) : Align8(base + q * step);
+  }
+
+  float* Xm(std::byte* r, uint32_t i) const { return Fl(r + xmean + i * xmean_step); }
+  const float* Xm(const std::byte* r, uint32_t i) const { return Fl(r + xmean + i * xmean_step); }
+  float* Ym(std::byte* r, uint32_t i) const { return Fl(r + ymean + i * ymean_step); }
+  const float* Ym(const std::byte* r, uint32_t i) const { return Fl(r + ymean + i * ymean_step); }
+  float* Cpl(std::byte* r, uint32_t i) const { return Fl(r + cproj_live + i * cpl_step); }
+  float* Gml(std::byte* r, uint32_t i) const { return Fl(r + gamma_live + i * gml_step); }
+  uint64_t Count(const std::byte* r, uint32_t i) const { return Get<uint64_t>(r + count + i * count_step); }
+  void SetCount(std::byte* r, uint32_t i, uint64_t c) const { Put<uint64_t>(r + count + i * count_step, c); }
+  // The node's sample count n. v4: header word 0 + Σ count over its pairs
+  // (both only change together, so n needs no write per Learn).
+  uint64_t N(const std::byte* r) const {
+    uint64_t n = Get<uint64_t>(r);
+    if (!n_derived) return n;
+    const uint32_t nc = Get<uint32_t>(r + 8);
+    for (uint32_t i = 0; i < nc; ++i) n += Count(r, i);  // mod 2^64, as the offset was stored
+    return n;
+  }
+  // REQUIRES: the counts (and nc) already hold their new values.
+  void SetN(std::byte* r, uint64_t n) const {
+    if (!n_derived) {
+      Put<uint64_t>(r, n);
+      return;
+    }
+    const uint64_t offset = n - (N(r) - Get<uint64_t>(r));
+    if (offset != Get<uint64_t>(r)) Put<uint64_t>(r, offset);
   }
 };
 
@@ -109,20 +209,7 @@ struct NodeView {
 #define CNODE(i) (internal_->record(i))
 
 namespace {
-template <class T>
-T Get(const std::byte* p) { T v; std::memcpy(&v, p, sizeof v); return v; }
-template <class T>
-void Put(std::byte* p, T v) { std::memcpy(p, &v, sizeof v); }
-inline float* Fl(std::byte* p) { return reinterpret_cast<float*>(p); }
-inline const float* Fl(const std::byte* p) { return reinterpret_cast<const float*>(p); }
-inline uint32_t* U32(std::byte* p) { return reinterpret_cast<uint32_t*>(p); }
-inline const uint32_t* U32(const std::byte* p) { return reinterpret_cast<const uint32_t*>(p); }
-inline uint64_t* U64(std::byte* p) { return reinterpret_cast<uint64_t*>(p); }
-inline double* D64(std::byte* p) { return reinterpret_cast<double*>(p); }
-inline const double* D64(const std::byte* p) { return reinterpret_cast<const double*>(p); }
-inline const uint64_t* U64(const std::byte* p) { return reinterpret_cast<const uint64_t*>(p); }
 // Internal header fields.
-inline uint64_t NodeN(const std::byte* r) { return Get<uint64_t>(r); }
 inline uint32_t NodeNc(const std::byte* r) { return Get<uint32_t>(r + 8); }
 inline uint32_t NodeDim(const std::byte* r) { return Get<uint32_t>(r + 12); }
 inline uint32_t NodeDepth(const std::byte* r) { return Get<uint32_t>(r + 16); }
@@ -138,7 +225,7 @@ inline uint32_t* LeafIds(std::byte* r) { return U32(r + 16); }
 IhdrRegressor::IhdrRegressor(const ModelConfig& config, std::unique_ptr<PrototypeStore> store,
                              std::unique_ptr<Arena> internal, std::unique_ptr<Arena> leaves)
     : config_(config), store_(std::move(store)), internal_(std::move(internal)),
-      leaves_(std::move(leaves)), layout_(std::make_unique<Layout>(config.shape, config.params)) {
+      leaves_(std::move(leaves)), layout_(std::make_unique<Layout>(config.shape, config.params, internal_->format_version())) {
   region_levels_ = kRegionLevels;
   region_budget_ = kRegionBudget;
   region_margin_ = kRegionMargin;
@@ -164,13 +251,18 @@ void IhdrRegressor::InitScratch() {
 
 StatusOr<std::unique_ptr<IhdrRegressor>> IhdrRegressor::Create(FileSystem* fs, const std::string& dir,
                                                                const ModelConfig& config,
-                                                               std::unique_ptr<PrototypeStore> store) {
-  Layout layout(config.shape, config.params);
+                                                               std::unique_ptr<PrototypeStore> store,
+                                                               uint32_t format_version) {
+  if (format_version < 3 || format_version > kModelFormatVersion) {
+    return Status::InvalidArgument("a tree can be written as format version 3 or 4, not " +
+                                   std::to_string(format_version));
+  }
+  Layout layout(config.shape, config.params, format_version);
   ArenaSpec in{}, lf{};
   std::memcpy(in.magic, kInternalMagic, 8);
   std::memcpy(lf.magic, kLeafMagic, 8);
-  in.format_version = lf.format_version = kModelFormatVersion;
-  in.oldest_readable = lf.oldest_readable = kModelFormatVersion;
+  in.format_version = lf.format_version = format_version;
+  in.oldest_readable = lf.oldest_readable = format_version;
   in.stride = static_cast<uint32_t>(layout.stride);
   lf.stride = static_cast<uint32_t>(layout.leaf_stride);
   TreeMeta meta{kLeafBit | 0u, kTreeMetaVersion, 0};
@@ -190,7 +282,6 @@ StatusOr<std::unique_ptr<IhdrRegressor>> IhdrRegressor::Create(FileSystem* fs, c
 StatusOr<std::unique_ptr<IhdrRegressor>> IhdrRegressor::Open(FileSystem* fs, const std::string& dir,
                                                              const ModelConfig& config,
                                                              std::unique_ptr<PrototypeStore> store) {
-  Layout layout(config.shape, config.params);
   SAIL_ASSIGN_OR_RETURN(std::unique_ptr<Arena> internal,
                         Arena::Open(fs, dir + "/" + kInternalFile, kInternalMagic, kModelFormatVersion));
   SAIL_ASSIGN_OR_RETURN(std::unique_ptr<Arena> leaves,
@@ -198,8 +289,11 @@ StatusOr<std::unique_ptr<IhdrRegressor>> IhdrRegressor::Open(FileSystem* fs, con
   if (internal->format_version() < 2) {
     // Version 1 nodes lack the routing factors (docs/ihdr.md "Storage formats").
     return Status::Unsupported(dir + ": tree written by format version " +
-                               std::to_string(internal->format_version()) + "; this build reads version 2");
+                               std::to_string(internal->format_version()) + "; this build reads versions 2 to 4");
   }
+  // The node layout is the file's own: version 4's, or version 3's (also
+  // version 2's) for a tree written before it, which keeps that layout.
+  const Layout layout(config.shape, config.params, internal->format_version());
   if (internal->stride() != layout.stride || leaves->stride() != layout.leaf_stride) {
     return Status::Corruption(dir + ": tree record strides do not match the stored shape");
   }
@@ -251,9 +345,10 @@ void IhdrRegressor::SaveMeta() {
   if (!cursor_.empty()) std::memcpy(at + sizeof meta + sizeof f, cursor_.data(), cursor_.size());
   if (!queue_.empty()) std::memcpy(at + sizeof meta + sizeof f + cursor_.size(), queue_.data(), 4 * queue_.size());
   internal_->SetMeta(meta_buf_);
-  if (internal_->format_version() < kModelFormatVersion) {
-    // An opened version-2 tree now carries version-3 metadata.
-    internal_->SetVersion(kModelFormatVersion, kModelFormatVersion);
+  if (internal_->format_version() < 3) {
+    // An opened version-2 tree now carries version-3 metadata (its node
+    // layout is version 3's; a version-3 tree stays version 3).
+    internal_->SetVersion(3, 3);
   }
 }
 
@@ -294,6 +389,10 @@ void IhdrRegressor::PrefetchRef(uint32_t ref) const {
     return;
   }
   const std::byte* r = CNODE(Index(ref));
+  if (L.read_end != 0) {
+    lines(r, L.read_end);  // v4: the descent's read set is contiguous
+    return;
+  }
   lines(r, L.xmean);                                    // header, child refs, counts
   lines(r + L.basis, 4ull * L.d * L.X);                 // the projection
   lines(r + L.bc, L.cproj + 4ull * L.q * L.d - L.bc);   // Mᵀc̄, c'
@@ -313,8 +412,10 @@ void IhdrRegressor::PrefetchUpdates(const float* y) const {
   for (size_t i = 0; i + 1 < path_.size(); ++i) {
     const std::byte* r = CNODE(Index(entries_[path_[i]].ref));
     lines(r, 64);
-    lines(r + L.ymean, 4ull * L.q * L.Y);
-    lines(r + L.cproj_live, L.gamma_live + 4ull * L.q * L.d * L.d - L.cproj_live);
+    for (uint32_t c = 0; c < NodeNc(r); ++c) {
+      lines(r + L.count + c * L.count_step, 8);
+      lines(reinterpret_cast<const std::byte*>(L.Ym(r, c)), 4ull * L.Y);
+    }
   }
   for (size_t i = 0; i + 1 < path_.size(); ++i) {
     const std::byte* r = CNODE(Index(entries_[path_[i]].ref));
@@ -322,10 +423,12 @@ void IhdrRegressor::PrefetchUpdates(const float* y) const {
     uint32_t j = 0;
     float best = std::numeric_limits<float>::infinity();
     for (uint32_t c = 0; c < nc; ++c) {
-      const float d2 = SquaredDistance(Fl(r + L.ymean) + size_t{c} * L.Y, y, L.Y);
+      const float d2 = SquaredDistance(L.Ym(r, c), y, L.Y);
       if (d2 < best) best = d2, j = c;
     }
-    lines(r + L.xmean + 4ull * j * L.X, 4ull * L.X);
+    lines(reinterpret_cast<const std::byte*>(L.Xm(r, j)), 4ull * L.X);
+    lines(r + L.cproj_live + j * L.cpl_step, 4ull * L.d);
+    lines(r + L.gamma_live + j * L.gml_step, 4ull * L.d * L.d);
   }
 }
 
@@ -400,14 +503,13 @@ void IhdrRegressor::FitFactors(uint32_t node, int changed) {
   // a reopened tree routes exactly as before.
   // Plain loops on the stack (d ≤ 15): this runs after every count change on
   // a learning path, and Eigen's dynamic-size LLT costs ~1 µs per call here.
-  const uint64_t* counts = U64(r + L.count);
   const float* gamma = Fl(r + L.gamma);
   const uint32_t d = dim, ld = L.d;
   double sw[kMaxDim * kMaxDim] = {};
   if (wm > 0) {
     double total = 0;
     for (uint32_t i = 0; i < nc; ++i) {
-      const double c = static_cast<double>(counts[i]);
+      const double c = static_cast<double>(L.Count(r, i));
       total += c;
       const float* g = gamma + size_t{i} * ld * ld;
       for (uint32_t a = 0; a < d; ++a)
@@ -490,14 +592,13 @@ void IhdrRegressor::RefreshMdf(uint32_t node) {
   std::byte* r = NODE(node);
   const uint32_t nc = NodeNc(r);
   const uint32_t X = L.X;
-  float* xmean = Fl(r + L.xmean);
   float* cbar = Fl(r + L.cbar);
   float* basis = Fl(r + L.basis);
   float* bc = Fl(r + L.bc);
   float* cproj = Fl(r + L.cproj);
   VecMap cb(cbar, X);
   cb.setZero();
-  for (uint32_t i = 0; i < nc; ++i) cb += ConstVecMap(xmean + size_t{i} * X, X);
+  for (uint32_t i = 0; i < nc; ++i) cb += ConstVecMap(L.Xm(r, i), X);
   cb /= static_cast<float>(nc);
   // Modified Gram–Schmidt on the scatter vectors c_i − c̄; near-dependent
   // vectors (residual < 1e-4 of their norm) are dropped.
@@ -505,7 +606,7 @@ void IhdrRegressor::RefreshMdf(uint32_t node) {
   uint32_t dim = 0;
   for (uint32_t i = 0; i < nc && dim < L.d; ++i) {
     VecMap v(basis + size_t{dim} * X, X);
-    v = ConstVecMap(xmean + size_t{i} * X, X) - cb;
+    v = ConstVecMap(L.Xm(r, i), X) - cb;
     const float n0 = v.norm();
     if (!(n0 > 0)) continue;
     for (uint32_t k = 0; k < dim; ++k) {
@@ -522,14 +623,13 @@ void IhdrRegressor::RefreshMdf(uint32_t node) {
   for (uint32_t i = 0; i < L.q; ++i) {
     for (uint32_t k = 0; k < L.d; ++k) {
       cproj[size_t{i} * L.d + k] =
-          (i < nc && k < dim) ? Dot(basis + size_t{k} * X, xmean + size_t{i} * X, X) - bc[k] : 0.0f;
+          (i < nc && k < dim) ? Dot(basis + size_t{k} * X, L.Xm(r, i), X) - bc[k] : 0.0f;
     }
   }
   if (dim < old_dim) {
     // Dimensions that vanished: clear their covariance rows/columns.
-    float* gamma = Fl(r + L.gamma_live);
     for (uint32_t i = 0; i < L.q; ++i) {
-      float* g = gamma + size_t{i} * L.d * L.d;
+      float* g = L.Gml(r, i);
       for (uint32_t a = 0; a < L.d; ++a)
         for (uint32_t b = 0; b < L.d; ++b)
           if (a >= dim || b >= dim) g[a * L.d + b] = 0;
@@ -538,9 +638,11 @@ void IhdrRegressor::RefreshMdf(uint32_t node) {
   Put<uint32_t>(r + 12, dim);
   // The routing snapshot takes the live covariances (kept in the previous
   // frame; the frames of a node change little between snapshots) and n.
-  std::memcpy(r + L.gamma, r + L.gamma_live, 4ull * L.q * L.d * L.d);
-  std::memcpy(r + L.cproj_live, r + L.cproj, 4ull * L.q * L.d);
-  Put<uint64_t>(r + 24, NodeN(r));
+  for (uint32_t i = 0; i < L.q; ++i) {
+    std::memcpy(Fl(r + L.gamma) + size_t{i} * L.d * L.d, L.Gml(r, i), 4ull * L.d * L.d);
+    std::memcpy(L.Cpl(r, i), Fl(r + L.cproj) + size_t{i} * L.d, 4ull * L.d);
+  }
+  Put<uint64_t>(r + 24, L.N(r));
   // Every refit is followed by a re-homing (at once or migrated) that places
   // each prototype below where this routing sends it.
   Put<uint32_t>(r + 20, (NodeFlags(r) & ~kFlagNoPrune) | (L.d >= 3 ? kFlagDrift : 0u));
@@ -824,13 +926,14 @@ StatusOr<int> IhdrRegressor::AddPair(uint32_t node, const float* x, const float*
   SAIL_ASSIGN_OR_RETURN(uint32_t leaf, NewLeaf(NodeDepth(CNODE(node)) + 1));
   std::byte* r = NODE(node);
   const uint32_t i = NodeNc(r);
-  std::memcpy(Fl(r + L.xmean) + size_t{i} * L.X, x, 4ull * L.X);
-  if (L.Y > 0) std::memcpy(Fl(r + L.ymean) + size_t{i} * L.Y, y, 4ull * L.Y);
-  U64(r + L.count)[i] = 1;
+  const uint64_t n0 = L.N(r);
+  std::memcpy(L.Xm(r, i), x, 4ull * L.X);
+  if (L.Y > 0) std::memcpy(L.Ym(r, i), y, 4ull * L.Y);
+  L.SetCount(r, i, 1);
   U32(r + L.child)[i] = kLeafBit | leaf;
-  std::memset(Fl(r + L.gamma_live) + size_t{i} * L.d * L.d, 0, 4ull * L.d * L.d);
+  std::memset(L.Gml(r, i), 0, 4ull * L.d * L.d);
   Put<uint32_t>(r + 8, i + 1);
-  Put<uint64_t>(r, NodeN(r) + 1);
+  L.SetN(r, n0 + 1);
   RefreshMdf(node);
   if (migrate) {
     BeginMigration(node);
@@ -852,7 +955,7 @@ StatusOr<int> IhdrRegressor::UpdateInternal(uint32_t node, const float* x, const
   for (uint32_t i = 0; i < nc; ++i) {
     float d2;
     if (L.Y > 0) {
-      d2 = SquaredDistance(Fl(r + L.ymean) + size_t{i} * L.Y, y, L.Y);
+      d2 = SquaredDistance(L.Ym(r, i), y, L.Y);
     } else {
       d2 = 0;
       for (uint32_t a = 0; a < dim; ++a) {
@@ -864,21 +967,22 @@ StatusOr<int> IhdrRegressor::UpdateInternal(uint32_t node, const float* x, const
   }
   const float dy = config_.params.delta_y;
   const uint64_t cap = config_.params.refit_cap;
-  const bool plastic = cap == 0 || NodeN(r) < cap;  // routing may still change
+  const uint64_t n0 = L.N(r);
+  const bool plastic = cap == 0 || n0 < cap;  // routing may still change
   if (allow_new && plastic && nc < L.q && L.Y > 0 && best > dy * dy && CanAddPair(node)) return AddPair(node, x, y);
-  uint64_t* counts = U64(r + L.count);
-  const uint64_t cnt = ++counts[j];
+  const uint64_t cnt = L.Count(r, j) + 1;
+  L.SetCount(r, j, cnt);
   const AmnesicWeights w = AmnesicWeightsFor(cnt, config_.params.node_amnesic);
   const float wo = static_cast<float>(w.w_old), wn = static_cast<float>(w.w_new);
-  VecMap xm(Fl(r + L.xmean) + size_t{j} * L.X, L.X);
+  VecMap xm(L.Xm(r, j), L.X);
   xm = wo * xm + wn * ConstVecMap(x, L.X);
   if (L.Y > 0) {
-    VecMap ym(Fl(r + L.ymean) + size_t{j} * L.Y, L.Y);
+    VecMap ym(L.Ym(r, j), L.Y);
     ym = wo * ym + wn * ConstVecMap(y, L.Y);
   }
   // Projected mean and covariance, exact in the current MDF frame.
-  float* cp = Fl(r + L.cproj_live) + size_t{j} * L.d;
-  float* g = Fl(r + L.gamma_live) + size_t{j} * L.d * L.d;
+  float* cp = L.Cpl(r, j);
+  float* g = L.Gml(r, j);
   double diff[kMaxQ];
   for (uint32_t a = 0; a < dim; ++a) {
     cp[a] = static_cast<float>(w.w_old * cp[a] + w.w_new * xp[a]);
@@ -887,8 +991,8 @@ StatusOr<int> IhdrRegressor::UpdateInternal(uint32_t node, const float* x, const
   for (uint32_t a = 0; a < dim; ++a)
     for (uint32_t b = 0; b < dim; ++b)
       g[a * L.d + b] = static_cast<float>(w.w_old * g[a * L.d + b] + w.w_new * diff[a] * diff[b]);
-  const uint64_t n = NodeN(r) + 1;
-  Put<uint64_t>(r, n);
+  const uint64_t n = n0 + 1;
+  L.SetN(r, n);  // v4: no write (n is the header's offset plus the counts)
   // With sw_live = 1, S_w is weighted by the live cluster counts (as S5 and
   // version 1 did), so the factors follow every count change; a re-fit below
   // refits them anyway.
@@ -1264,15 +1368,14 @@ StatusOr<uint32_t> IhdrRegressor::Spawn(uint32_t leaf, uint32_t parent_node, uin
     Put<uint32_t>(r + 16, depth);
     std::vector<double> wsum(groups, 0.0);
     for (uint32_t i = 0; i < m; ++i) wsum[as[i]] += static_cast<double>(store_->count(ids[i]));
-    uint64_t* counts = U64(r + L.count);
     for (uint32_t i = 0; i < m; ++i) {
       const uint32_t c = as[i];
       const float w = static_cast<float>(static_cast<double>(store_->count(ids[i])) / wsum[c]);
-      VecMap(Fl(r + L.xmean) + size_t{c} * L.X, L.X) += w * ConstVecMap(xs[i], L.X);
-      if (L.Y > 0) VecMap(Fl(r + L.ymean) + size_t{c} * L.Y, L.Y) += w * ConstVecMap(ys[i], L.Y);
-      counts[c] += store_->count(ids[i]);
+      VecMap(L.Xm(r, c), L.X) += w * ConstVecMap(xs[i], L.X);
+      if (L.Y > 0) VecMap(L.Ym(r, c), L.Y) += w * ConstVecMap(ys[i], L.Y);
+      L.SetCount(r, c, L.Count(r, c) + store_->count(ids[i]));
     }
-    Put<uint64_t>(r, std::max<uint64_t>(leaf_n, m));
+    L.SetN(r, std::max<uint64_t>(leaf_n, m));
     RefreshMdf(node);
     // Γ_i: count-weighted scatter of the members' projected means.
     r = NODE(node);
@@ -1288,7 +1391,9 @@ StatusOr<uint32_t> IhdrRegressor::Spawn(uint32_t leaf, uint32_t parent_node, uin
         for (uint32_t b = 0; b < dim; ++b)
           gm[a * L.d + b] += static_cast<float>(w * (xp[a] - cp[a]) * (xp[b] - cp[b]));
     }
-    std::memcpy(r + L.gamma_live, r + L.gamma, 4ull * L.q * L.d * L.d);
+    for (uint32_t c = 0; c < L.q; ++c) {
+      std::memcpy(L.Gml(r, c), Fl(r + L.gamma) + size_t{c} * L.d * L.d, 4ull * L.d * L.d);
+    }
     FitFactors(node);
   };
   fill(assign, g);

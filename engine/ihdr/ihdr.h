@@ -42,7 +42,8 @@
 // x̄ drift (re-checked beyond δx/2) and, with sw_live = 1, factor drift.
 //
 // Storage: prototypes.arena (PrototypeStore), internal.arena, leaves.arena
-// (fixed-stride records, docs/ihdr.md). No heap allocation per call once the
+// (fixed-stride records, docs/ihdr.md). Format version 4's internal-node
+// record keeps what a Learn updates for one cluster slot in one page. No heap allocation per call once the
 // scratch buffers have grown to the tree's depth.
 // Thread-safety: none (see engine/regressor.h). Deterministic: same samples in
 // the same order give bit-identical files and HashState.
@@ -62,11 +63,16 @@ namespace sail::engine::ihdr {
 class IhdrRegressor final : public Regressor {
  public:
   // Creates the tree files (empty root leaf) in dir, or anonymous when dir is
-  // empty. REQUIRES: ValidateConfig(config).ok(), config.kind == "ihdr".
+  // empty, in format_version's node layout (4, or 3 for compatibility tests;
+  // anything else is kInvalidArgument). REQUIRES: ValidateConfig(config).ok(),
+  // config.kind == "ihdr".
   static StatusOr<std::unique_ptr<IhdrRegressor>> Create(FileSystem* fs, const std::string& dir,
                                                          const ModelConfig& config,
-                                                         std::unique_ptr<PrototypeStore> store);
+                                                         std::unique_ptr<PrototypeStore> store,
+                                                         uint32_t format_version = kModelFormatVersion);
   // Opens and verifies the tree files of dir (kCorruption on any mismatch).
+  // Versions 2 and 3 keep their node layout (version 3's); version 1 is
+  // kUnsupported.
   static StatusOr<std::unique_ptr<IhdrRegressor>> Open(FileSystem* fs, const std::string& dir,
                                                        const ModelConfig& config,
                                                        std::unique_ptr<PrototypeStore> store);

@@ -45,7 +45,7 @@ void Fields(const ModelConfig& c, F&& f) {
   f(p.sw_live);    // format version >= 3
 }
 
-// Bytes of the config body (after kind, and after config_version in version 3)
+// Bytes of the config body (after kind, and after config_version in versions 3 and 4)
 // per format version: version 2 ends before sw_live, version 1 before refit_cap.
 size_t BodyBytes(uint32_t format_version) {
   size_t n = 0;

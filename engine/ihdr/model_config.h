@@ -15,8 +15,11 @@
 
 namespace sail::engine::ihdr {
 
-inline constexpr uint32_t kModelFormatVersion = 3;
-// Written after the kind in a version-3 config (explicit layout tag).
+// Version 4 changed only the internal-node record layout (docs/ihdr.md
+// "Storage formats"); version-3 models still open and keep their layout.
+inline constexpr uint32_t kModelFormatVersion = 4;
+// Written after the kind in a version-3 and later config (explicit layout
+// tag; the config layout is the same in versions 3 and 4).
 inline constexpr uint32_t kConfigVersion = 3;
 inline constexpr char kPrototypeMagic[8] = {'S', 'A', 'I', 'L', 'P', 'R', 'O', 'T'};
 inline constexpr char kInternalMagic[8] = {'S', 'A', 'I', 'L', 'I', 'N', 'O', 'D'};

@@ -34,14 +34,15 @@ std::string Path(const std::string& dir, const char* file) {
 
 StatusOr<std::unique_ptr<Regressor>> Build(ihdr::FileSystem* fs, const std::string& dir,
                                            const ModelConfig& config,
-                                           std::unique_ptr<Arena> protos, bool create) {
+                                           std::unique_ptr<Arena> protos, bool create,
+                                           uint32_t format_version = ihdr::kModelFormatVersion) {
   auto store = std::make_unique<PrototypeStore>(config.shape, std::move(protos));
   if (config.kind == "nn") {
     return std::unique_ptr<Regressor>(new ihdr::BruteForceRegressor(config, std::move(store)));
   }
   if (create) {
     SAIL_ASSIGN_OR_RETURN(std::unique_ptr<ihdr::IhdrRegressor> r,
-                          ihdr::IhdrRegressor::Create(fs, dir, config, std::move(store)));
+                          ihdr::IhdrRegressor::Create(fs, dir, config, std::move(store), format_version));
     return std::unique_ptr<Regressor>(std::move(r));
   }
   SAIL_ASSIGN_OR_RETURN(std::unique_ptr<ihdr::IhdrRegressor> r,
@@ -85,11 +86,16 @@ StatusOr<std::unique_ptr<Regressor>> OpenRegressor(const RegressorOptions& optio
   }
   ModelConfig config{std::string(RegressorKindName(options.kind)), options.shape, options.params};
   SAIL_RETURN_IF_ERROR(ihdr::ValidateConfig(config));
+  const uint32_t version = options.format_version == 0 ? ihdr::kModelFormatVersion : options.format_version;
+  if (version < 3 || version > ihdr::kModelFormatVersion) {
+    return Status::InvalidArgument("a new memory can be written as format version 3 or " +
+                                   std::to_string(ihdr::kModelFormatVersion) + ", not " + std::to_string(version));
+  }
   if (!dir.empty()) SAIL_RETURN_IF_ERROR(fs->CreateDir(dir));
   ArenaSpec spec{};
   std::memcpy(spec.magic, ihdr::kPrototypeMagic, 8);
-  spec.format_version = ihdr::kModelFormatVersion;
-  spec.oldest_readable = ihdr::kModelFormatVersion;
+  spec.format_version = version;
+  spec.oldest_readable = version;
   spec.stride = PrototypeStore::StrideFor(config.shape);
   const std::vector<std::byte> meta = ihdr::EncodeConfig(config);
   if (!dir.empty() && config.kind == "ihdr" &&
@@ -97,7 +103,7 @@ StatusOr<std::unique_ptr<Regressor>> OpenRegressor(const RegressorOptions& optio
     return Status::Corruption(dir + ": tree files without " + ihdr::kPrototypeFile + " (not a complete sail model)");
   }
   SAIL_ASSIGN_OR_RETURN(std::unique_ptr<Arena> protos, Arena::Create(fs, proto_path, spec, meta));
-  return Build(fs, dir, config, std::move(protos), true);
+  return Build(fs, dir, config, std::move(protos), true, version);
 }
 
 }  // namespace sail::engine

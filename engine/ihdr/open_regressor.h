@@ -41,6 +41,11 @@ struct RegressorOptions {
   IhdrParams params;
   // File-system seam for fault injection; nullptr = POSIX.
   ihdr::FileSystem* fs = nullptr;
+  // Format version of a NEW memory: 0 = the current one (4); 3 writes the
+  // version-3 internal-node layout (docs/ihdr.md "Storage formats"), for
+  // compatibility tests and the layout comparison. An existing directory
+  // keeps the version it was written with.
+  uint32_t format_version = 0;
 };
 
 // Opens the memory in options.directory if it holds one (verifying every

@@ -537,7 +537,8 @@ TEST(IhdrTest, ConfigLayoutFollowsTheDeclaredFormatVersion) {
   EXPECT_EQ(DecodeConfig(v2, 1).status().code(), StatusCode::kCorruption);
   EXPECT_EQ(DecodeConfig(v2, 3).status().code(), StatusCode::kCorruption);
   EXPECT_EQ(DecodeConfig(v3, 2).status().code(), StatusCode::kCorruption);
-  EXPECT_EQ(DecodeConfig(v3, 4).status().code(), StatusCode::kUnsupported);
+  EXPECT_TRUE(DecodeConfig(v3, 4).ok());  // version 4 changed the node layout only
+  EXPECT_EQ(DecodeConfig(v3, 5).status().code(), StatusCode::kUnsupported);
   std::vector<std::byte> bad = v3;
   bad[8] = std::byte{7};  // config_version 7 in a version-3 file
   EXPECT_EQ(DecodeConfig(bad, 3).status().code(), StatusCode::kCorruption);
