@@ -59,6 +59,10 @@ struct TreeMeta {
   uint64_t samples;
 };
 constexpr uint32_t kTreeMetaVersion = 3;
+// owners.arena (version 4): prototype id's leaf is u32 [id % 1024] of record
+// id / 1024, one page each.
+constexpr uint32_t kOwnerRecordBytes = 4096;
+constexpr uint32_t kOwnersPerRecord = kOwnerRecordBytes / 4;
 
 }  // namespace
 
@@ -223,9 +227,10 @@ inline uint32_t* LeafIds(std::byte* r) { return U32(r + 16); }
 }  // namespace
 
 IhdrRegressor::IhdrRegressor(const ModelConfig& config, std::unique_ptr<PrototypeStore> store,
-                             std::unique_ptr<Arena> internal, std::unique_ptr<Arena> leaves)
+                             std::unique_ptr<Arena> internal, std::unique_ptr<Arena> leaves,
+                             std::unique_ptr<Arena> owners)
     : config_(config), store_(std::move(store)), internal_(std::move(internal)),
-      leaves_(std::move(leaves)), layout_(std::make_unique<Layout>(config.shape, config.params, internal_->format_version())) {
+      leaves_(std::move(leaves)), owners_(std::move(owners)), layout_(std::make_unique<Layout>(config.shape, config.params, internal_->format_version())) {
   region_levels_ = kRegionLevels;
   region_budget_ = kRegionBudget;
   region_margin_ = kRegionMargin;
@@ -270,8 +275,16 @@ StatusOr<std::unique_ptr<IhdrRegressor>> IhdrRegressor::Create(FileSystem* fs, c
   auto path = [&](const char* f) { return dir.empty() ? std::string() : dir + "/" + f; };
   SAIL_ASSIGN_OR_RETURN(std::unique_ptr<Arena> internal, Arena::Create(fs, path(kInternalFile), in, mb));
   SAIL_ASSIGN_OR_RETURN(std::unique_ptr<Arena> leaves, Arena::Create(fs, path(kLeafFile), lf, {}));
+  std::unique_ptr<Arena> owners;
+  if (format_version >= 4) {
+    ArenaSpec ow{};
+    std::memcpy(ow.magic, kOwnerMagic, 8);
+    ow.format_version = ow.oldest_readable = format_version;
+    ow.stride = kOwnerRecordBytes;
+    SAIL_ASSIGN_OR_RETURN(owners, Arena::Create(fs, path(kOwnerFile), ow, {}));
+  }
   std::unique_ptr<IhdrRegressor> r(
-      new IhdrRegressor(config, std::move(store), std::move(internal), std::move(leaves)));
+      new IhdrRegressor(config, std::move(store), std::move(internal), std::move(leaves), std::move(owners)));
   SAIL_ASSIGN_OR_RETURN(uint32_t root_leaf, r->NewLeaf(0));
   r->root_ = kLeafBit | root_leaf;
   r->SaveMeta();
@@ -302,8 +315,15 @@ StatusOr<std::unique_ptr<IhdrRegressor>> IhdrRegressor::Open(FileSystem* fs, con
   TreeMeta meta;
   std::memcpy(&meta, mb.data(), sizeof meta);
   const uint64_t nodes = internal->size();
+  std::unique_ptr<Arena> owners;
+  if (internal->format_version() >= 4) {
+    SAIL_ASSIGN_OR_RETURN(owners, Arena::Open(fs, dir + "/" + kOwnerFile, kOwnerMagic, kModelFormatVersion));
+    if (owners->stride() != kOwnerRecordBytes || owners->size() * kOwnersPerRecord < store->size()) {
+      return Status::Corruption(dir + ": " + kOwnerFile + " does not cover every prototype");
+    }
+  }
   std::unique_ptr<IhdrRegressor> r(
-      new IhdrRegressor(config, std::move(store), std::move(internal), std::move(leaves)));
+      new IhdrRegressor(config, std::move(store), std::move(internal), std::move(leaves), std::move(owners)));
   r->root_ = meta.root;
   r->samples_ = meta.samples;
   if (meta.version == 0) {
@@ -357,6 +377,28 @@ StatusOr<uint32_t> IhdrRegressor::NewLeaf(uint32_t depth) {
   if (i >= kLeafBit) return Status::OutOfRange("too many leaves");
   Put<uint32_t>(leaves_->mutable_record(i) + 12, depth);
   return static_cast<uint32_t>(i);
+}
+
+uint32_t IhdrRegressor::LeafOf(uint32_t id) const noexcept {
+  if (!owners_) return store_->leaf(id);
+  return Get<uint32_t>(owners_->record(id / kOwnersPerRecord) + 4ull * (id % kOwnersPerRecord));
+}
+
+void IhdrRegressor::SetLeafOf(uint32_t id, uint32_t leaf) noexcept {
+  if (!owners_) {
+    store_->set_leaf(id, leaf);
+    return;
+  }
+  // Unchanged entries are not written (nor marked): a spawn re-assigns the
+  // leaf of every prototype it keeps in place.
+  if (LeafOf(id) == leaf) return;
+  Put<uint32_t>(owners_->mutable_record(id / kOwnersPerRecord) + 4ull * (id % kOwnersPerRecord), leaf);
+}
+
+Status IhdrRegressor::EnsureOwner(uint32_t id) {
+  if (!owners_) return Status::Ok();
+  while (owners_->size() <= id / kOwnersPerRecord) SAIL_RETURN_IF_ERROR(owners_->Append().status());
+  return Status::Ok();
 }
 
 // ---- MDF and SDNLL --------------------------------------------------------
@@ -1022,7 +1064,7 @@ Status IhdrRegressor::InsertExisting(uint32_t id, uint32_t ref, uint32_t parent_
         LeafIds(lr)[m] = id;
         Put<uint32_t>(lr + 8, m + 1);
         Put<uint64_t>(lr, LeafN(lr) + store_->count(id));
-        store_->set_leaf(id, leaf);
+        SetLeafOf(id, leaf);
         return Status::Ok();
       }
       SAIL_ASSIGN_OR_RETURN(ref, Spawn(leaf, parent_node, slot));
@@ -1065,7 +1107,7 @@ Status IhdrRegressor::Rehome(uint32_t node) {
       if (sc[i] < sc[b]) b = i;
     if (b == c) continue;
     // Remove id from its leaf (order of the others kept), then insert it below child b.
-    const uint32_t leaf = store_->leaf(id);
+    const uint32_t leaf = LeafOf(id);
     std::byte* lr = leaves_->mutable_record(leaf);
     const uint32_t m = LeafCount(lr);
     uint32_t* ids = LeafIds(lr);
@@ -1101,7 +1143,7 @@ Status IhdrRegressor::Replace(uint32_t id) {
     Project(node, x, xp);
     ref = U32(CNODE(node) + L.child)[BestChild(node, xp, sc)];
   }
-  const uint32_t leaf = store_->leaf(id);
+  const uint32_t leaf = LeafOf(id);
   if (Index(ref) == leaf) return Status::Ok();  // routing still sends it where it is
   std::byte* lr = leaves_->mutable_record(leaf);
   const uint32_t m = LeafCount(lr);
@@ -1255,7 +1297,7 @@ Status IhdrRegressor::MigrateStep(uint32_t budget) {
       for (uint32_t k = 1; k < nc; ++k)
         if (sc[k] < sc[b]) b = k;
       if (b == c) continue;
-      const uint32_t leaf = store_->leaf(id);
+      const uint32_t leaf = LeafOf(id);
       std::byte* mr = leaves_->mutable_record(leaf);
       const uint32_t m = LeafCount(mr);
       uint32_t* lids = LeafIds(mr);
@@ -1459,7 +1501,7 @@ StatusOr<uint32_t> IhdrRegressor::Spawn(uint32_t leaf, uint32_t parent_node, uin
     LeafIds(cr)[cnt] = ids[i];
     Put<uint32_t>(cr + 8, cnt + 1);
     Put<uint64_t>(cr, LeafN(cr) + store_->count(ids[i]));
-    store_->set_leaf(ids[i], child[assign[i]]);
+    SetLeafOf(ids[i], child[assign[i]]);
   }
   std::byte* r = NODE(node);
   for (uint32_t c = 0; c < g; ++c) U32(r + L.child)[c] = kLeafBit | child[c];
@@ -1494,7 +1536,7 @@ StatusOr<LearnResult> IhdrRegressor::Learn(std::span<const float> x, std::span<c
                                           xp_.data() + size_t{path_[i]} * kMaxQ, false).status());
     }
     store_->Update(s.best, x, y, config_.params.leaf_amnesic);
-    const uint32_t leaf = store_->leaf(s.best);
+    const uint32_t leaf = LeafOf(s.best);
     std::byte* lr = leaves_->mutable_record(leaf);
     Put<uint64_t>(lr, LeafN(lr) + 1);
     out.prototype = s.best;
@@ -1567,7 +1609,10 @@ StatusOr<LearnResult> IhdrRegressor::Learn(std::span<const float> x, std::span<c
     slot = c;
     ref = U32(CNODE(node) + L.child)[c];
   }
-  SAIL_ASSIGN_OR_RETURN(out.prototype, store_->Create(x, y, leaf));
+  // Version 4 keeps the leaf in owners.arena (the record's leaf word stays 0).
+  SAIL_ASSIGN_OR_RETURN(out.prototype, store_->Create(x, y, owners_ ? 0u : leaf));
+  SAIL_RETURN_IF_ERROR(EnsureOwner(out.prototype));
+  SetLeafOf(out.prototype, leaf);
   std::byte* lr = leaves_->mutable_record(leaf);
   const uint32_t m = LeafCount(lr);
   LeafIds(lr)[m] = out.prototype;
@@ -1595,6 +1640,7 @@ void IhdrRegressor::HashState(Hasher& h) const {
   // memory size (docs/storage.md §9c "The state hash").
   internal_->HashContent(h);
   leaves_->HashContent(h);
+  if (owners_) owners_->HashContent(h);
   store_->HashState(h);
 }
 
@@ -1617,13 +1663,15 @@ TreeStats IhdrRegressor::Stats() const {
     ++s.nodes_per_depth[LeafDepth(r)];
     s.prototypes_per_depth[LeafDepth(r)] += LeafCount(r);
   }
-  s.memory_bytes = store_->arena().mapped_bytes() + internal_->mapped_bytes() + leaves_->mapped_bytes();
+  s.memory_bytes = store_->arena().mapped_bytes() + internal_->mapped_bytes() + leaves_->mapped_bytes() +
+                   (owners_ ? owners_->mapped_bytes() : 0);
   return s;
 }
 
 Status IhdrRegressor::Flush() {
   SaveMeta();
   SAIL_RETURN_IF_ERROR(leaves_->Flush());
+  if (owners_) SAIL_RETURN_IF_ERROR(owners_->Flush());
   SAIL_RETURN_IF_ERROR(internal_->Flush());
   return store_->arena().Flush();
 }
@@ -1646,7 +1694,7 @@ Status IhdrRegressor::CheckInvariants() const {
       for (uint32_t j = 0; j < m; ++j) {
         const uint32_t id = LeafIds(r)[j];
         if (id >= np || seen[id]) return Status::Corruption("bad or repeated prototype id in a leaf");
-        if (store_->leaf(id) != li) return Status::Corruption("prototype leaf back-pointer mismatch");
+        if (LeafOf(id) != li) return Status::Corruption("prototype leaf back-pointer mismatch");
         seen[id] = 1;
       }
     } else {

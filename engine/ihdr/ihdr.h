@@ -42,8 +42,9 @@
 // x̄ drift (re-checked beyond δx/2) and, with sw_live = 1, factor drift.
 //
 // Storage: prototypes.arena (PrototypeStore), internal.arena, leaves.arena
-// (fixed-stride records, docs/ihdr.md). Format version 4's internal-node
-// record keeps what a Learn updates for one cluster slot in one page. No heap allocation per call once the
+// (fixed-stride records, docs/ihdr.md), and in format version 4 owners.arena
+// (each prototype's leaf). Version 4's internal-node record keeps what a Learn
+// updates for one cluster slot in one page. No heap allocation per call once the
 // scratch buffers have grown to the tree's depth.
 // Thread-safety: none (see engine/regressor.h). Deterministic: same samples in
 // the same order give bit-identical files and HashState.
@@ -145,7 +146,15 @@ class IhdrRegressor final : public Regressor {
   };
 
   IhdrRegressor(const ModelConfig& config, std::unique_ptr<PrototypeStore> store,
-                std::unique_ptr<Arena> internal, std::unique_ptr<Arena> leaves);
+                std::unique_ptr<Arena> internal, std::unique_ptr<Arena> leaves, std::unique_ptr<Arena> owners);
+  // The leaf that holds prototype id: owners.arena in version 4 (a re-homed
+  // prototype then costs 4 bytes of a dense page, not a page of its record),
+  // the prototype record's leaf word in version 3.
+  uint32_t LeafOf(uint32_t id) const noexcept;
+  // REQUIRES: id < prototype_count(), and the owners record of id exists
+  // (EnsureOwner after creating id).
+  void SetLeafOf(uint32_t id, uint32_t leaf) noexcept;
+  Status EnsureOwner(uint32_t id);
   void InitScratch();
   void Search(const float* x, SearchResult& out);
   // Search, or the last search's result when x equals its input and the tree
@@ -211,6 +220,7 @@ class IhdrRegressor final : public Regressor {
   std::unique_ptr<PrototypeStore> store_;
   std::unique_ptr<Arena> internal_;
   std::unique_ptr<Arena> leaves_;
+  std::unique_ptr<Arena> owners_;  // version 4 only (null for version 3)
   std::unique_ptr<Layout> layout_;
   uint32_t root_ = 0;
   uint64_t samples_ = 0;

@@ -24,9 +24,12 @@ inline constexpr uint32_t kConfigVersion = 3;
 inline constexpr char kPrototypeMagic[8] = {'S', 'A', 'I', 'L', 'P', 'R', 'O', 'T'};
 inline constexpr char kInternalMagic[8] = {'S', 'A', 'I', 'L', 'I', 'N', 'O', 'D'};
 inline constexpr char kLeafMagic[8] = {'S', 'A', 'I', 'L', 'L', 'E', 'A', 'F'};
+// Version 4: the prototypes' owning leaves, 1024 u32 per 4 KiB record.
+inline constexpr char kOwnerMagic[8] = {'S', 'A', 'I', 'L', 'O', 'W', 'N', 'R'};
 inline constexpr const char* kPrototypeFile = "prototypes.arena";
 inline constexpr const char* kInternalFile = "internal.arena";
 inline constexpr const char* kLeafFile = "leaves.arena";
+inline constexpr const char* kOwnerFile = "owners.arena";
 
 struct ModelConfig {
   std::string kind;  // "ihdr" or "nn"

@@ -285,7 +285,8 @@ TEST(IhdrTest, FlippedByteAnywhereIsCorruption) {
   const Case cases[] = {
       {"prototypes.arena", 4096 + 17},   {"prototypes.arena", 100},  {"internal.arena", 4096 + 999},
       {"internal.arena", 20},            {"leaves.arena", 4096 + 40}, {"leaves.arena.sum", 20},
-      {"prototypes.arena.sum", -1},
+      {"prototypes.arena.sum", -1},      {"owners.arena", 4096 + 3},  {"owners.arena", 30},
+      {"owners.arena.sum", 17},
   };
   const Stream s = Clustered(8, 1500, 32, 4, 60, 0.3f);
   for (const Case& c : cases) {

@@ -11,6 +11,8 @@
 #include <map>
 #include <random>
 #include <set>
+#include <string>
+#include <vector>
 
 #include "engine/ihdr/ihdr.h"
 #include "engine/ihdr/model_config.h"
@@ -140,7 +142,7 @@ TEST(IhdrLayoutTest, WritesVersion4AndRefusesOtherVersions) {
   auto r = Make(kShape, AgentLike(0), tmp.sub("m"), 0);
   ASSERT_NE(r, nullptr);
   ASSERT_TRUE(r->Flush().ok());
-  for (const char* f : {"internal.arena", "leaves.arena", "prototypes.arena"}) {
+  for (const char* f : {"internal.arena", "leaves.arena", "prototypes.arena", "owners.arena"}) {
     const std::string h = ReadFile(tmp.sub("m") + "/" + f);
     ASSERT_GE(h.size(), 4096u);
     EXPECT_EQ(U32At(h, 8), 4u) << f;   // format_version
@@ -193,62 +195,69 @@ TEST(IhdrLayoutTest, Version3ModelStillOpensAndKeepsItsLayout) {
   for (const char* f : {"internal.arena", "leaves.arena", "prototypes.arena"}) {
     EXPECT_EQ(U32At(ReadFile(dir + "/" + f), 8), 3u) << f;
   }
+  FILE* owners = std::fopen((dir + "/owners.arena").c_str(), "rb");  // version 4 only
+  EXPECT_EQ(owners, nullptr);
+  if (owners != nullptr) std::fclose(owners);
 }
 
 // The probe. For `learns` Learn calls on a flushed file-backed tree, the file
-// pages of internal.arena (header page excluded: it is rewritten at every
-// flush) whose bytes changed, and the node records that changed.
+// pages (header page excluded: it is rewritten at every flush) of each of
+// `files` whose bytes changed, and for internal.arena the node records that
+// changed.
 struct Probe {
   uint64_t pages = 0, records = 0;
   std::map<uint64_t, uint64_t> pages_per_record;  // pages a changed record spans -> records
 };
-Probe RunProbe(Regressor& r, const std::string& dir, const Stream& s, size_t from, size_t learns) {
-  Probe p;
-  const std::string path = dir + "/internal.arena";
+std::vector<Probe> RunProbe(Regressor& r, const std::string& dir, const std::vector<std::string>& files,
+                            const Stream& s, size_t from, size_t learns) {
+  std::vector<Probe> out(files.size());
   EXPECT_TRUE(r.Flush().ok());
-  std::string before = ReadFile(path);
-  const uint32_t stride = U32At(before, 20);
+  std::vector<std::string> before;
+  for (const std::string& f : files) before.push_back(ReadFile(dir + "/" + f));
   for (size_t i = from; i < from + learns; ++i) {
     EXPECT_TRUE(r.Learn(s.x[i], s.y[i]).ok());
     EXPECT_TRUE(r.Flush().ok());
-    std::string after = ReadFile(path);
-    const size_t n = std::min(before.size(), after.size());
-    std::set<uint64_t> pages;
-    std::map<uint64_t, std::set<uint64_t>> rec_pages;
-    for (size_t at = kPageBytes; at < n; ++at) {
-      if (before[at] == after[at]) continue;
-      pages.insert(at / kPageBytes);
-      rec_pages[(at - kPageBytes) / stride].insert(at / kPageBytes);
+    for (size_t k = 0; k < files.size(); ++k) {
+      std::string after = ReadFile(dir + "/" + files[k]);
+      if (after.size() < kPageBytes) continue;  // no such file in this version
+      const uint32_t stride = U32At(after, 20);
+      std::set<uint64_t> pages;
+      std::map<uint64_t, std::set<uint64_t>> rec_pages;
+      for (size_t at = kPageBytes; at < after.size(); ++at) {
+        const char old = at < before[k].size() ? before[k][at] : 0;  // growth is zero-filled
+        if (old == after[at]) continue;
+        pages.insert(at / kPageBytes);
+        rec_pages[(at - kPageBytes) / stride].insert(at / kPageBytes);
+      }
+      out[k].pages += pages.size();
+      out[k].records += rec_pages.size();
+      for (const auto& [rec, ps] : rec_pages) ++out[k].pages_per_record[ps.size()];
+      before[k] = std::move(after);
     }
-    for (size_t at = n; at < after.size(); ++at) {  // a new record (spawn, shadow)
-      if (after[at] != 0) pages.insert(at / kPageBytes), rec_pages[(at - kPageBytes) / stride].insert(at / kPageBytes);
-    }
-    p.pages += pages.size();
-    p.records += rec_pages.size();
-    for (const auto& [rec, ps] : rec_pages) ++p.pages_per_record[ps.size()];
-    before = std::move(after);
   }
-  return p;
+  return out;
 }
 
 // Goal: a Learn writes one page per node of its path (the slot's block), where
 // version 3 wrote 4–5 (header n, count, the x-mean row, which straddles pages,
-// the y-mean row, the live projected statistics). Both layouts learn the same
-// stream (so the same nodes change); the version-3 figure shows that the probe
-// sees the difference.
+// the y-mean row, the live projected statistics); and a re-homed prototype
+// costs 4 bytes of owners.arena, not a page of its record. Both layouts learn
+// the same stream (so the same nodes and prototypes change); the version-3
+// figures show that the probe sees the difference.
 TEST(IhdrLayoutTest, ALearnWritesAboutOnePagePerNodeOfItsPath) {
   TempDir tmp;
   const Stream s = Clustered(8, 2300, kShape.x_dim, kShape.y_dim, 150, 0.05f);
-  Probe probe[2];
+  const std::vector<std::string> files = {"internal.arena", "prototypes.arena", "owners.arena"};
+  std::vector<Probe> probe[2];
   for (uint32_t v : {3u, 4u}) {
     const std::string dir = tmp.sub(v == 3 ? "v3" : "v4");
     auto r = Make(kShape, AgentLike(0), dir, v);
     ASSERT_NE(r, nullptr);
     for (size_t i = 0; i < 2000; ++i) ASSERT_TRUE(r->Learn(s.x[i], s.y[i]).ok());
-    probe[v - 3] = RunProbe(*r, dir, s, 2000, 150);
+    probe[v - 3] = RunProbe(*r, dir, files, s, 2000, 150);
   }
   for (uint32_t v : {3u, 4u}) {
-    const Probe& p = probe[v - 3];
+    const Probe& p = probe[v - 3][0];
     std::string hist;
     for (const auto& [k, c] : p.pages_per_record) {
       char b[48];
@@ -256,19 +265,27 @@ TEST(IhdrLayoutTest, ALearnWritesAboutOnePagePerNodeOfItsPath) {
       hist.append(b);
     }
     std::printf("version %u: 150 learns changed %llu node records, %llu pages (%.2f per record); "
-                "pages per changed record:%s\n",
+                "pages per changed record:%s; prototypes.arena %llu pages, owners.arena %llu\n",
                 v, static_cast<unsigned long long>(p.records), static_cast<unsigned long long>(p.pages),
-                p.records ? double(p.pages) / double(p.records) : 0.0, hist.c_str());
+                p.records ? double(p.pages) / double(p.records) : 0.0, hist.c_str(),
+                static_cast<unsigned long long>(probe[v - 3][1].pages),
+                static_cast<unsigned long long>(probe[v - 3][2].pages));
   }
-  ASSERT_GT(probe[1].records, 150u);
+  const Probe& n3 = probe[0][0];
+  const Probe& n4 = probe[1][0];
+  ASSERT_GT(n4.records, 150u);
   // Same stream, same answers (IhdrLayoutTest.Version4AnswersExactlyAsVersion3):
   // the same node records change.
-  EXPECT_EQ(probe[0].records, probe[1].records);
+  EXPECT_EQ(n3.records, n4.records);
   // Version 4: about one page per changed record (refits and spawns rewrite
   // whole records, rarely).
-  EXPECT_LE(double(probe[1].pages), 1.3 * double(probe[1].records));
+  EXPECT_LE(double(n4.pages), 1.3 * double(n4.records));
   // Version 3: several.
-  EXPECT_GE(double(probe[0].pages), 2.5 * double(probe[0].records));
+  EXPECT_GE(double(n3.pages), 2.5 * double(n3.records));
+  // Prototype records: version 4 writes only those whose x̄/ȳ changed or that
+  // are new; the leaf moves of re-homing go to owners.arena.
+  EXPECT_EQ(probe[0][2].pages, 0u);  // version 3 has no owners.arena
+  EXPECT_LT(probe[1][1].pages + probe[1][2].pages, probe[0][1].pages);
 }
 
 }  // namespace
