@@ -3,6 +3,7 @@
 //   DIR/prototypes.arena(.sum)  prototypes; its metadata holds kind, shape, params
 //   DIR/internal.arena(.sum)    IHDR internal nodes   (ihdr only)
 //   DIR/leaves.arena(.sum)      IHDR leaves           (ihdr only)
+//   DIR/owners.arena(.sum)      each prototype's leaf (ihdr, format version 4)
 // Formats: docs/ihdr.md.
 #ifndef SAIL_ENGINE_IHDR_OPEN_REGRESSOR_H_
 #define SAIL_ENGINE_IHDR_OPEN_REGRESSOR_H_
