@@ -4,7 +4,9 @@
 // Record layout (little-endian, stride = RoundUp(16 + 4·x_dim + 4·y_dim +
 // payload_bytes, 16)):
 //   [0,8)   uint64 count      samples averaged into this prototype
-//   [8,12)  uint32 leaf       owning leaf (IHDR) or 0 (brute force)
+//   [8,12)  uint32 leaf       owning leaf (IHDR format ≤ 3); 0 in a version-4
+//                             IHDR model (its leaves are in owners.arena,
+//                             IhdrRegressor::LeafOf) and for brute force
 //   [12,16) float  drift      IHDR (v3): how far x̄ moved since its placement
 //                             was last checked (0 in older files and for nn)
 //   [16, 16+4x)        float x̄
