@@ -42,7 +42,9 @@
 // x̄ drift (re-checked beyond δx/2) and, with sw_live = 1, factor drift.
 //
 // Storage: prototypes.arena (PrototypeStore), internal.arena, leaves.arena
-// (fixed-stride records, docs/ihdr.md). No heap allocation per call once the
+// (fixed-stride records, docs/ihdr.md), and in format version 4 owners.arena
+// (each prototype's leaf). Version 4's internal-node record keeps what a Learn
+// updates for one cluster slot in one page. No heap allocation per call once the
 // scratch buffers have grown to the tree's depth.
 // Thread-safety: none (see engine/regressor.h). Deterministic: same samples in
 // the same order give bit-identical files and HashState.
@@ -62,11 +64,16 @@ namespace sail::engine::ihdr {
 class IhdrRegressor final : public Regressor {
  public:
   // Creates the tree files (empty root leaf) in dir, or anonymous when dir is
-  // empty. REQUIRES: ValidateConfig(config).ok(), config.kind == "ihdr".
+  // empty, in format_version's node layout (4, or 3 for compatibility tests;
+  // anything else is kInvalidArgument). REQUIRES: ValidateConfig(config).ok(),
+  // config.kind == "ihdr".
   static StatusOr<std::unique_ptr<IhdrRegressor>> Create(FileSystem* fs, const std::string& dir,
                                                          const ModelConfig& config,
-                                                         std::unique_ptr<PrototypeStore> store);
+                                                         std::unique_ptr<PrototypeStore> store,
+                                                         uint32_t format_version = kModelFormatVersion);
   // Opens and verifies the tree files of dir (kCorruption on any mismatch).
+  // Versions 2 and 3 keep their node layout (version 3's); version 1 is
+  // kUnsupported.
   static StatusOr<std::unique_ptr<IhdrRegressor>> Open(FileSystem* fs, const std::string& dir,
                                                        const ModelConfig& config,
                                                        std::unique_ptr<PrototypeStore> store);
@@ -139,7 +146,15 @@ class IhdrRegressor final : public Regressor {
   };
 
   IhdrRegressor(const ModelConfig& config, std::unique_ptr<PrototypeStore> store,
-                std::unique_ptr<Arena> internal, std::unique_ptr<Arena> leaves);
+                std::unique_ptr<Arena> internal, std::unique_ptr<Arena> leaves, std::unique_ptr<Arena> owners);
+  // The leaf that holds prototype id: owners.arena in version 4 (a re-homed
+  // prototype then costs 4 bytes of a dense page, not a page of its record),
+  // the prototype record's leaf word in version 3.
+  uint32_t LeafOf(uint32_t id) const noexcept;
+  // REQUIRES: id < prototype_count(), and the owners record of id exists
+  // (EnsureOwner after creating id).
+  void SetLeafOf(uint32_t id, uint32_t leaf) noexcept;
+  Status EnsureOwner(uint32_t id);
   void InitScratch();
   void Search(const float* x, SearchResult& out);
   // Search, or the last search's result when x equals its input and the tree
@@ -205,6 +220,7 @@ class IhdrRegressor final : public Regressor {
   std::unique_ptr<PrototypeStore> store_;
   std::unique_ptr<Arena> internal_;
   std::unique_ptr<Arena> leaves_;
+  std::unique_ptr<Arena> owners_;  // version 4 only (null for version 3)
   std::unique_ptr<Layout> layout_;
   uint32_t root_ = 0;
   uint64_t samples_ = 0;

@@ -285,7 +285,8 @@ TEST(IhdrTest, FlippedByteAnywhereIsCorruption) {
   const Case cases[] = {
       {"prototypes.arena", 4096 + 17},   {"prototypes.arena", 100},  {"internal.arena", 4096 + 999},
       {"internal.arena", 20},            {"leaves.arena", 4096 + 40}, {"leaves.arena.sum", 20},
-      {"prototypes.arena.sum", -1},
+      {"prototypes.arena.sum", -1},      {"owners.arena", 4096 + 3},  {"owners.arena", 30},
+      {"owners.arena.sum", 17},
   };
   const Stream s = Clustered(8, 1500, 32, 4, 60, 0.3f);
   for (const Case& c : cases) {
@@ -537,7 +538,8 @@ TEST(IhdrTest, ConfigLayoutFollowsTheDeclaredFormatVersion) {
   EXPECT_EQ(DecodeConfig(v2, 1).status().code(), StatusCode::kCorruption);
   EXPECT_EQ(DecodeConfig(v2, 3).status().code(), StatusCode::kCorruption);
   EXPECT_EQ(DecodeConfig(v3, 2).status().code(), StatusCode::kCorruption);
-  EXPECT_EQ(DecodeConfig(v3, 4).status().code(), StatusCode::kUnsupported);
+  EXPECT_TRUE(DecodeConfig(v3, 4).ok());  // version 4 changed the node layout only
+  EXPECT_EQ(DecodeConfig(v3, 5).status().code(), StatusCode::kUnsupported);
   std::vector<std::byte> bad = v3;
   bad[8] = std::byte{7};  // config_version 7 in a version-3 file
   EXPECT_EQ(DecodeConfig(bad, 3).status().code(), StatusCode::kCorruption);
