@@ -2,6 +2,8 @@
 
 #include <pthread.h>
 #include <sched.h>
+#include <sys/resource.h>
+#include <time.h>
 
 #include <algorithm>
 #include <cstring>
@@ -41,6 +43,12 @@ nlohmann::json Percentiles(std::vector<T> v) {
     return v[std::min(v.size() - 1, i == 0 ? 0 : i - 1)];
   };
   return {{"p50", at(0.50)}, {"p99", at(0.99)}, {"max", v.back()}};
+}
+
+int64_t ThreadCpuUs() {
+  timespec ts{};
+  if (clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts) != 0) return 0;
+  return static_cast<int64_t>(ts.tv_sec) * 1'000'000 + ts.tv_nsec / 1000;
 }
 
 uint64_t ResidentBytes() {
@@ -120,21 +128,27 @@ std::chrono::steady_clock::time_point TickLoop::heartbeat() const noexcept {
 }
 
 bool TickLoop::stop_requested() {
+  const auto t0 = Clock::now();
   std::lock_guard lk(mu_);
+  pre_.lock_us += ToUs(Clock::now() - t0);
   return stop_;
 }
 
 void TickLoop::AnswerQueries() {
   if (!has_queries_.load()) return;
+  const auto t0 = Clock::now();
   std::vector<std::function<void(const nlohmann::json&)>> q;
   {
     std::lock_guard lk(mu_);
+    pre_.lock_us += ToUs(Clock::now() - t0);
     q.swap(queries_);
     has_queries_.store(false);
   }
-  if (q.empty()) return;
-  const nlohmann::json& s = BuildStatus();
-  for (auto& fn : q) fn(s);
+  if (!q.empty()) {
+    const nlohmann::json& s = BuildStatus();
+    for (auto& fn : q) fn(s);
+  }
+  pre_.queries_us += ToUs(Clock::now() - t0);
 }
 
 nlohmann::json TickLoop::BuildStatus() {
@@ -193,7 +207,18 @@ nlohmann::json TickLoop::BuildStatus() {
         {"drift_ticks", expected - static_cast<double>(grid_index_)},
         {"lateness_us", Percentiles(late_us_)},
         {"ticks_skipped", ticks_skipped_},
+        // Where the lateness comes from (docs/daemon.md "Where a tick's time goes").
+        {"wake_us", Percentiles(wake_us_)},
+        {"between_ticks_us", Percentiles(pre_us_)},
+        {"miss_causes", miss_causes_},
     };
+    nlohmann::json recent = nlohmann::json::array();
+    for (size_t i = 0; i < misses_recent_.size(); ++i) {
+      // Oldest first.
+      const size_t k = misses_recent_.size() < kMissRecords ? i : (miss_pos_ + i) % kMissRecords;
+      recent.push_back(MissJson(misses_recent_[k]));
+    }
+    s["realtime"]["recent_misses"] = std::move(recent);
   }
   cached_status_ = std::move(s);
   cached_version_ = status_version_;
@@ -217,7 +242,9 @@ void TickLoop::Apply(Input& in) {
     // Durable before applied: a crash after this line replays the input,
     // and a re-send with the same key then finds it already applied.
     const uint64_t t = agent_->tick();
+    const auto j0 = Clock::now();
     auto seq = journal_->Append(static_cast<uint8_t>(JournalTypeOf(in)), in.key, EncodeInput(in, t));
+    pre_.journal_us += ToUs(Clock::now() - j0);
     if (!seq.ok()) {
       ++persist_errors_;
       ++status_version_;
@@ -340,6 +367,7 @@ void TickLoop::EndSilenceIfIdle(int executed) {
 
 void TickLoop::RunTick(int64_t lateness_us) {
   const auto start = Clock::now();
+  const int64_t cpu0 = ThreadCpuUs();
   const uint64_t tick_index = agent_->tick();
   TakeHop(hop_.data());
   engine::TickInput in;
@@ -374,13 +402,21 @@ void TickLoop::RunTick(int64_t lateness_us) {
   if (imposed_left_ > 0) --imposed_left_;
   reward_ = 0;
   const auto end = Clock::now();
+  last_step_cpu_us_ = ThreadCpuUs() - cpu0;
   const auto step = static_cast<uint32_t>(std::min<int64_t>(ToUs(end - start), UINT32_MAX));
+  const int64_t pre_us = pre_.lock_us + pre_.journal_us + pre_.queries_us + pre_.controls_us + pre_.complete_us;
+  last_pre_ = pre_;
+  pre_ = Between{};
   if (step_us_.size() < config_.step_window) {
     step_us_.push_back(step);
     late_us_.push_back(lateness_us);
+    wake_us_.push_back(last_pre_.wake_us);
+    pre_us_.push_back(pre_us);
   } else {
     step_us_[step_pos_] = step;
     late_us_[step_pos_] = lateness_us;
+    wake_us_[step_pos_] = last_pre_.wake_us;
+    pre_us_[step_pos_] = pre_us;
   }
   step_pos_ = (step_pos_ + 1) % config_.step_window;
   ++ticks_run_;
@@ -394,8 +430,61 @@ void TickLoop::RunTick(int64_t lateness_us) {
   rec.arm_action = executed;
   rec.step_us = step;
   rec.lateness_us = lateness_us;
+  const auto p0 = Clock::now();
   ring_.Push(rec);
   if (on_tick_) on_tick_();
+  last_publish_us_ = ToUs(Clock::now() - p0);
+}
+
+TickLoop::Usage TickLoop::ThreadUsage() {
+  rusage ru{};
+  if (getrusage(RUSAGE_THREAD, &ru) != 0) return {};
+  return {ru.ru_minflt, ru.ru_majflt, ru.ru_nvcsw, ru.ru_nivcsw};
+}
+
+const char* TickLoop::MissCause(const MissRecord& m) {
+  const Between& p = m.pre;
+  const int64_t work = p.lock_us + p.journal_us + p.queries_us + p.controls_us + p.complete_us;
+  // The part of the start's lateness that none of the measured work explains:
+  // after a sleep, the wake-up; without one, the previous ticks' overrun.
+  const int64_t rest = std::max<int64_t>(0, m.late_us - work - (p.slept ? p.wake_us : 0));
+  const std::pair<const char*, int64_t> parts[] = {
+      {"wake_up", p.slept ? p.wake_us : 0},
+      {"lock", p.lock_us},
+      {"journal", p.journal_us},
+      {"queries", p.queries_us},
+      {"controls", p.controls_us},
+      {"completions", p.complete_us},
+      {"step", m.step_us},
+      {"publish", m.publish_us},
+      {p.slept ? "unexplained" : "catch_up", rest},
+  };
+  const auto* best = std::max_element(std::begin(parts), std::end(parts),
+                                      [](const auto& a, const auto& b) { return a.second < b.second; });
+  return best->first;
+}
+
+nlohmann::json TickLoop::MissJson(const MissRecord& m) const {
+  const Between& p = m.pre;
+  return {{"tick", m.tick},
+          {"scheduled_us", m.scheduled_us},
+          {"cause", m.cause},
+          {"late_us", m.late_us},
+          {"overrun_us", m.overrun_us},
+          {"slept", p.slept},
+          {"wake_us", p.wake_us},
+          {"lock_us", p.lock_us},
+          {"journal_us", p.journal_us},
+          {"queries_us", p.queries_us},
+          {"controls_us", p.controls_us},
+          {"completions_us", p.complete_us},
+          {"step_us", m.step_us},
+          {"step_cpu_us", m.step_cpu_us},
+          {"publish_us", m.publish_us},
+          {"minor_faults", m.minor_faults},
+          {"major_faults", m.major_faults},
+          {"vol_switches", m.vol_switches},
+          {"invol_switches", m.invol_switches}};
 }
 
 nlohmann::json TickLoop::AudioReply(PendingAudio& p) const {
@@ -410,6 +499,8 @@ nlohmann::json TickLoop::AudioReply(PendingAudio& p) const {
 }
 
 void TickLoop::FireAudioCompletions(bool stepped_tail) {
+  if (pending_audio_.empty()) return;
+  const auto t0 = Clock::now();
   while (!pending_audio_.empty()) {
     PendingAudio& p = pending_audio_.front();
     const bool applied = audio_out_ >= p.end;
@@ -420,6 +511,7 @@ void TickLoop::FireAudioCompletions(bool stepped_tail) {
     if (p.done) p.done({Status::Ok(), false, AudioReply(p)});
     pending_audio_.pop_front();
   }
+  pre_.complete_us += ToUs(Clock::now() - t0);
 }
 
 void TickLoop::JournalIdleTicks(bool force) {
@@ -430,8 +522,10 @@ void TickLoop::JournalIdleTicks(bool force) {
   // nothing, and the next input's synced append makes it durable with itself.
   // A sync here, ~9 per second on the realtime tick thread, made every slow
   // disk flush a deadline miss (docs/storage.md "Idle records").
+  const auto j0 = Clock::now();
   auto seq = journal_->Append(static_cast<uint8_t>(JournalType::kIdle), "",
                               EncodeIdle(journaled_tick_, now - journaled_tick_), /*sync=*/force);
+  pre_.journal_us += ToUs(Clock::now() - j0);
   if (!seq.ok()) {
     // Time cannot be refused; the next idle record covers these ticks too.
     ++idle_errors_;
@@ -512,13 +606,25 @@ void TickLoop::Run() {
   grid_index_ = 0;
   std::vector<Input> batch;
   bool stopping = false;
+  usage_at_tick_ = ThreadUsage();
   while (!stopping) {
     {
+      const auto t_lock = Clock::now();
       std::unique_lock lk(mu_);
       auto ready = [&] { return stop_ || !inputs_.empty() || !queries_.empty() || !controls_.empty() ||
                           !writer_results_.empty(); };
       if (realtime) {
-        cv_.wait_until(lk, t0_ + GridOffset(grid_index_), ready);
+        const auto t_locked = Clock::now();
+        pre_.lock_us += ToUs(t_locked - t_lock);
+        const auto scheduled = t0_ + GridOffset(grid_index_);
+        cv_.wait_until(lk, scheduled, ready);
+        if (t_locked < scheduled) {
+          // It slept: how late after the tick's start time did it run again
+          // (timer slack, scheduling, re-taking mu_)?
+          pre_.slept = true;
+          const auto t_woken = Clock::now();
+          if (t_woken > scheduled) pre_.wake_us = std::max(pre_.wake_us, ToUs(t_woken - scheduled));
+        }
       } else {
         cv_.wait_for(lk, std::chrono::milliseconds(500), ready);
       }
@@ -549,7 +655,34 @@ void TickLoop::Run() {
         }
         RunTick(ToUs(now - scheduled));
         ++grid_index_;
-        if (Clock::now() > t0_ + GridOffset(grid_index_)) ++deadline_misses_;
+        const auto end = Clock::now();
+        const Usage u = ThreadUsage();
+        if (end > t0_ + GridOffset(grid_index_)) {
+          ++deadline_misses_;
+          MissRecord m;
+          m.tick = agent_->tick() - 1;
+          m.scheduled_us = ToUs(scheduled.time_since_epoch());
+          m.late_us = ToUs(now - scheduled);
+          m.overrun_us = ToUs(end - (t0_ + GridOffset(grid_index_)));
+          m.pre = last_pre_;
+          m.step_us = step_us_[(step_pos_ + config_.step_window - 1) % config_.step_window];
+          m.publish_us = last_publish_us_;
+          m.step_cpu_us = last_step_cpu_us_;
+          m.minor_faults = u.minflt - usage_at_tick_.minflt;
+          m.major_faults = u.majflt - usage_at_tick_.majflt;
+          m.vol_switches = u.nvcsw - usage_at_tick_.nvcsw;
+          m.invol_switches = u.nivcsw - usage_at_tick_.nivcsw;
+          m.cause = MissCause(m);
+          ++miss_causes_[m.cause];
+          if (misses_recent_.size() < kMissRecords) {
+            misses_recent_.push_back(m);
+          } else {
+            misses_recent_[miss_pos_] = m;
+          }
+          miss_pos_ = (miss_pos_ + 1) % kMissRecords;
+          ++status_version_;
+        }
+        usage_at_tick_ = u;
         FireAudioCompletions(false);
         JournalIdleTicks(false);
         AnswerQueries();

@@ -233,6 +233,34 @@ class TickLoop {
     uint64_t remaining() const { return data.empty() ? zeros - pos : data.size() - pos; }
   };
 
+  // Realtime accounting of where each grid period goes (docs/daemon.md
+  // "Where a tick's time goes"). Costs between two ticks accumulate in
+  // pre_; RunTick moves them into the tick's record.
+  struct Between {
+    int64_t wake_us = 0;      // the sleep's wake-up came this late after the tick's start time
+    int64_t lock_us = 0;      // waiting for mu_ (outside the sleep)
+    int64_t journal_us = 0;   // journal appends (inputs and idle records)
+    int64_t queries_us = 0;   // status queries answered
+    int64_t controls_us = 0;  // snapshot controls and writer results
+    int64_t complete_us = 0;  // audio completions fired
+    bool slept = false;       // the loop slept before this tick (false: caught up back to back)
+  };
+  struct MissRecord {
+    uint64_t tick = 0;
+    int64_t scheduled_us = 0; // the tick's scheduled start, steady clock (CLOCK_MONOTONIC) in µs
+    int64_t late_us = 0;      // start minus scheduled start
+    int64_t overrun_us = 0;   // end minus the next tick's scheduled start
+    Between pre;
+    int64_t step_us = 0;
+    int64_t publish_us = 0;   // telemetry ring push + on_tick
+    int64_t step_cpu_us = 0;  // the tick thread's CPU time in the step (step_us - this: not running)
+    // Tick thread, from the previous tick's start to this tick's end (getrusage).
+    int64_t minor_faults = 0, major_faults = 0, vol_switches = 0, invol_switches = 0;
+    const char* cause = "";
+  };
+  static const char* MissCause(const MissRecord& m);
+  nlohmann::json MissJson(const MissRecord& m) const;
+
   void Run();
   void Apply(Input& in);
   void RunTick(int64_t lateness_us);
@@ -345,6 +373,19 @@ class TickLoop {
   std::vector<float> hop_;
   std::vector<uint32_t> step_us_;  // ring of the last step_window step times
   std::vector<int64_t> late_us_;   // realtime lateness, same ring
+  std::vector<int64_t> wake_us_;   // realtime: the breakdown of late_us_, same ring
+  std::vector<int64_t> pre_us_;    //   (wake-up; journal + queries + controls + completions + lock)
+  Between pre_;                    // realtime: costs since the last tick
+  Between last_pre_;               // those of the last tick (RunTick moves pre_ here)
+  int64_t last_publish_us_ = 0;    // of the last tick
+  int64_t last_step_cpu_us_ = 0;   // of the last tick
+  struct Usage { int64_t minflt = 0, majflt = 0, nvcsw = 0, nivcsw = 0; };
+  Usage usage_at_tick_;            // tick thread's rusage after the last tick
+  static Usage ThreadUsage();
+  std::vector<MissRecord> misses_recent_;  // ring of the last kMissRecords misses
+  size_t miss_pos_ = 0;
+  std::map<std::string, uint64_t> miss_causes_;
+  static constexpr size_t kMissRecords = 32;
   size_t step_pos_ = 0;
   uint64_t ticks_run_ = 0;         // ticks run by this process
   uint64_t deadline_misses_ = 0;

@@ -505,9 +505,11 @@ void TickLoop::RunWriterResults() {
 
 void TickLoop::RunControls() {
   if (!has_controls_.load()) return;
+  const auto t0 = Clock::now();
   std::vector<std::function<void()>> r, c;
   {
     std::lock_guard lk(mu_);
+    pre_.lock_us += std::chrono::duration_cast<std::chrono::microseconds>(Clock::now() - t0).count();
     r.swap(writer_results_);
     // Controls leave the queue in order, and only once the inputs queued
     // before them have passed: those still in inputs_ or later in this batch
@@ -523,6 +525,7 @@ void TickLoop::RunControls() {
   // Writer results first: they never start another snapshot.
   for (auto& fn : r) fn();
   for (auto& fn : c) fn();
+  pre_.controls_us += std::chrono::duration_cast<std::chrono::microseconds>(Clock::now() - t0).count();
 }
 
 void TickLoop::WaitForWriter() {

@@ -6,7 +6,8 @@
 // Starts the real saild (realtime clock, fresh memory dir), sleeps S seconds
 // without connecting, then connects once and reads status: the tick count vs
 // the wall clock's grid, each tick's start lateness (p50/p99/max over the last
-// 4096 ticks = the whole run for S <= 74), deadline misses and step times.
+// 4096 ticks = the whole run for S <= 74), deadline misses and step times, and
+// where the misses came from (status realtime.miss_causes, recent_misses).
 // Prints one JSON object and a table. Figures are recorded in docs/daemon.md.
 #include <signal.h>
 #include <sys/wait.h>
@@ -83,6 +84,10 @@ int main(int argc, char** argv) {
       {"deadline_misses", s["deadline_misses"]},
       {"ticks_skipped", rt["ticks_skipped"]},
       {"step_us", s["step_us"]},
+      {"wake_us", rt.value("wake_us", nlohmann::json())},
+      {"between_ticks_us", rt.value("between_ticks_us", nlohmann::json())},
+      {"miss_causes", rt.value("miss_causes", nlohmann::json())},
+      {"recent_misses", rt.value("recent_misses", nlohmann::json())},
       {"exit_status", WIFEXITED(st) ? WEXITSTATUS(st) : -1},
   };
   std::printf("%s\n", out.dump().c_str());
@@ -95,5 +100,7 @@ int main(int argc, char** argv) {
   std::printf("  deadline misses %s, skipped %s; step us p50 %s p99 %s max %s; saild exit %d\n",
               s["deadline_misses"].dump().c_str(), rt["ticks_skipped"].dump().c_str(), s["step_us"]["p50"].dump().c_str(),
               s["step_us"]["p99"].dump().c_str(), s["step_us"]["max"].dump().c_str(), out["exit_status"].get<int>());
+  std::printf("  wake-up lateness us: %s; miss causes: %s\n", out["wake_us"].dump().c_str(),
+              out["miss_causes"].dump().c_str());
   return 0;
 }

@@ -7,6 +7,8 @@
 #   bash bench/teach/stress.sh [OUT]      (default OUT = build/stress)
 #   SAIL_STRESS_MINUTES=10  minutes of sound (at least 10 for the issue)
 #   SAIL_BIN=build/release  where saild and sailctl are
+#   SAIL_STRESS_CPU=1       the CPU the realtime saild is pinned to (taskset;
+#                           "" = not pinned); the clients are not pinned
 #
 # Steps:
 #  1. basic skills one..four -> 1..4 (one espeak-ng speaker, 3 reps, stepped);
@@ -25,6 +27,9 @@ sailctl=$bindir/client/sailctl
 saild=$bindir/daemon/saild
 out=${1:-build/stress}
 mins=${SAIL_STRESS_MINUTES:-10}
+cpu=${SAIL_STRESS_CPU-1}
+pin=()
+[ -n "$cpu" ] && pin=(taskset -c "$cpu")
 for t in "$sailctl" "$saild"; do [ -x "$t" ] || { echo "stress.sh: $t not built" >&2; exit 1; }; done
 for t in sox espeak-ng jq python3; do command -v "$t" >/dev/null || { echo "stress.sh: needs $t" >&2; exit 1; }; done
 rm -rf "$out"; mkdir -p "$out/sound" "$out/chunks"
@@ -96,13 +101,14 @@ sox "$out/sound/all.wav" "$out/chunks/c.wav" trim 0 20 : newfile : restart
 n_chunks=$(ls "$out/chunks" | wc -l)
 echo "$(soxi -D "$out/sound/all.wav") s of sound in $n_chunks chunks"
 
-echo "== 3. realtime: the sound to the trained agent"
-"$saild" --memory "$mem" --clock realtime --telemetry-seconds $((total + 120)) 2>"$out/saild-realtime.log" &
+echo "== 3. realtime: the sound to the trained agent${cpu:+ (saild pinned to CPU $cpu)}"
+uptime >"$out/load-start.txt"
+"${pin[@]}" "$saild" --memory "$mem" --clock realtime --telemetry-seconds $((total + 120)) 2>"$out/saild-realtime.log" &
 pid=$!
 wait_socket
 "$sailctl" --socket "$sock" watch --json >"$out/watch.jsonl" &
 watch_pid=$!
-(while kill -0 $pid 2>/dev/null; do "$sailctl" --socket "$sock" status --json 2>/dev/null | jq -c '{t: now, tick, step_us, deadline_misses, memory_bytes, rss_bytes}' || true; sleep 30; done) >"$out/status.jsonl" &
+(while kill -0 $pid 2>/dev/null; do "$sailctl" --socket "$sock" status --json 2>/dev/null | jq -c '{t: now, tick, step_us, deadline_misses, memory_bytes, rss_bytes, realtime}' || true; sleep 30; done) >"$out/status.jsonl" &
 status_pid=$!
 start=$(date +%s)
 for f in $(ls "$out/chunks" | sort); do
@@ -110,6 +116,7 @@ for f in $(ls "$out/chunks" | sort); do
 done
 end=$(date +%s)
 "$sailctl" --socket "$sock" status --json >"$out/status-end.json"
+uptime >"$out/load-end.txt"
 kill $watch_pid $status_pid 2>/dev/null || true
 kill -TERM $pid; wait $pid || true
 trap - EXIT
@@ -146,7 +153,20 @@ for m in range(0, len(rows), ticks_per_min):
         break
     p = lambda q: chunk[min(len(chunk) - 1, int(q * len(chunk)))]
     per_min.append({"minute": m // ticks_per_min + 1, "p50_us": p(0.5), "p99_us": p(0.99), "max_us": chunk[-1]})
+# Every deadline miss that a status poll saw (each poll lists the last ones
+# with their breakdown; docs/daemon.md "Where a tick's time goes").
+seen = {}
+for p in polls + [status]:
+    for m in (p.get("realtime") or {}).get("recent_misses", []):
+        seen[m["tick"]] = m
+misses = [seen[t] for t in sorted(seen)]
+by_cause = {}
+for m in misses:
+    by_cause[m["cause"]] = by_cause.get(m["cause"], 0) + 1
+rt = status.get("realtime") or {}
 summary = {
+    "load_start": open(f"{out}/load-start.txt").read().strip(),
+    "load_end": open(f"{out}/load-end.txt").read().strip(),
     "wall_seconds": end - start,
     "ticks_watched": len(rows),
     "deadline_misses": status.get("deadline_misses"),
@@ -156,11 +176,20 @@ summary = {
     "rss_bytes_last": status.get("rss_bytes"),
     "step_us_last_4096": status.get("step_us"),
     "per_minute": per_min,
+    "miss_causes": rt.get("miss_causes"),
+    "lateness_us_last_4096": rt.get("lateness_us"),
+    "wake_us_last_4096": rt.get("wake_us"),
+    "between_ticks_us_last_4096": rt.get("between_ticks_us"),
+    "misses_with_breakdown": len(misses),
+    "misses_seen_by_cause": by_cause,
+    "misses": misses,
 }
 json.dump(summary, open(f"{out}/stress.json", "w"), indent=1)
 print(f"{summary['wall_seconds']} s, {len(rows)} ticks watched, deadline misses {summary['deadline_misses']}, "
       f"false fires (action onsets) {fires}")
 print(f"tree memory {summary['memory_bytes_first']} -> {summary['memory_bytes_last']} bytes, rss {summary['rss_bytes_last']}")
+print(f"miss causes (all): {summary['miss_causes']}; {len(misses)} misses with a breakdown: {by_cause}")
+print("load:", summary["load_start"], "/", summary["load_end"])
 print("minute  step p50 us  p99 us  max us")
 for m in per_min:
     print(f"{m['minute']:6d}  {m['p50_us']:11d}  {m['p99_us']:6d}  {m['max_us']:6d}")

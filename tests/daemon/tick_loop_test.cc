@@ -230,6 +230,45 @@ TEST(TickLoopTest, RealtimeTicksWithoutInput) {
   EXPECT_TRUE(loop->Stop().ok());
 }
 
+TEST(TickLoopTest, RealtimeMissesAreAttributedToWhatDelayedTheTick) {
+  auto loop = MakeLoop(ClockMode::kRealtime);
+  while (StatusOf(*loop)["tick"].get<uint64_t>() < 5) std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  // A status query that holds the tick thread for 0.3 s (16.5 ticks): the
+  // next tick starts late, misses its deadline, and the ticks run back to back
+  // to catch up miss theirs too.
+  std::promise<void> held;
+  loop->Query([&held](const nlohmann::json&) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(300));
+    held.set_value();
+  });
+  held.get_future().wait();
+  const uint64_t after = StatusOf(*loop)["tick"].get<uint64_t>();
+  while (StatusOf(*loop)["tick"].get<uint64_t>() < after + 5) std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  const auto s = StatusOf(*loop);
+  const auto& rt = s["realtime"];
+  ASSERT_TRUE(rt.contains("miss_causes")) << rt.dump();
+  const auto& causes = rt["miss_causes"];
+  EXPECT_GE(causes.value("queries", 0), 1) << causes.dump();
+  // 0.3 s behind = 16 grid periods: the catch-up ticks that still ended after
+  // their successor's start are counted as such.
+  EXPECT_GE(causes.value("catch_up", 0), 10) << causes.dump();
+  uint64_t total = 0;
+  for (const auto& [cause, n] : causes.items()) total += n.get<uint64_t>();
+  EXPECT_EQ(total, s["deadline_misses"].get<uint64_t>());
+  bool found = false;
+  for (const auto& m : rt["recent_misses"]) {
+    if (m["cause"] != "queries") continue;
+    found = true;
+    EXPECT_GE(m["queries_us"].get<int64_t>(), 300000) << m.dump();
+    // The query ran between two ticks, at most one period before the late one's start time.
+    EXPECT_GE(m["late_us"].get<int64_t>(), m["queries_us"].get<int64_t>() - 18141) << m.dump();
+    EXPECT_GT(m["overrun_us"].get<int64_t>(), 0) << m.dump();
+  }
+  EXPECT_TRUE(found) << rt["recent_misses"].dump();
+  EXPECT_LE(rt["recent_misses"].size(), 32u);
+  EXPECT_TRUE(loop->Stop().ok());
+}
+
 TEST(TickLoopTest, StopRefusesLaterInputs) {
   auto loop = MakeLoop(ClockMode::kStepped);
   ASSERT_TRUE(loop->Stop().ok());
