@@ -184,7 +184,7 @@ nlohmann::json TickLoop::BuildStatus() {
       {"idempotency_keys", keys_.size()},
       {"buffered_samples", buffered_},
       {"journal", journal_ == nullptr ? nlohmann::json(nullptr)
-                                      : nlohmann::json{{"last_seq", journal_->last_seq()},
+                                      : nlohmann::json{{"last_seq", inflight_ ? journal_seq_seen_ : journal_->last_seq()},
                                                        {"replayed", replayed_},
                                                        {"persist_errors", persist_errors_},
                                                        {"idle_errors", idle_errors_},
@@ -226,18 +226,42 @@ nlohmann::json TickLoop::BuildStatus() {
   return cached_status_;
 }
 
-void TickLoop::Apply(Input& in) {
-  if (!in.key.empty()) {
-    if (auto t = keys_.Find(in.key)) {
-      ++duplicates_;
-      if (in.kind == Input::Kind::kAudio) backlog_.fetch_sub(in.samples.size());
-      if (in.done) {
-        in.done({Status::Ok(), false,
-                 {{"duplicate", true}, {"applied_tick", *t}, {"tick", agent_->tick()}}});
-      }
-      return;
-    }
+bool TickLoop::AnswerDuplicate(Input& in) {
+  if (in.key.empty()) return false;
+  auto t = keys_.Find(in.key);
+  if (!t) return false;
+  ++duplicates_;
+  if (in.kind == Input::Kind::kAudio) backlog_.fetch_sub(in.samples.size());
+  if (in.done) {
+    in.done({Status::Ok(), false, {{"duplicate", true}, {"applied_tick", *t}, {"tick", agent_->tick()}}});
   }
+  return true;
+}
+
+bool TickLoop::Journaled(Input& in, const StatusOr<uint64_t>& seq, uint64_t tick) {
+  if (!seq.ok()) {
+    ++persist_errors_;
+    ++status_version_;
+    persist_error_ = seq.status().ToString();
+    if (persist_errors_ <= 10 || persist_errors_ % 1000 == 0) {
+      spdlog::error("cannot persist input ({} refused so far): {}", persist_errors_, persist_error_);
+    }
+    if (in.kind == Input::Kind::kAudio) backlog_.fetch_sub(in.samples.size());
+    if (in.done) {
+      in.done({Status(seq.status().code(), "cannot persist input: " + seq.status().message()), false, {}});
+    }
+    return false;
+  }
+  if (!persist_error_.empty()) {
+    spdlog::info("the journal accepts inputs again");
+    persist_error_.clear();
+  }
+  journaled_tick_ = tick;
+  return true;
+}
+
+void TickLoop::Apply(Input& in) {
+  if (AnswerDuplicate(in)) return;
   if (journal_ != nullptr && !replaying_) {
     // Durable before applied: a crash after this line replays the input,
     // and a re-send with the same key then finds it already applied.
@@ -245,25 +269,83 @@ void TickLoop::Apply(Input& in) {
     const auto j0 = Clock::now();
     auto seq = journal_->Append(static_cast<uint8_t>(JournalTypeOf(in)), in.key, EncodeInput(in, t));
     pre_.journal_us += ToUs(Clock::now() - j0);
-    if (!seq.ok()) {
-      ++persist_errors_;
-      ++status_version_;
-      persist_error_ = seq.status().ToString();
-      if (persist_errors_ <= 10 || persist_errors_ % 1000 == 0) {
-        spdlog::error("cannot persist input ({} refused so far): {}", persist_errors_, persist_error_);
-      }
-      if (in.kind == Input::Kind::kAudio) backlog_.fetch_sub(in.samples.size());
-      if (in.done) {
-        in.done({Status(seq.status().code(), "cannot persist input: " + seq.status().message()), false, {}});
-      }
-      return;
-    }
-    if (!persist_error_.empty()) {
-      spdlog::info("the journal accepts inputs again");
-      persist_error_.clear();
-    }
-    journaled_tick_ = t;
+    if (!Journaled(in, seq, t)) return;
   }
+  ApplyDurable(in);
+}
+
+void TickLoop::StartRealtimeInputs() {
+  if (inflight_) return;
+  auto f = std::make_unique<InFlight>();
+  while (!waiting_.empty()) {
+    // A snapshot control queued before this input must run before it: the
+    // batch stops there (the control runs once the inputs ahead have passed).
+    uint64_t barrier = UINT64_MAX;
+    {
+      std::lock_guard lk(mu_);
+      if (!controls_.empty()) barrier = controls_.front().after;
+    }
+    if (inputs_passed_ + f->inputs.size() >= barrier) break;
+    Input& in = waiting_.front();
+    const bool known = !in.key.empty() && keys_.Find(in.key).has_value();
+    const bool in_batch = !in.key.empty() && std::any_of(f->inputs.begin(), f->inputs.end(),
+                                                         [&](const Input& o) { return o.key == in.key; });
+    // A duplicate is answered in order, so the batch ends before it; a key
+    // twice in one batch: the second waits for the first's outcome.
+    if ((known || in_batch) && !f->inputs.empty()) break;
+    if (known || journal_ == nullptr) {
+      Input x = std::move(in);
+      waiting_.pop_front();
+      if (!AnswerDuplicate(x)) ApplyDurable(x);
+      ++inputs_passed_;
+      RunControls();
+      continue;
+    }
+    f->inputs.push_back(std::move(in));
+    waiting_.pop_front();
+  }
+  if (f->inputs.empty()) return;
+  // The records name the tick they will be applied at, kJournalLeadTicks
+  // ahead, so the append and its fdatasync (one for the batch) run on a
+  // helper thread while the ticks in between run on time; a replay applies
+  // them at the same tick, in the same order.
+  f->tick = agent_->tick() + kJournalLeadTicks;
+  journal_seq_seen_ = journal_->last_seq();
+  // The helper reads f->inputs, which the tick thread leaves alone until get().
+  f->seq = std::async(std::launch::async, [j = journal_, p = f.get()]() -> StatusOr<uint64_t> {
+    std::vector<std::string> payloads;
+    payloads.reserve(p->inputs.size());
+    std::vector<storage::Journal::Entry> entries;
+    for (const Input& in : p->inputs) payloads.push_back(EncodeInput(in, p->tick));
+    for (size_t i = 0; i < p->inputs.size(); ++i) {
+      entries.push_back({static_cast<uint8_t>(JournalTypeOf(p->inputs[i])), p->inputs[i].key, payloads[i]});
+    }
+    return j->AppendBatch(entries);
+  });
+  inflight_ = std::move(f);
+}
+
+void TickLoop::PumpRealtime() {
+  if (inflight_) return;
+  RunControls();
+  StartRealtimeInputs();
+}
+
+void TickLoop::FinishRealtimeInput(bool run_controls) {
+  const auto j0 = Clock::now();
+  StatusOr<uint64_t> seq = inflight_->seq.get();
+  pre_.journal_us += ToUs(Clock::now() - j0);
+  std::unique_ptr<InFlight> f = std::move(inflight_);
+  // Tick f->tick has come (or shutdown ran the ticks up to it). All or none
+  // of the batch is durable.
+  for (Input& in : f->inputs) {
+    if (Journaled(in, seq, f->tick)) ApplyDurable(in);
+    ++inputs_passed_;
+    if (run_controls) RunControls();  // those queued behind this input
+  }
+}
+
+void TickLoop::ApplyDurable(Input& in) {
   if (!in.key.empty()) keys_.Insert(in.key, agent_->tick());
   ++inputs_applied_;
   ++status_version_;
@@ -516,6 +598,8 @@ void TickLoop::FireAudioCompletions(bool stepped_tail) {
 
 void TickLoop::JournalIdleTicks(bool force) {
   if (journal_ == nullptr || config_.clock != ClockMode::kRealtime) return;
+  // The helper owns the journal; the input's record covers these ticks.
+  if (inflight_) return;
   const uint64_t now = agent_->tick();
   if (now == journaled_tick_ || (!force && now - journaled_tick_ < kIdleRecordTicks)) return;
   // Without an fdatasync (but synced at shutdown): an idle record acknowledges
@@ -611,8 +695,10 @@ void TickLoop::Run() {
     {
       const auto t_lock = Clock::now();
       std::unique_lock lk(mu_);
-      auto ready = [&] { return stop_ || !inputs_.empty() || !queries_.empty() || !controls_.empty() ||
-                          !writer_results_.empty(); };
+      // Controls and writer results wait while a journal batch is in flight
+      // (they run after it), so they must not end the sleep meanwhile.
+      auto ready = [&] { return stop_ || !inputs_.empty() || !queries_.empty() ||
+                          (!inflight_ && (!controls_.empty() || !writer_results_.empty())); };
       if (realtime) {
         const auto t_locked = Clock::now();
         pre_.lock_us += ToUs(t_locked - t_lock);
@@ -634,14 +720,10 @@ void TickLoop::Run() {
     heartbeat_ns_.store(Clock::now().time_since_epoch().count());
     AnswerQueries();
     if (stopping) break;
-    RunControls();
     if (realtime) {
-      for (auto& in : batch) {
-        Apply(in);
-        ++inputs_passed_;
-        RunControls();  // those queued behind this input
-      }
+      for (auto& in : batch) waiting_.push_back(std::move(in));
       batch.clear();
+      PumpRealtime();
       for (auto now = Clock::now(); now >= t0_ + GridOffset(grid_index_); now = Clock::now()) {
         const auto scheduled = t0_ + GridOffset(grid_index_);
         if (now - scheduled > std::chrono::seconds(5)) {
@@ -652,6 +734,10 @@ void TickLoop::Run() {
           grid_index_ += behind;
           spdlog::warn("realtime loop was {} ticks behind; resynchronised", behind);
           continue;
+        }
+        if (inflight_ && agent_->tick() >= inflight_->tick) {
+          FinishRealtimeInput(true);
+          PumpRealtime();
         }
         RunTick(ToUs(now - scheduled));
         ++grid_index_;
@@ -686,10 +772,11 @@ void TickLoop::Run() {
         FireAudioCompletions(false);
         JournalIdleTicks(false);
         AnswerQueries();
-        RunControls();
+        PumpRealtime();
         if (stop_requested()) break;
       }
     } else {
+      RunControls();
       for (size_t i = 0; i < batch.size(); ++i) {
         Apply(batch[i]);
         while (buffered_ >= static_cast<uint64_t>(engine::kHopSamples)) {
@@ -714,7 +801,19 @@ void TickLoop::Run() {
       batch.clear();
     }
   }
-  // Shutdown: nothing more is applied. Fail what is waiting, then flush.
+  // Shutdown. An input whose record is being appended is journaled for a
+  // tick at most kJournalLeadTicks ahead: run the ticks up to it and apply it
+  // as a replay would (its reply must not say "not applied" if the record is
+  // durable). Then nothing more is applied: fail what is waiting, then flush.
+  if (inflight_) {
+    while (agent_->tick() < inflight_->tick) {
+      RunTick(0);
+      FireAudioCompletions(false);
+    }
+    FinishRealtimeInput(false);
+  }
+  for (auto& in : waiting_) batch.push_back(std::move(in));
+  waiting_.clear();
   {
     std::lock_guard lk(mu_);
     batch.insert(batch.end(), std::make_move_iterator(inputs_.begin()), std::make_move_iterator(inputs_.end()));

@@ -43,6 +43,7 @@
 #include <cstdint>
 #include <deque>
 #include <functional>
+#include <future>
 #include <memory>
 #include <mutex>
 #include <string>
@@ -144,6 +145,16 @@ class TickLoop {
   // REQUIRES: before Start(); called at most once.
   void AttachJournal(storage::Journal* journal) noexcept { journal_ = journal; }
   static constexpr uint64_t kIdleRecordTicks = 6;  // ~109 ms
+  // Realtime with a journal: inputs taken at tick t are journaled (one
+  // AppendBatch: all or none) for tick t + kJournalLeadTicks and applied
+  // there (~54 ms later). The append and its fdatasync run on a helper thread
+  // meanwhile, so a slow disk costs a deadline only when it takes longer than
+  // that; the tick thread then waits for it at that tick (durable before
+  // applied, as in stepped mode). One batch is in flight at a time (inputs
+  // arriving meanwhile form the next); while it is, no idle record is
+  // written (its records cover the ticks before them) and snapshot controls
+  // wait, and a batch stops before an input queued after a pending control.
+  static constexpr uint64_t kJournalLeadTicks = 3;
 
   // Re-applies the journal's records with seq > after_seq through the same
   // code path as live inputs (Apply, and the ticks between them), rebuilding
@@ -262,7 +273,24 @@ class TickLoop {
   nlohmann::json MissJson(const MissRecord& m) const;
 
   void Run();
+  // Stepped mode, replay, and no journal: duplicate check, journal append
+  // (synchronous), ApplyDurable.
   void Apply(Input& in);
+  // Answers a duplicate key (true) or returns false.
+  bool AnswerDuplicate(Input& in);
+  // The outcome of in's append: false = refused and answered.
+  bool Journaled(Input& in, const StatusOr<uint64_t>& seq, uint64_t tick);
+  // Applies an input that is journaled (or needs no journal) at this tick.
+  void ApplyDurable(Input& in);
+  // Realtime: takes waiting_ inputs in order (duplicates answered, without a
+  // journal applied now); with a journal, the next ones become one batch
+  // whose append runs on a helper thread (none while a batch is in flight).
+  void StartRealtimeInputs();
+  // Waits for the in-flight batch (at its tick) and applies or refuses it.
+  void FinishRealtimeInput(bool run_controls);
+  // Realtime, between ticks with no batch in flight: the controls that may
+  // run, then the next inputs.
+  void PumpRealtime();
   void RunTick(int64_t lateness_us);
   size_t TakeHop(float* out);  // fills up to kHopSamples from the buffer
   // After a tick with executed action `executed`: cut the front "until idle"
@@ -311,6 +339,14 @@ class TickLoop {
 
   storage::Journal* journal_ = nullptr;
   bool replaying_ = false;
+  struct InFlight {
+    std::vector<Input> inputs;          // in order, one AppendBatch
+    uint64_t tick = 0;                  // the records' (and the apply) tick
+    std::future<StatusOr<uint64_t>> seq;  // the helper's Append
+  };
+  std::unique_ptr<InFlight> inflight_;  // tick thread
+  std::deque<Input> waiting_;           // tick thread: realtime inputs behind it
+  uint64_t journal_seq_seen_ = 0;       // journal last_seq when the append started (status)
   uint64_t journaled_tick_ = 0;    // ticks before this are covered by journal records
   uint64_t persist_errors_ = 0;    // inputs refused because the journal append failed
   uint64_t idle_errors_ = 0;       // idle records that could not be appended

@@ -10,7 +10,9 @@
 #include <future>
 #include <memory>
 #include <numbers>
+#include <thread>
 
+#include "daemon/input_codec.h"
 #include "daemon/tick_loop.h"
 #include "tests/daemon/tick_loop_util.h"
 #include "engine/agent/agent.h"
@@ -173,6 +175,138 @@ TEST(TickLoopJournalTest, InputsThatCannotBePersistedAreRefusedUntilTheDiskRecov
   EXPECT_EQ(StatusOf(*replay)["state_hash"], want["state_hash"]);
   EXPECT_EQ(StatusOf(*replay)["tick"], want["tick"]);
   (void)replay->Stop();
+  std::filesystem::remove_all(dir);
+}
+
+// Realtime: inputs are journaled kJournalLeadTicks ahead on a helper thread
+// (in batches when they arrive together) and applied at the tick their record
+// names; a replay of the journal runs the same ticks with the same inputs.
+TEST(TickLoopJournalTest, RealtimeInputsApplyAtTheirRecordsTickAndReplayTheSame) {
+  const std::string dir = TempDir("sail_tick_loop_journal_realtime");
+  auto journal = storage::Journal::Open(Env::Default(), dir);
+  ASSERT_TRUE(journal.ok()) << journal.status().ToString();
+  std::vector<Input> session = Session();
+  for (Input& in : session) in.until_idle = false;  // stepped only
+  const size_t n_inputs = session.size();
+  std::vector<std::pair<uint64_t, uint64_t>> impose_ticks;  // (tick before submit, reply tick)
+  std::vector<TelemetryRecord> live;
+  {
+    auto loop = MakeLoop(ClockMode::kRealtime);
+    loop->AttachJournal(journal.value().get());
+    loop->Start();
+    std::vector<std::future<InputResult>> pipelined;
+    for (size_t i = 0; i < session.size(); ++i) {
+      Input& in = session[i];
+      if (i % 4 == 3) {
+        // Three inputs sent at once (one batch or more), then one waited for.
+        auto p = std::make_shared<std::promise<InputResult>>();
+        pipelined.push_back(p->get_future());
+        in.done = [p](InputResult r) { p->set_value(std::move(r)); };
+        loop->Submit(std::move(in));
+        continue;
+      }
+      const bool impose = in.kind == Input::Kind::kImpose;
+      const uint64_t before = StatusOf(*loop)["tick"].get<uint64_t>();
+      const InputResult r = SubmitAndWait(*loop, std::move(in));
+      ASSERT_TRUE(r.status.ok()) << r.status.ToString();
+      if (impose) impose_ticks.push_back({before, r.result["tick"].get<uint64_t>()});
+    }
+    for (auto& f : pipelined) ASSERT_TRUE(f.get().status.ok());
+    // Let the last audio play out.
+    while (StatusOf(*loop)["buffered_samples"].get<uint64_t>() > 0) std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    ASSERT_TRUE(loop->Stop().ok());
+    live = loop->ring().Last(loop->ring().capacity());
+  }
+  ASSERT_FALSE(impose_ticks.empty());
+  for (const auto& [before, applied] : impose_ticks) {
+    EXPECT_GE(applied, before + TickLoop::kJournalLeadTicks);
+  }
+  // Every input record names the tick its reply gave (imposes) or later.
+  uint64_t records = 0, idle = 0;
+  std::vector<uint64_t> record_impose_ticks;
+  ASSERT_TRUE(journal.value()
+                  ->Replay(0, [&](const storage::JournalRecord& rec) -> Status {
+                    auto d = DecodeInput(rec.type, rec.key, rec.payload);
+                    if (!d.ok()) return d.status();
+                    if (d->idle) {
+                      ++idle;
+                    } else {
+                      ++records;
+                      if (d->input.kind == Input::Kind::kImpose) record_impose_ticks.push_back(d->tick);
+                    }
+                    return Status::Ok();
+                  })
+                  .ok());
+  EXPECT_EQ(records, n_inputs);
+  EXPECT_GT(idle, 0u);
+  ASSERT_GE(record_impose_ticks.size(), impose_ticks.size());
+  // The waited-for imposes are every other impose (i % 4 != 3 pattern): match by value.
+  for (const auto& [before, applied] : impose_ticks) {
+    EXPECT_NE(std::find(record_impose_ticks.begin(), record_impose_ticks.end(), applied), record_impose_ticks.end())
+        << "impose replied tick " << applied << " has no record at that tick";
+  }
+
+  auto again = MakeLoop(ClockMode::kRealtime);
+  uint64_t n = 0;
+  const Status st = again->Replay(*journal.value(), 0, &n);
+  ASSERT_TRUE(st.ok()) << st.ToString();
+  EXPECT_EQ(n, records + idle);
+  const auto replayed = again->ring().Last(again->ring().capacity());
+  ASSERT_EQ(replayed.size(), live.size());
+  ASSERT_GT(live.size(), 200u);
+  for (size_t i = 0; i < live.size(); ++i) {
+    SCOPED_TRACE(i);
+    EXPECT_EQ(replayed[i].t.tick, live[i].t.tick);
+    EXPECT_EQ(replayed[i].t.executed_action, live[i].t.executed_action);
+    EXPECT_EQ(replayed[i].t.imposed_action, live[i].t.imposed_action);
+    EXPECT_EQ(replayed[i].t.reward, live[i].t.reward);
+    EXPECT_EQ(replayed[i].t.energy, live[i].t.energy);
+    EXPECT_EQ(replayed[i].t.r_confidence, live[i].t.r_confidence);
+    EXPECT_EQ(replayed[i].t.p_confidence, live[i].t.p_confidence);
+    EXPECT_EQ(replayed[i].t.l2_value, live[i].t.l2_value);
+    EXPECT_EQ(replayed[i].joints, live[i].joints);
+    if (::testing::Test::HasFailure()) break;
+  }
+  (void)again->Stop();
+  std::filesystem::remove_all(dir);
+}
+
+TEST(TickLoopJournalTest, RealtimeInputsThatCannotBePersistedAreRefusedAndNotApplied) {
+  const std::string dir = TempDir("sail_tick_loop_journal_realtime_faults");
+  FaultInjectionEnv env(Env::Default());
+  auto journal = storage::Journal::Open(&env, dir);
+  ASSERT_TRUE(journal.ok()) << journal.status().ToString();
+  auto loop = MakeLoop(ClockMode::kRealtime);
+  loop->AttachJournal(journal.value().get());
+  loop->Start();
+  std::vector<Input> s = Session();
+  ASSERT_TRUE(SubmitAndWait(*loop, std::move(s[0])).status.ok());  // a tone
+  const uint64_t seq_before = StatusOf(*loop)["journal"]["last_seq"].get<uint64_t>();
+  env.SetError(FaultOp::kSync, EIO);
+  Input im = Session()[1];
+  im.key = "refused";
+  im.value = 2;
+  im.ticks = 100000;
+  const InputResult r = SubmitAndWait(*loop, std::move(im));
+  ASSERT_FALSE(r.status.ok());
+  EXPECT_EQ(r.status.code(), StatusCode::kIOError) << r.status.ToString();
+  EXPECT_NE(r.status.message().find("cannot persist input"), std::string::npos) << r.status.ToString();
+  const nlohmann::json after = StatusOf(*loop);
+  EXPECT_EQ(after["imposed"]["ticks_left"], 0) << after["imposed"].dump();
+  EXPECT_EQ(after["journal"]["persist_errors"], 1);
+  env.ClearFaults();
+  // The key was not remembered: the same input is applied once the disk recovers.
+  Input again = Session()[1];
+  again.key = "refused";
+  again.value = 2;
+  again.ticks = 100000;
+  const InputResult ok = SubmitAndWait(*loop, std::move(again));
+  ASSERT_TRUE(ok.status.ok()) << ok.status.ToString();
+  EXPECT_FALSE(ok.result.value("duplicate", false));
+  const nlohmann::json later = StatusOf(*loop);
+  EXPECT_GT(later["imposed"]["ticks_left"].get<int>(), 0);
+  EXPECT_GT(later["journal"]["last_seq"].get<uint64_t>(), seq_before);
+  EXPECT_TRUE(loop->Stop().ok());
   std::filesystem::remove_all(dir);
 }
 
