@@ -1,7 +1,8 @@
 // TelemetryRing: the last N ticks' telemetry, which `watch` streams and `plot`
 // and `arm` draw. Written by the tick thread (one Push per tick), read by the
 // I/O thread. The lock is held only to copy records, never across I/O, so a
-// reader can delay a Push by at most one bounded memcpy.
+// reader can delay a Push by at most one bounded memcpy (the mutex inherits
+// priority, so a reader preempted inside it runs at the tick thread's).
 //
 // Thread-safety: all methods are thread-safe.
 #ifndef SAIL_DAEMON_TELEMETRY_RING_H_
@@ -13,6 +14,7 @@
 #include <mutex>
 #include <vector>
 
+#include "daemon/pi_mutex.h"
 #include "engine/agent/agent.h"
 
 namespace sail::daemon {
@@ -46,7 +48,9 @@ class TelemetryRing {
 
  private:
   const size_t cap_;
-  mutable std::mutex mu_;
+  // Priority inheritance: the SCHED_FIFO tick thread pushes, the normal I/O
+  // thread copies; a preempted reader must not hold up a Push.
+  mutable PiMutex mu_;
   std::vector<TelemetryRecord> buf_;  // GUARDED_BY(mu_)
   uint64_t next_seq_ = 1;             // GUARDED_BY(mu_)
 };

@@ -514,7 +514,9 @@ void TickLoop::RunTick(int64_t lateness_us) {
   rec.lateness_us = lateness_us;
   const auto p0 = Clock::now();
   ring_.Push(rec);
+  const auto p1 = Clock::now();
   if (on_tick_) on_tick_();
+  last_ring_us_ = ToUs(p1 - p0);
   last_publish_us_ = ToUs(Clock::now() - p0);
 }
 
@@ -563,6 +565,7 @@ nlohmann::json TickLoop::MissJson(const MissRecord& m) const {
           {"step_us", m.step_us},
           {"step_cpu_us", m.step_cpu_us},
           {"publish_us", m.publish_us},
+          {"ring_us", m.ring_us},
           {"minor_faults", m.minor_faults},
           {"major_faults", m.major_faults},
           {"vol_switches", m.vol_switches},
@@ -753,6 +756,7 @@ void TickLoop::Run() {
           m.pre = last_pre_;
           m.step_us = step_us_[(step_pos_ + config_.step_window - 1) % config_.step_window];
           m.publish_us = last_publish_us_;
+          m.ring_us = last_ring_us_;
           m.step_cpu_us = last_step_cpu_us_;
           m.minor_faults = u.minflt - usage_at_tick_.minflt;
           m.major_faults = u.majflt - usage_at_tick_.majflt;

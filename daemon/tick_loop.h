@@ -263,7 +263,8 @@ class TickLoop {
     int64_t overrun_us = 0;   // end minus the next tick's scheduled start
     Between pre;
     int64_t step_us = 0;
-    int64_t publish_us = 0;   // telemetry ring push + on_tick
+    int64_t publish_us = 0;   // telemetry ring push + on_tick (the watch fan-out's post)
+    int64_t ring_us = 0;      //   of which the ring push
     int64_t step_cpu_us = 0;  // the tick thread's CPU time in the step (step_us - this: not running)
     // Tick thread, from the previous tick's start to this tick's end (getrusage).
     int64_t minor_faults = 0, major_faults = 0, vol_switches = 0, invol_switches = 0;
@@ -414,6 +415,7 @@ class TickLoop {
   Between pre_;                    // realtime: costs since the last tick
   Between last_pre_;               // those of the last tick (RunTick moves pre_ here)
   int64_t last_publish_us_ = 0;    // of the last tick
+  int64_t last_ring_us_ = 0;
   int64_t last_step_cpu_us_ = 0;   // of the last tick
   struct Usage { int64_t minflt = 0, majflt = 0, nvcsw = 0, nivcsw = 0; };
   Usage usage_at_tick_;            // tick thread's rusage after the last tick
@@ -421,7 +423,7 @@ class TickLoop {
   std::vector<MissRecord> misses_recent_;  // ring of the last kMissRecords misses
   size_t miss_pos_ = 0;
   std::map<std::string, uint64_t> miss_causes_;
-  static constexpr size_t kMissRecords = 32;
+  static constexpr size_t kMissRecords = 64;
   size_t step_pos_ = 0;
   uint64_t ticks_run_ = 0;         // ticks run by this process
   uint64_t deadline_misses_ = 0;

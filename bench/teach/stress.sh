@@ -18,7 +18,8 @@
 #  3. saild restarts on the same memory in realtime mode; the chunks are sent
 #     with `say`, which replies when the audio has been played, so they follow
 #     each other with no gap but the client's turnaround (filled with silence by
-#     the daemon); `watch --json` records every tick, `status` every 30 s;
+#     the daemon); `watch --json` records every tick, `status` every 15 s
+#     (with the last 64 deadline misses and where their time went);
 #  4. summary: stress.json and a table on stdout.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
@@ -108,7 +109,7 @@ pid=$!
 wait_socket
 "$sailctl" --socket "$sock" watch --json >"$out/watch.jsonl" &
 watch_pid=$!
-(while kill -0 $pid 2>/dev/null; do "$sailctl" --socket "$sock" status --json 2>/dev/null | jq -c '{t: now, tick, step_us, deadline_misses, memory_bytes, rss_bytes, realtime}' || true; sleep 30; done) >"$out/status.jsonl" &
+(while kill -0 $pid 2>/dev/null; do "$sailctl" --socket "$sock" status --json 2>/dev/null | jq -c '{t: now, tick, step_us, deadline_misses, memory_bytes, rss_bytes, realtime}' || true; sleep 15; done) >"$out/status.jsonl" &
 status_pid=$!
 start=$(date +%s)
 for f in $(ls "$out/chunks" | sort); do

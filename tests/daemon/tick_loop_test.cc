@@ -265,7 +265,7 @@ TEST(TickLoopTest, RealtimeMissesAreAttributedToWhatDelayedTheTick) {
     EXPECT_GT(m["overrun_us"].get<int64_t>(), 0) << m.dump();
   }
   EXPECT_TRUE(found) << rt["recent_misses"].dump();
-  EXPECT_LE(rt["recent_misses"].size(), 32u);
+  EXPECT_LE(rt["recent_misses"].size(), 64u);
   EXPECT_TRUE(loop->Stop().ok());
 }
 
