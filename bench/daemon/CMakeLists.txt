@@ -5,3 +5,6 @@ if(TARGET saild)
   sail_warnings(realtime_grid_bench)
   add_dependencies(realtime_grid_bench saild)
 endif()
+# No project library: the platform's wake-up latency alone (docs/daemon.md).
+add_executable(wake_probe wake_probe.cc)
+sail_warnings(wake_probe)
