@@ -43,6 +43,7 @@
 #include <cstdint>
 #include <deque>
 #include <functional>
+#include <future>
 #include <memory>
 #include <mutex>
 #include <string>
@@ -144,6 +145,16 @@ class TickLoop {
   // REQUIRES: before Start(); called at most once.
   void AttachJournal(storage::Journal* journal) noexcept { journal_ = journal; }
   static constexpr uint64_t kIdleRecordTicks = 6;  // ~109 ms
+  // Realtime with a journal: inputs taken at tick t are journaled (one
+  // AppendBatch: all or none) for tick t + kJournalLeadTicks and applied
+  // there (~54 ms later). The append and its fdatasync run on a helper thread
+  // meanwhile, so a slow disk costs a deadline only when it takes longer than
+  // that; the tick thread then waits for it at that tick (durable before
+  // applied, as in stepped mode). One batch is in flight at a time (inputs
+  // arriving meanwhile form the next); while it is, no idle record is
+  // written (its records cover the ticks before them) and snapshot controls
+  // wait, and a batch stops before an input queued after a pending control.
+  static constexpr uint64_t kJournalLeadTicks = 3;
 
   // Re-applies the journal's records with seq > after_seq through the same
   // code path as live inputs (Apply, and the ticks between them), rebuilding
@@ -233,8 +244,54 @@ class TickLoop {
     uint64_t remaining() const { return data.empty() ? zeros - pos : data.size() - pos; }
   };
 
+  // Realtime accounting of where each grid period goes (docs/daemon.md
+  // "Where a tick's time goes"). Costs between two ticks accumulate in
+  // pre_; RunTick moves them into the tick's record.
+  struct Between {
+    int64_t wake_us = 0;      // the sleep's wake-up came this late after the tick's start time
+    int64_t lock_us = 0;      // waiting for mu_ (outside the sleep)
+    int64_t journal_us = 0;   // journal appends (inputs and idle records)
+    int64_t queries_us = 0;   // status queries answered
+    int64_t controls_us = 0;  // snapshot controls and writer results
+    int64_t complete_us = 0;  // audio completions fired
+    bool slept = false;       // the loop slept before this tick (false: caught up back to back)
+  };
+  struct MissRecord {
+    uint64_t tick = 0;
+    int64_t scheduled_us = 0; // the tick's scheduled start, steady clock (CLOCK_MONOTONIC) in µs
+    int64_t late_us = 0;      // start minus scheduled start
+    int64_t overrun_us = 0;   // end minus the next tick's scheduled start
+    Between pre;
+    int64_t step_us = 0;
+    int64_t publish_us = 0;   // telemetry ring push + on_tick (the watch fan-out's post)
+    int64_t ring_us = 0;      //   of which the ring push
+    int64_t step_cpu_us = 0;  // the tick thread's CPU time in the step (step_us - this: not running)
+    // Tick thread, from the previous tick's start to this tick's end (getrusage).
+    int64_t minor_faults = 0, major_faults = 0, vol_switches = 0, invol_switches = 0;
+    const char* cause = "";
+  };
+  static const char* MissCause(const MissRecord& m);
+  nlohmann::json MissJson(const MissRecord& m) const;
+
   void Run();
+  // Stepped mode, replay, and no journal: duplicate check, journal append
+  // (synchronous), ApplyDurable.
   void Apply(Input& in);
+  // Answers a duplicate key (true) or returns false.
+  bool AnswerDuplicate(Input& in);
+  // The outcome of in's append: false = refused and answered.
+  bool Journaled(Input& in, const StatusOr<uint64_t>& seq, uint64_t tick);
+  // Applies an input that is journaled (or needs no journal) at this tick.
+  void ApplyDurable(Input& in);
+  // Realtime: takes waiting_ inputs in order (duplicates answered, without a
+  // journal applied now); with a journal, the next ones become one batch
+  // whose append runs on a helper thread (none while a batch is in flight).
+  void StartRealtimeInputs();
+  // Waits for the in-flight batch (at its tick) and applies or refuses it.
+  void FinishRealtimeInput(bool run_controls);
+  // Realtime, between ticks with no batch in flight: the controls that may
+  // run, then the next inputs.
+  void PumpRealtime();
   void RunTick(int64_t lateness_us);
   size_t TakeHop(float* out);  // fills up to kHopSamples from the buffer
   // After a tick with executed action `executed`: cut the front "until idle"
@@ -283,6 +340,14 @@ class TickLoop {
 
   storage::Journal* journal_ = nullptr;
   bool replaying_ = false;
+  struct InFlight {
+    std::vector<Input> inputs;          // in order, one AppendBatch
+    uint64_t tick = 0;                  // the records' (and the apply) tick
+    std::future<StatusOr<uint64_t>> seq;  // the helper's Append
+  };
+  std::unique_ptr<InFlight> inflight_;  // tick thread
+  std::deque<Input> waiting_;           // tick thread: realtime inputs behind it
+  uint64_t journal_seq_seen_ = 0;       // journal last_seq when the append started (status)
   uint64_t journaled_tick_ = 0;    // ticks before this are covered by journal records
   uint64_t persist_errors_ = 0;    // inputs refused because the journal append failed
   uint64_t idle_errors_ = 0;       // idle records that could not be appended
@@ -345,6 +410,20 @@ class TickLoop {
   std::vector<float> hop_;
   std::vector<uint32_t> step_us_;  // ring of the last step_window step times
   std::vector<int64_t> late_us_;   // realtime lateness, same ring
+  std::vector<int64_t> wake_us_;   // realtime: the breakdown of late_us_, same ring
+  std::vector<int64_t> pre_us_;    //   (wake-up; journal + queries + controls + completions + lock)
+  Between pre_;                    // realtime: costs since the last tick
+  Between last_pre_;               // those of the last tick (RunTick moves pre_ here)
+  int64_t last_publish_us_ = 0;    // of the last tick
+  int64_t last_ring_us_ = 0;
+  int64_t last_step_cpu_us_ = 0;   // of the last tick
+  struct Usage { int64_t minflt = 0, majflt = 0, nvcsw = 0, nivcsw = 0; };
+  Usage usage_at_tick_;            // tick thread's rusage after the last tick
+  static Usage ThreadUsage();
+  std::vector<MissRecord> misses_recent_;  // ring of the last kMissRecords misses
+  size_t miss_pos_ = 0;
+  std::map<std::string, uint64_t> miss_causes_;
+  static constexpr size_t kMissRecords = 64;
   size_t step_pos_ = 0;
   uint64_t ticks_run_ = 0;         // ticks run by this process
   uint64_t deadline_misses_ = 0;
