@@ -14,49 +14,17 @@
 namespace sail::engine::ihdr {
 namespace {
 
+using testing::Clustered;
+using testing::HashOf;
 using testing::RandomVector;
+using testing::Stream;
 using testing::TempDir;
 
 std::unique_ptr<Regressor> Make(RegressorKind kind, RegressorShape shape, IhdrParams p,
                                 const std::string& dir = "") {
-  RegressorOptions o;
-  o.kind = kind;
-  o.shape = shape;
-  o.directory = dir;
-  o.params = p;
-  auto r = OpenRegressor(o);
-  EXPECT_TRUE(r.ok()) << r.status().ToString();
-  return r.ok() ? std::move(r).value() : nullptr;
+  return testing::OpenForTest(kind, shape, p, dir);
 }
 
-uint64_t HashOf(const Regressor& r) {
-  Hasher h;
-  r.HashState(h);
-  return h.Digest();
-}
-
-// Clustered samples: inputs near one of `clusters` centres, outputs a function of the centre.
-struct Stream {
-  std::vector<std::vector<float>> x, y;
-};
-Stream Clustered(uint64_t seed, int n, uint32_t xd, uint32_t yd, int clusters, float spread) {
-  std::mt19937_64 rng(seed);
-  std::vector<std::vector<float>> cx, cy;
-  for (int c = 0; c < clusters; ++c) {
-    cx.push_back(RandomVector(rng, xd, 1.0f));
-    cy.push_back(RandomVector(rng, yd, 1.0f));
-  }
-  Stream s;
-  std::uniform_int_distribution<int> pick(0, clusters - 1);
-  for (int i = 0; i < n; ++i) {
-    const int c = pick(rng);
-    std::vector<float> x = RandomVector(rng, xd, spread);
-    for (uint32_t k = 0; k < xd; ++k) x[k] += cx[c][k];
-    s.x.push_back(std::move(x));
-    s.y.push_back(cy[c]);
-  }
-  return s;
-}
 
 TEST(IhdrTest, EmptyTreeRetrievesNothing) {
   auto r = Make(RegressorKind::kIhdr, {8, 2, 0}, {});

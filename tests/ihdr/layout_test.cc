@@ -22,27 +22,16 @@
 namespace sail::engine::ihdr {
 namespace {
 
+using testing::Clustered;
+using testing::HashOf;
 using testing::RandomVector;
+using testing::Stream;
 using testing::TempDir;
 
 constexpr size_t kPageBytes = 4096;
 
 std::unique_ptr<Regressor> Make(RegressorShape shape, IhdrParams p, const std::string& dir, uint32_t version) {
-  RegressorOptions o;
-  o.kind = RegressorKind::kIhdr;
-  o.shape = shape;
-  o.directory = dir;
-  o.params = p;
-  o.format_version = version;
-  auto r = OpenRegressor(o);
-  EXPECT_TRUE(r.ok()) << r.status().ToString();
-  return r.ok() ? std::move(r).value() : nullptr;
-}
-
-uint64_t HashOf(const Regressor& r) {
-  Hasher h;
-  r.HashState(h);
-  return h.Digest();
+  return testing::OpenForTest(RegressorKind::kIhdr, shape, p, dir, version);
 }
 
 std::string ReadFile(const std::string& path) {
@@ -62,30 +51,6 @@ uint32_t U32At(const std::string& b, size_t at) {
   return v;
 }
 
-// Agent-like samples: inputs near one of `clusters` centres (so that many are
-// "seen before" within δx and update the clusters on their path), outputs a
-// function of the centre.
-struct Stream {
-  std::vector<std::vector<float>> x, y;
-};
-Stream Clustered(uint64_t seed, int n, uint32_t xd, uint32_t yd, int clusters, float spread) {
-  std::mt19937_64 rng(seed);
-  std::vector<std::vector<float>> cx, cy;
-  for (int c = 0; c < clusters; ++c) {
-    cx.push_back(RandomVector(rng, xd, 1.0f));
-    cy.push_back(RandomVector(rng, yd, 1.0f));
-  }
-  Stream s;
-  std::uniform_int_distribution<int> pick(0, clusters - 1);
-  for (int i = 0; i < n; ++i) {
-    const int c = pick(rng);
-    std::vector<float> x = RandomVector(rng, xd, spread);
-    for (uint32_t k = 0; k < xd; ++k) x[k] += cx[c][k];
-    s.x.push_back(std::move(x));
-    s.y.push_back(cy[c]);
-  }
-  return s;
-}
 
 // The agent's level-1 shape (540-d contexts, q = 6) with a smaller output.
 constexpr RegressorShape kShape{540, 24, 8};
