@@ -21,7 +21,13 @@ using client::Connection;
 using nlohmann::json;
 
 TEST(ConcurrencyTest, ThirtyTwoClientsWhileATeacherStreams) {
-  Daemon d("realtime", {"--watch-buffer", "4096"});
+  // The buffer must hold a burst of events for a *reading* watcher: the
+  // daemon counts a frame as unsent until its write's completion handler
+  // runs, so after the I/O thread was kept from running (a loaded machine,
+  // ASan) every watcher briefly holds several ticks of events. 64 KiB is
+  // ~2 s of them; the watcher that never reads still passes it once its
+  // kernel buffers are full, which the test waits for without a time limit.
+  Daemon d("realtime", {"--watch-buffer", "65536"});
   ASSERT_TRUE(d.ok()) << d.log();
   const std::string corpus = d.dir() + "/corpus";
   ASSERT_EQ(Sailctl(d.socket(), {"corpus", "synth", "--out", corpus, "--speakers", "2", "--reps", "2", "--words",
