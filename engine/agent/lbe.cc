@@ -55,7 +55,7 @@ bool Lbe::Resolve(Regressor* tree, const Ref& ref, PrimedEntry* out) {
 }
 
 void Lbe::RecallTree(Regressor* tree, std::span<const float> x, TreeRecall* out,
-                     std::vector<float>* sensation) {
+                     std::vector<float>* sensation, std::vector<double>* rival) {
   *out = TreeRecall{};
   sensation->clear();
   if (tree == nullptr) return;
@@ -81,7 +81,7 @@ void Lbe::RecallTree(Regressor* tree, std::span<const float> x, TreeRecall* out,
   for (float a : best.action()) out->strength = std::max(out->strength, a);
   if (params_.value.rival_margin > 0) {
     // Best c per proposed action, for Recall's rival rule.
-    std::vector<double>& per = tree == rtree_.get() ? rival_r_ : rival_p_;
+    std::vector<double>& per = *rival;
     per.assign(static_cast<size_t>(layout_.effectors) + 1, 0.0);
     for (int s = 0; s < list.size(); ++s) {
       const PrimedEntry e = list.at(s);
@@ -95,8 +95,8 @@ void Lbe::RecallTree(Regressor* tree, std::span<const float> x, TreeRecall* out,
 void Lbe::Recall(std::span<const float> x, LbeRecall* out) {
   rival_r_.clear();
   rival_p_.clear();
-  RecallTree(rtree_.get(), x, &out->r, &sens_r_);
-  RecallTree(ptree_.get(), x, &out->p, &sens_p_);
+  RecallTree(rtree_.get(), x, &out->r, &sens_r_, &rival_r_);
+  RecallTree(ptree_.get(), x, &out->p, &sens_p_, &rival_p_);
   last_r_ = out->r;
   last_p_ = out->p;
   out->winner = -1;

@@ -113,7 +113,8 @@ class Lbe {
   // The entry a Ref points to, if it still holds the same occupant.
   bool Resolve(Regressor* tree, const Ref& ref, PrimedEntry* out);
   void RecallTree(Regressor* tree, std::span<const float> x, TreeRecall* out,
-                  std::vector<float>* sensation);
+                  std::vector<float>* sensation,
+                  std::vector<double>* rival);
   // Learns x in `tree`, returns the entry serving the executed action.
   StatusOr<Ref> LearnTree(Regressor* tree, bool is_p, const LbeLearnInput& in);
   void Sweep();

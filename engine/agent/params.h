@@ -67,8 +67,8 @@ struct ValueParams {
   // "Parameters": 20 speakers, four words).
   double action_share = 0.6;
   // An action is proposed only if its confidence is at least (1 + rival_margin)
-  // times that of the best *rival*: an entry of the same prototype, or the
-  // other tree's proposal, that proposes a different action (0: off). A
+  // times that of the best *rival*: any entry of the two recalled prototypes
+  // (R-tree's and P-tree's) that proposes a different action (0: off). A
   // context two words share (the /t/ of "two" and "three") primes both
   // actions; firing the stronger one there guesses before the word is heard.
   // 0.5 since session 5 (docs/agent.md "Parameters").
