@@ -65,6 +65,13 @@ struct TeachArgs {
   // Transfer training: reward (-1) pressed when the agent begins an action
   // that is neither the chain's expected one nor the one after it (0: never).
   int punish_wrong = 0;
+  // Transfer training: when the agent begins the expected action (or, after
+  // that, the next one) on its own, hold the arm in it for the rest of
+  // action_ticks (the teacher completes what the agent started).
+  bool assist = false;
+  // Basic training: reward (-1) pressed when the agent begins a wrong action
+  // during the utterance or the delay before the imposition (0: never).
+  int punish_basic = 0;
 };
 
 // An error that ends the run: "teach: <what>".
@@ -173,9 +180,16 @@ class Teacher {
   int wrong_actions_ = 0;
   const sim::BasicSkill* extinguish_ = nullptr;  // --extinguish's skill (points into basic_)
   int hints_spoken_ = 0, hints_skipped_ = 0;  // this transfer epoch (--hint-wait skips)
-  int punished_ = 0;                          // this transfer epoch (--punish-wrong)
-  // --punish-wrong: audio and silence go in chunks of this many ticks, so
-  // that the punishment lands within a few ticks of the onset it answers
+  int punished_ = 0;                          // this epoch (--punish-wrong, --punish-basic)
+  int assisted_ = 0;                          // this transfer epoch (--assist)
+  int assisted_last_ = 0;                     // the action last held by --assist in this trial
+  // What Judge does in the current phase: the reward pressed on a wrong onset
+  // (0: none) and whether --assist holds the arm.
+  int press_ = 0;
+  bool assist_now_ = false;
+  // --punish-wrong, --assist: audio and silence go in chunks of this many
+  // ticks, so that the punishment (or the held arm) lands within a few ticks
+  // of the onset it answers
   // (the reward is credited to the latest action start, and the P-tree's
   // credit needs it still in the 30-tick queue).
   static constexpr int kJudgeTicks = 5;
@@ -259,13 +273,17 @@ void Teacher::BasicEpoch(int epoch) {
   }
   const std::vector<size_t> order = ShuffledOrder(items.size());
   correct_ = tried_ = 0;
+  punished_ = 0;
+  press_ = a_.punish_basic;
+  assist_now_ = false;
   const std::string phase = "basic " + std::to_string(epoch) + "/" + std::to_string(a_.basic_epochs);
   for (size_t k = 0; k < order.size(); ++k) {
     const Item& it = items[order[k]];
     std::vector<int> ex;
-    Say(Audio(*it.e), &ex);
+    size_t seen = 0;
+    SayJudged(Audio(*it.e), &ex, &seen, it.action, 0);
     const int d = Delay();
-    SilenceTicks(d, &ex);
+    SilenceJudged(d, &ex, &seen, it.action, 0);
     // Training "correct": the agent's own first action before the imposition.
     const int own = sim::FirstOnsetAction(ex, 0);
     ++tried_;
@@ -291,16 +309,29 @@ void Teacher::WaitActionEnd(int max_ticks, std::vector<int>* executed) {
 
 void Teacher::Judge(const std::vector<int>& trial, size_t* seen, int expect, int next) {
   const bool wrong = sim::HasWrongOnset(trial, *seen, expect, next);
+  if (assist_now_ && expect > 0) {
+    const size_t at = sim::FindAssistOnset(trial, *seen, expect, next, assisted_last_);
+    if (at != sim::kNoOnset) {
+      // The agent has run its action since the onset on its own; the teacher
+      // holds the arm for the rest of --action-ticks.
+      const int held = static_cast<int>(trial.size() - at);
+      assisted_last_ = trial[at];
+      if (held < a_.action_ticks) {
+        Impose(trial[at], a_.action_ticks - held);
+        ++assisted_;
+      }
+    }
+  }
   *seen = trial.size();
-  if (wrong && a_.punish_wrong != 0) {
-    Reward(a_.punish_wrong);
+  if (wrong && press_ != 0) {
+    Reward(press_);
     ++punished_;
   }
 }
 
 void Teacher::SayJudged(const std::vector<float>& pcm, std::vector<int>* trial, size_t* seen, int expect,
                         int next) {
-  if (a_.punish_wrong == 0) {
+  if (press_ == 0 && !assist_now_) {
     Say(pcm, trial);
     return;
   }
@@ -315,7 +346,7 @@ void Teacher::SayJudged(const std::vector<float>& pcm, std::vector<int>* trial, 
 }
 
 void Teacher::SilenceJudged(int ticks, std::vector<int>* trial, size_t* seen, int expect, int next) {
-  if (a_.punish_wrong == 0) {
+  if (press_ == 0 && !assist_now_) {
     SilenceTicks(ticks, trial);
     return;
   }
@@ -339,7 +370,9 @@ void Teacher::TransferEpoch(int epoch) {
   }
   const std::vector<size_t> order = ShuffledOrder(items.size());
   correct_ = tried_ = 0;
-  hints_spoken_ = hints_skipped_ = punished_ = 0;
+  hints_spoken_ = hints_skipped_ = punished_ = assisted_ = 0;
+  press_ = a_.punish_wrong;
+  assist_now_ = a_.assist;
   const std::string phase = "transfer " + std::to_string(epoch) + "/" + std::to_string(a_.transfer_epochs);
   const int wait = static_cast<int>(std::lround(a_.gap / kTickSeconds));
   for (size_t k = 0; k < order.size(); ++k) {
@@ -348,6 +381,7 @@ void Teacher::TransferEpoch(int epoch) {
     auto next_of = [&](size_t i) { return i + 1 < chain.size() ? chain[i + 1] : 0; };
     std::vector<int> ex;
     size_t seen = 0;
+    assisted_last_ = 0;
     SayJudged(Audio(Entry(it.c->label, it.speaker, it.rep)), &ex, &seen, chain.front(), next_of(0));
     // The paper keeps consecutive commands "well separated" (its footnote
     // 2): a hint spoken with no pause after the command is, in the 30-frame
@@ -358,28 +392,36 @@ void Teacher::TransferEpoch(int epoch) {
     // No imposed action: each hint as soon as the previous action ends.
     // --hint-wait (the paper's Step 2, items 2 and 4: "at the end of action
     // one, do not speak 'two'"): a hint whose action the agent has begun on
-    // its own, or begins within the wait, is not spoken.
+    // its own since the previous action began (during the command, or right
+    // after the previous action; it may be over already), or begins within
+    // the wait, is not spoken.
     std::vector<int> trial = ex;
     const int hint_wait = static_cast<int>(std::lround(a_.hint_wait / kTickSeconds));
+    size_t element_from = 0;  // where the current chain element's onset is looked for
     for (size_t i = 0; i < it.c->hints.size(); ++i) {
+      const int want = chain[i];
       if (hint_wait > 0) {
-        const int want = chain[i];
-        bool began = !trial.empty() && trial.back() == want;
+        bool began = sim::FindOnset(trial, element_from, want) != sim::kNoOnset;
         for (int t = 0; t < hint_wait && !began; ++t) {
           SilenceTicks(1, &trial);
-          began = trial.back() == want;
+          Judge(trial, &seen, want, next_of(i));
+          began = sim::FindOnset(trial, element_from, want) != sim::kNoOnset;
         }
         if (began) {
           ++hints_skipped_;
-          WaitActionEnd(wait, &trial);
-          Judge(trial, &seen, chain[i], next_of(i));
+          if (trial.back() == want) WaitActionEnd(wait, &trial);
+          Judge(trial, &seen, want, next_of(i));
+          const size_t at = sim::FindOnset(trial, element_from, want);
+          element_from = at + 1;
           continue;
         }
       }
       ++hints_spoken_;
-      SayJudged(Audio(Entry(it.c->hints[i], it.speaker, it.rep)), &trial, &seen, chain[i], next_of(i));
+      SayJudged(Audio(Entry(it.c->hints[i], it.speaker, it.rep)), &trial, &seen, want, next_of(i));
       WaitActionEnd(wait, &trial);
-      Judge(trial, &seen, chain[i], next_of(i));
+      Judge(trial, &seen, want, next_of(i));
+      const size_t at = sim::FindOnset(trial, element_from, want);
+      element_from = at != sim::kNoOnset ? at + 1 : trial.size();
     }
     ++tried_;
     if (sim::FirstOnsetAction(ex, 0) == it.c->chain.front()) ++correct_;
@@ -665,8 +707,9 @@ int Teacher::Run() {
   for (int e = 1; e <= a_.basic_epochs; ++e) {
     BasicEpoch(e);
     const bool last = e == a_.basic_epochs;
+    const int punished = punished_;
     basic_result = BasicTest(last ? "basic-test" : "");
-    basic_epochs.push_back({{"epoch", e}, {"accuracy", basic_result["accuracy"]}});
+    basic_epochs.push_back({{"epoch", e}, {"accuracy", basic_result["accuracy"]}, {"punished", punished}});
     Snapshot("basic-" + std::to_string(e));
   }
   if (a_.basic_epochs == 0) basic_result = BasicTest("basic-test");
@@ -685,7 +728,7 @@ int Teacher::Run() {
       TransferEpoch(e);
       const auto cr = TransferTest(e == a_.transfer_epochs ? "transfer-test" : "");
       epochs.push_back({{"epoch", e}, {"cr", cr}, {"hints_spoken", hints_spoken_}, {"hints_skipped", hints_skipped_},
-                      {"punished", punished_}});
+                      {"punished", punished_}, {"assisted", assisted_}});
       if (series.size() < cr.size()) {
         for (size_t i = series.size(); i < cr.size(); ++i) series.push_back({"C.R." + std::to_string(i + 1), {}});
       }
@@ -769,6 +812,13 @@ void RegisterTeachCommand(CLI::App& app, Context& ctx) {
   cmd->add_option("--punish-wrong", a->punish_wrong,
                   "transfer training: press this reward (-1) when the agent begins an action that is neither the "
                   "chain's next nor the one after it (default 0: never)")
+      ->check(CLI::Range(-1, 0));
+  cmd->add_flag("--assist", a->assist,
+               "transfer training: when the agent begins the expected action (or, after it, the next one) on its "
+               "own, hold the arm in it for the rest of --action-ticks");
+  cmd->add_option("--punish-basic", a->punish_basic,
+                  "basic training: press this reward (-1) when the agent begins a wrong action during the utterance "
+                  "(default 0: never)")
       ->check(CLI::Range(-1, 0));
   cmd->add_option("--gap", a->gap, "seconds of silence after each trial (default 3.5)")->check(CLI::Range(0.5, 60.0));
   cmd->add_option("--action-ticks", a->action_ticks, "ticks an imposed action is held (default 20)")

@@ -185,6 +185,24 @@ bool HasWrongOnset(std::span<const int> executed, size_t from, int expect, int n
   return false;
 }
 
+size_t FindOnset(std::span<const int> executed, size_t from, int action) {
+  for (size_t i = from; i < executed.size(); ++i) {
+    const int before = i == 0 ? 0 : executed[i - 1];
+    if (executed[i] == action && action != 0 && before != action) return i;
+  }
+  return kNoOnset;
+}
+
+size_t FindAssistOnset(std::span<const int> executed, size_t from, int expect, int next, int last_assisted) {
+  for (size_t i = from; i < executed.size(); ++i) {
+    const int a = executed[i];
+    const int before = i == 0 ? 0 : executed[i - 1];
+    if (a == 0 || a == before || a == last_assisted) continue;
+    if (a == expect || (next != 0 && a == next && last_assisted == expect)) return i;
+  }
+  return kNoOnset;
+}
+
 StatusOr<std::string> DrawRatesPng(const std::string& title, std::span<const RateSeries> series, int width,
                                    int height) {
   if (width < 320 || height < 240 || width > 8192 || height > 8192) {

@@ -10,8 +10,13 @@
 // Curriculum (as client/cmd_teach.cc): train: utterance, 0-3 ticks (seeded),
 // the action imposed for --action-ticks, then --gap seconds of silence; test
 // (frozen): utterance then --gap of silence, scored by the first onset; then
-// --silence-test seconds of frozen silence, every onset a false fire.
+// --silence-test seconds of frozen silence, every onset a false fire. With
+// --composite, transfer epochs as cmd_teach's (--hint-pause, --hint-wait in
+// ticks, --punish-wrong, --assist; --punish-basic for the basic phase). The
+// order and delays are seeded differently from cmd_teach's, so figures agree
+// in distribution, not run by run.
 #include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <fstream>
 #include <map>
@@ -47,8 +52,22 @@ struct Probe {
   int pending_reward = 0;
   int last_executed = 0;
   int punished = 0;
+  // --assist: when the agent begins the expected action on its own, the
+  // teacher holds the arm for the rest of --action-ticks.
+  int assist_ticks = 0;
+  int assist_left = 0;
+  int assist_action = 0;
+  int assisted_last = 0;  // an action is held once per trial element: a re-start of it is not extended
+  int assisted = 0;
+  std::vector<int> trial_exec;  // every executed action of the current transfer trial
 
   void Tick(const float* samples, int imposed) {
+    if (imposed == 0 && assist_left > 0 && expect > 0) {
+      imposed = assist_action;
+      --assist_left;
+    } else if (imposed != 0) {
+      assist_left = 0;
+    }
     sail::engine::TickInput in;
     in.audio = std::span<const float>(samples, kHopSamples);
     in.imposed_action = imposed;
@@ -61,10 +80,19 @@ struct Probe {
       std::exit(1);
     }
     executed.push_back(t.executed_action);
+    trial_exec.push_back(t.executed_action);
     const int pair[2] = {last_executed, t.executed_action};
     if (punish != 0 && expect >= 0 && sail::sim::HasWrongOnset(pair, 1, expect, expect_next)) {
       pending_reward = punish;
       ++punished;
+    }
+    if (assist_ticks > 0 && expect > 0 && imposed == 0 &&
+        sail::sim::FindAssistOnset(trial_exec, trial_exec.size() - 1, expect, expect_next, assisted_last) !=
+            sail::sim::kNoOnset) {
+      assist_left = assist_ticks - 1;
+      assist_action = t.executed_action;
+      assisted_last = t.executed_action;
+      ++assisted;
     }
     last_executed = t.executed_action;
     if (csv.is_open()) {
@@ -76,7 +104,30 @@ struct Probe {
           << '\n';
     }
   }
+  // The samples form one stream, as the daemon's `say` and `silence` do: an
+  // utterance's last partial hop is completed by what comes next, and the gap
+  // is gap·rate samples, so utterances start at varying hop phases. With
+  // --aligned (continuous = false; the probe's behaviour until session 6)
+  // every utterance starts on a hop boundary and its last hop is zero-padded,
+  // so each replay of a training utterance gives bit-identical frames, which
+  // the daemon never does (docs/agent.md "Session 6").
+  bool continuous = true;
+  std::vector<float> carry;  // samples of a partial hop (continuous only)
+  void Push(const float* samples, size_t n, int imposed) {
+    std::vector<float> hop(kHopSamples, 0.0f);
+    for (size_t i = 0; i < n; ++i) {
+      carry.push_back(samples[i]);
+      if (carry.size() == static_cast<size_t>(kHopSamples)) {
+        Tick(carry.data(), imposed);
+        carry.clear();
+      }
+    }
+  }
   void Say(const std::vector<float>& pcm) {
+    if (continuous) {
+      Push(pcm.data(), pcm.size(), 0);
+      return;
+    }
     std::vector<float> hop(kHopSamples, 0.0f);
     for (size_t i = 0; i < pcm.size(); i += kHopSamples) {
       std::fill(hop.begin(), hop.end(), 0.0f);
@@ -86,7 +137,20 @@ struct Probe {
   }
   void Silence(int ticks, int imposed = 0) {
     std::vector<float> hop(kHopSamples, 0.0f);
+    if (continuous) {
+      for (int i = 0; i < ticks; ++i) Push(hop.data(), hop.size(), imposed);
+      return;
+    }
     for (int i = 0; i < ticks; ++i) Tick(hop.data(), imposed);
+  }
+  // The gap after a trial: `seconds` of silence (as samples when continuous).
+  void Gap(double seconds) {
+    if (!continuous) {
+      Silence(static_cast<int>(seconds * kSampleRate / kHopSamples));
+      return;
+    }
+    const std::vector<float> zeros(static_cast<size_t>(std::lround(seconds * kSampleRate)), 0.0f);
+    Push(zeros.data(), zeros.size(), 0);
   }
 };
 
@@ -100,6 +164,9 @@ int main(int argc, char** argv) {
   int hint_wait = 0;
   int hints_skipped = 0;
   int punish_wrong = 0;
+  bool assist = false;
+  int punish_basic = 0;
+  bool probe_aligned = false;
   std::string corpus_dir, basic_spec, train_list = "0,1,2", test_list = "3,4,5", speakers_list, csv_path;
   std::vector<std::string> params, ablate;
   int epochs = 1, action_ticks = 20;
@@ -115,6 +182,14 @@ int main(int argc, char** argv) {
                  "(0: always speak it)");
   app.add_option("--punish-wrong", punish_wrong,
                  "transfer training: reward (-1) given when the agent begins an action other than the chain's next");
+  app.add_flag("--assist", assist,
+              "transfer training: when the agent begins the expected action on its own, impose it for the rest of "
+              "--action-ticks (the teacher holds the arm)");
+  app.add_option("--punish-basic", punish_basic,
+                 "basic training: reward (-1) given when the agent begins a wrong action during the word");
+  app.add_flag("--aligned", probe_aligned,
+              "start every utterance on a hop boundary (zero-padding its last hop), as the probe did until session 6; "
+              "default: one sample stream, as through the daemon");
   app.add_option("--train-reps", train_list);
   app.add_option("--test-reps", test_list);
   app.add_option("--speakers", speakers_list);
@@ -164,6 +239,7 @@ int main(int argc, char** argv) {
   if (!agent.ok()) die(agent.status());
   Probe probe;
   probe.agent = std::move(agent).value();
+  probe.continuous = !probe_aligned;
   if (!csv_path.empty()) {
     probe.csv.open(csv_path);
     probe.csv << "tick,phase,label,trial,energy,imposed,executed,proposed,winner,r_action,r_conf,p_action,p_conf,"
@@ -199,10 +275,17 @@ int main(int argc, char** argv) {
       const Item& it = items[k];
       probe.label = it.label;
       ++probe.trial;
+      // --punish-basic: a wrong action begun during the word (or the delay)
+      // is answered by a press of the reward sensor.
+      probe.punish = punish_basic;
+      probe.expect = it.action;
+      probe.expect_next = 0;
       probe.Say(audio(it.label, it.spk, it.rep));
       probe.Silence(static_cast<int>(delay_rng() % 4));
+      probe.punish = 0;
+      probe.expect = -1;
       probe.Silence(action_ticks, it.action);
-      probe.Silence(gap_ticks);
+      probe.Gap(gap);
     }
   }
   probe.agent->SetFrozen(true);
@@ -217,7 +300,7 @@ int main(int argc, char** argv) {
         probe.executed.clear();
         const auto& pcm = audio(b.label, s, rep);
         probe.Say(pcm);
-        probe.Silence(gap_ticks);
+        probe.Gap(gap);
         const auto onsets = sail::sim::Onsets(probe.executed, 0);
         const int got = onsets.empty() ? 0 : onsets.front().action;
         ++tried;
@@ -251,8 +334,12 @@ int main(int argc, char** argv) {
       probe.label = c.label;
       ++probe.trial;
       probe.punish = punish_wrong;
+      probe.assist_ticks = assist ? action_ticks : 0;
       probe.expect = c.chain[0];
       probe.expect_next = c.chain.size() > 1 ? c.chain[1] : 0;
+      probe.trial_exec.clear();
+      probe.assisted_last = 0;
+      size_t elem_from = 0;
       probe.Say(audio(c.label, s, rep));
       probe.executed.clear();
       probe.Silence(static_cast<int>(hint_pause * kSampleRate / kHopSamples));
@@ -264,7 +351,11 @@ int main(int argc, char** argv) {
         // whose action the agent already began on its own (at the end of the
         // previous action, or after the command).
         bool skip = false;
-        if (hint_wait > 0) {
+        // As cmd_teach: with --hint-wait, an action the agent began on its own
+        // since the previous one began (during the command, or right after the
+        // previous action; it may be over already) gets no hint and no wait.
+        bool begun = hint_wait > 0 && sail::sim::FindOnset(probe.trial_exec, elem_from, c.chain[hi]) != sail::sim::kNoOnset;
+        if (hint_wait > 0 && !begun) {
           const int want = c.chain[hi];
           skip = !probe.executed.empty() && probe.executed.back() == want;
           for (int t = 0; t < hint_wait && !skip; ++t) {
@@ -272,23 +363,29 @@ int main(int argc, char** argv) {
             skip = probe.executed.back() == want;
           }
         }
+        if (begun) skip = true;
         if (skip) ++hints_skipped;
         else probe.Say(audio(h, s, rep));
         // The next hint as soon as the running action ends (cmd_teach's WaitActionEnd).
         bool seen = false;
-        for (int t = 0; t < gap_ticks; ++t) {
+        const bool over = begun && probe.trial_exec.back() != c.chain[hi];
+        for (int t = 0; t < gap_ticks && !over; ++t) {
           probe.executed.clear();
           probe.Silence(1);
           if (probe.executed.back() != 0) seen = true;
           if (seen && probe.executed.back() == 0) break;
         }
+        const size_t at = sail::sim::FindOnset(probe.trial_exec, elem_from, c.chain[hi]);
+        elem_from = at != sail::sim::kNoOnset ? at + 1 : probe.trial_exec.size();
       }
       probe.expect = 0;
       probe.expect_next = 0;
-      probe.Silence(gap_ticks);
+      probe.Gap(gap);
       probe.expect = -1;
     }
     probe.punish = 0;
+    probe.assist_ticks = 0;
+    probe.assist_left = 0;
     probe.agent->SetFrozen(true);
     probe.phase = "transfer-test";
     std::vector<int> holds(4, 0);
@@ -301,7 +398,7 @@ int main(int argc, char** argv) {
           ++probe.trial;
           probe.executed.clear();
           probe.Say(audio(c.label, s, rep));
-          probe.Silence(gap_ticks);
+          probe.Gap(gap);
           const auto seq = sail::sim::ActionSequence(probe.executed, 0);
           const int prefix = sail::sim::ChainPrefix(seq, c.chain);
           for (int i = 0; i < prefix && i < 4; ++i) ++holds[static_cast<size_t>(i)];
@@ -314,7 +411,9 @@ int main(int argc, char** argv) {
     }
     if (hint_wait > 0) std::printf(" hints skipped %d", hints_skipped);
     if (punish_wrong != 0) std::printf(" punished %d", probe.punished);
+    if (assist) std::printf(" assisted %d", probe.assisted);
     probe.punished = 0;
+    probe.assisted = 0;
     hints_skipped = 0;
     std::printf(" C.R. %.2f %.2f %.2f %.2f\n", 1.0 * holds[0] / n, 1.0 * holds[1] / n, 1.0 * holds[2] / n,
                 1.0 * holds[3] / n);

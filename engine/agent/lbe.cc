@@ -24,6 +24,20 @@ int ArgmaxAction(std::span<const float> a, double action_min, double action_shar
   return best + 1;
 }
 
+// An entry that primes an action (its largest component reaches action_min)
+// but not one clearly (it fails action_share): "something follows, not clear
+// which".
+bool Blurred(std::span<const float> a, double action_min, double action_share) {
+  if (action_share <= 0) return false;
+  float bv = 0;
+  double positive = 0;
+  for (float v : a) {
+    if (v > 0) positive += v;
+    bv = std::max(bv, v);
+  }
+  return bv >= action_min && bv > 0 && bv < action_share * positive;
+}
+
 void Blend(std::span<float> dst, std::span<const float> src, double w) {
   for (size_t i = 0; i < dst.size(); ++i) {
     dst[i] = static_cast<float>((1.0 - w) * dst[i] + w * src[i]);
@@ -82,11 +96,16 @@ void Lbe::RecallTree(Regressor* tree, std::span<const float> x, TreeRecall* out,
   if (params_.value.rival_margin > 0) {
     // Best c per proposed action, for Recall's rival rule.
     std::vector<double>& per = *rival;
-    per.assign(static_cast<size_t>(layout_.effectors) + 1, 0.0);
+    // Slot effectors + 1: the best c of a blurred entry (value.blur_rival).
+    per.assign(static_cast<size_t>(layout_.effectors) + 2, 0.0);
     for (int s = 0; s < list.size(); ++s) {
       const PrimedEntry e = list.at(s);
       const int a = ArgmaxAction(e.action(), params_.value.action_min, params_.value.action_share);
       per[static_cast<size_t>(a)] = std::max(per[static_cast<size_t>(a)], e.value() / denom);
+      if (params_.value.blur_rival != 0 && a == 0 &&
+          Blurred(e.action(), params_.value.action_min, params_.value.action_share)) {
+        per.back() = std::max(per.back(), e.value() / denom);
+      }
     }
   }
   sensation->assign(best.sensation().begin(), best.sensation().end());
@@ -120,6 +139,7 @@ void Lbe::Recall(std::span<const float> x, LbeRecall* out) {
     // a rival: the winner fires only if it is clearly ahead of all of them.
     double rival = 0;
     for (const std::vector<double>* per : {&rival_r_, &rival_p_}) {
+      // The last slot (a blurred entry) rivals every action.
       for (size_t a = 1; a < per->size(); ++a) {
         if (static_cast<int>(a) != out->action) rival = std::max(rival, (*per)[a]);
       }
@@ -302,19 +322,22 @@ Status Lbe::Learn(const LbeLearnInput& in) {
     *pending = Ref{};
   }
   const double rho = params_.value.credit_weight;
+  // A reward sensed at this tick answers what the agent did before it: it is
+  // credited to the newest action start of an earlier tick, never to an action
+  // that begins on this very tick (a wrong action of one tick, followed at once
+  // by the right one, must be the one punished).
   if (rtree_ != nullptr) {
-    SAIL_ASSIGN_OR_RETURN(pending_r_, LearnTree(rtree_.get(), false, in));
-    if (in.action_start) r_action_start_ = pending_r_;
     if (in.reward != 0 && Resolve(rtree_.get(), r_action_start_, &e)) {
       e.set_value(static_cast<float>((1.0 - rho) * e.value() + rho * in.reward));
     }
+    SAIL_ASSIGN_OR_RETURN(pending_r_, LearnTree(rtree_.get(), false, in));
+    if (in.action_start) r_action_start_ = pending_r_;
   }
   if (ptree_ != nullptr) {
     SAIL_ASSIGN_OR_RETURN(pending_p_, LearnTree(ptree_.get(), true, in));
     float support = in.support;
     if (rtree_ != nullptr && Resolve(rtree_.get(), pending_r_, &e)) support = e.value();
     last_support_ = support;
-    puq_.Push(PuqItem{pending_p_.prototype, pending_p_.slot, pending_p_.stamp, 0.0f, in.action_start, support});
     if (in.reward != 0) {
       const int idx = puq_.CreditActionStart(in.reward);
       if (idx >= 0) {
@@ -324,6 +347,7 @@ Status Lbe::Learn(const LbeLearnInput& in) {
         }
       }
     }
+    puq_.Push(PuqItem{pending_p_.prototype, pending_p_.slot, pending_p_.stamp, 0.0f, in.action_start, support});
     Sweep();
   }
   return Status::Ok();

@@ -48,6 +48,7 @@ Status ValidateParams(const AgentParams& p) {
   if (!(v.internal_weight >= 0 && v.internal_weight <= 1)) return bad("value.internal_weight");
   if (!(v.r_action_floor >= 0 && v.r_action_floor <= 1)) return bad("value.r_action_floor");
   if (v.internal_rtree != 0 && v.internal_rtree != 1) return bad("value.internal_rtree");
+  if (v.blur_rival != 0 && v.blur_rival != 1) return bad("value.blur_rival");
   if (v.r_support != 0 && v.r_support != 1) return bad("value.r_support");
   if (v.inherit < 0 || v.inherit > 2) return bad("value.inherit");
   if (p.context.attention_in_action != 0 && p.context.attention_in_action != 1) return bad("context.attention_in_action");
@@ -90,6 +91,7 @@ std::vector<std::pair<std::string, FieldPtr>> Fields(AgentParams& p) {
   f.emplace_back("value.credit_weight", &p.value.credit_weight);
   f.emplace_back("value.internal_weight", &p.value.internal_weight);
   f.emplace_back("value.internal_rtree", &p.value.internal_rtree);
+  f.emplace_back("value.blur_rival", &p.value.blur_rival);
   f.emplace_back("value.r_support", &p.value.r_support);
   f.emplace_back("value.inherit", &p.value.inherit);
   f.emplace_back("value.r_action_floor", &p.value.r_action_floor);
@@ -199,6 +201,10 @@ void HashParams(const AgentParams& p, Hasher& h) {
   if (p.value.rival_margin != 0) {
     h.UpdateString("rival_margin");
     h.UpdateF64(p.value.rival_margin);
+  }
+  if (p.value.blur_rival != 0) {
+    h.UpdateString("blur_rival");
+    h.UpdateI64(p.value.blur_rival);
   }
   h.UpdateI64(p.primed.capacity);
   h.UpdateI64(p.primed.sensation_blocks);

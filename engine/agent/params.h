@@ -73,6 +73,10 @@ struct ValueParams {
   // actions; firing the stronger one there guesses before the word is heard.
   // 0.5 since session 5 (docs/agent.md "Parameters").
   double rival_margin = 0.5;
+  // 1: an entry of either recalled prototype that primes an action but fails
+  // action_share (a blurred entry: an action follows, not clear which) is a
+  // rival to every action under the rival rule. 0: only clear proposals are.
+  int blur_rival = 0;
   double gate = -0.05;     // level 2 passes level 1's action iff v(p2) > gate
   // Reward credit (Fig. 15): weight with which a reward overwrites the value of
   // the entry where the most recent action started (then backpropagated).

@@ -21,10 +21,11 @@ constexpr int kLength = 5;    // PUQ length
 
 class LookaheadTest : public ::testing::Test {
  protected:
-  void Make(int lookahead, double share = 0, double rival = 0) {
+  void Make(int lookahead, double share = 0, double rival = 0, int blur_rival = 0) {
     params_ = DefaultAgentParams();
     params_.value.action_share = share;
     params_.value.rival_margin = rival;
+    params_.value.blur_rival = blur_rival;
     PuqParams puq = params_.puq1;
     puq.length = kLength;
     puq.lookahead = lookahead;
@@ -49,8 +50,9 @@ class LookaheadTest : public ::testing::Test {
     return x;
   }
 
-  // One tick: recall, then learn with `action` executed (0 = none).
-  LbeRecall Tick(int input, int action = 0, bool imposed = false) {
+  // One tick: recall, then learn with `action` executed (0 = none) and
+  // `reward` sensed.
+  LbeRecall Tick(int input, int action = 0, bool imposed = false, float reward = 0) {
     const std::vector<float> x = X(input);
     LbeRecall rec;
     lbe_->Recall(x, &rec);
@@ -62,6 +64,7 @@ class LookaheadTest : public ::testing::Test {
     in.executed = executed;
     in.imposed = imposed;
     in.action_start = imposed;
+    in.reward = reward;
     EXPECT_TRUE(lbe_->Learn(in).ok());
     return rec;
   }
@@ -214,6 +217,56 @@ TEST_F(LookaheadTest, RivalMarginSilencesAContextPrimedForTwoActions) {
   }
 }
 
+// value.blur_rival: an entry primed half to 1, half to 2 (valued, but failing
+// action_share) is "an action follows, not clear which". With the rule it is
+// a rival to every action: a clear action 1 at value 1 beside a blurred entry
+// at 0.8 is silenced (1 < 1.5 · 0.8) and fires beside one at 0.6 (1 >= 0.9);
+// without the rule a blurred entry rivals nothing.
+TEST_F(LookaheadTest, BlurredEntryRivalsEveryActionWhenAsked) {
+  struct Case {
+    int blur;
+    float blurred;
+    int expect;
+  };
+  for (const Case c : {Case{0, 0.8f, 1}, Case{1, 0.8f, 0}, Case{1, 0.6f, 1}}) {
+    Make(0, /*share=*/0.6, /*rival=*/0.5, c.blur);
+    Tick(0, 1, true);
+    Tick(0, 2, true);
+    const LbeRecall r0 = Recall(0);
+    ASSERT_TRUE(r0.p.found);
+    PrimedList list(lbe_->ptree()->Payload(r0.p.prototype), layout_);
+    ASSERT_EQ(list.size(), 2);
+    for (int s = 0; s < list.size(); ++s) {
+      PrimedEntry e = list.at(s);
+      e.action()[0] = s == 0 ? 1.0f : 0.5f;
+      e.action()[1] = s == 0 ? 0.0f : 0.5f;
+      e.set_value(s == 0 ? 1.0f : c.blurred);
+    }
+    const LbeRecall r = Recall(0);
+    EXPECT_EQ(r.p.action, 1) << "the tree's own best entry is unchanged";
+    EXPECT_EQ(r.action, c.expect) << "blur_rival " << c.blur << " blurred " << c.blurred;
+  }
+}
+
+// A reward sensed on the tick an action begins answers what came before: it
+// is credited to the earlier action start (input 0, action 1), not to the
+// action that begins with it (input 1, action 2, which keeps its imposed
+// value 1).
+TEST_F(LookaheadTest, RewardIsCreditedToTheActionStartBeforeItsTick) {
+  float control = 0;
+  for (float reward : {0.0f, -1.0f}) {
+    Make(0);
+    Tick(0, 1, /*imposed=*/true);
+    Tick(1, 2, /*imposed=*/true, reward);
+    if (reward == 0) {
+      control = Entry(0).value();
+      continue;
+    }
+    EXPECT_LT(Entry(0).value(), control - 0.5f) << "the earlier start took the punishment";
+    EXPECT_FLOAT_EQ(Entry(1).value(), 1.0f) << "the start on the reward's own tick did not";
+  }
+}
+
 TEST(LookaheadParamsTest, ValidatedAndHashedOnlyWhenSet) {
   AgentParams p = DefaultAgentParams();
   Hasher h0;
@@ -237,6 +290,19 @@ TEST(LookaheadParamsTest, ValidatedAndHashedOnlyWhenSet) {
   EXPECT_EQ(p.puq1.lookahead, 0);
   EXPECT_EQ(p.value.action_share, 0.6);
   EXPECT_EQ(p.value.rival_margin, 0.5);
+  EXPECT_EQ(p.value.blur_rival, 0);
+  ASSERT_TRUE(SetParam(&p, "value.blur_rival", "2").ok());
+  EXPECT_FALSE(ValidateParams(p).ok());
+  {
+    AgentParams q = DefaultAgentParams();
+    ASSERT_TRUE(SetParam(&q, "value.blur_rival", "1").ok());
+    EXPECT_TRUE(ValidateParams(q).ok());
+    Hasher ha, hb;
+    HashParams(DefaultAgentParams(), ha);
+    HashParams(q, hb);
+    EXPECT_NE(ha.Digest(), hb.Digest()) << "blur_rival";
+  }
+  p = DefaultAgentParams();
   for (const char* knob : {"value.action_share", "value.rival_margin"}) {
     AgentParams q = DefaultAgentParams();
     ASSERT_TRUE(SetParam(&q, knob, "0").ok());

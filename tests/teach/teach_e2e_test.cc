@@ -6,6 +6,7 @@
 // that a regression in learning turns the suite red.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cstdio>
 #include <filesystem>
 
@@ -25,6 +26,10 @@ constexpr int kMaxSilenceFires = 0;
 constexpr int kMaxWrongActions = 1;
 constexpr double kMinCr1 = 0.5;
 constexpr double kMinCr2 = 0.5;
+// AssistedTransferReachesTheSecondLink (measured: see the test).
+constexpr double kAssistMinAccuracy = 0.75;
+constexpr double kAssistMinCr1 = 0.5;
+constexpr double kAssistMinCr2 = 0.5;
 
 struct TeachRun {
   json j;
@@ -105,6 +110,46 @@ TEST(TeachEndToEndTest, TransferOnTheBuiltInCorpus) {
   ASSERT_EQ(last["cr"].size(), 4u);
   EXPECT_GE(last["cr"][0].get<double>(), kMinCr1) << t.out;
   EXPECT_GE(last["cr"][1].get<double>(), kMinCr2) << t.out;
+  std::filesystem::remove_all(t.dir);
+}
+
+// The session-6 transfer set (docs/agent.md "Session 6"): the look-ahead
+// knobs plus value.blur_rival and trees.l1.delta_x = 4, and a teacher that
+// holds the arm in an action the agent began as expected (--assist),
+// punishes wrong onsets in both phases, and does not speak a hint whose
+// action already ran. Asserts what the run shows through the real daemon
+// (thresholds below the measured figures, docs/experiments.md "CI run") and
+// that the teacher's JSON reports the holds and presses.
+TEST(TeachEndToEndTest, AssistedTransferReachesTheSecondLink) {
+  const TeachRun t = RunTeach(
+      {"--param", "puq1.lookahead=1", "--param", "puq2.lookahead=1", "--param", "puq1.n_cap=3000", "--param",
+       "puq2.n_cap=3000", "--param", "puq1.mu=0", "--param", "puq2.mu=0", "--param", "context.attention_in_action=1",
+       "--param", "value.blur_rival=1", "--param", "trees.l1.delta_x=4"},
+      {"--transfer-epochs", "12", "--hint-pause", "0.2", "--hint-wait", "0.06", "--punish-wrong", "-1",
+       "--punish-basic", "-1", "--assist"});
+  ASSERT_TRUE(t.j.is_object()) << t.out;
+  EXPECT_GE(t.j["basic"]["accuracy"].get<double>(), kAssistMinAccuracy) << t.out;
+  EXPECT_EQ(t.j["basic"]["silence_fires"].get<int>(), 0) << t.out;
+  ASSERT_TRUE(t.j["basic"]["epochs"][0].contains("punished")) << t.out;
+  const json& epochs = t.j["transfer"]["epochs"];
+  ASSERT_EQ(epochs.size(), 12u) << t.out;
+  int assisted = 0;
+  for (const json& e : epochs) assisted += e.at("assisted").get<int>();
+  EXPECT_GT(assisted, 0) << "the teacher held the arm at least once" << t.out;
+  // Best of the last three epochs (each has 2 test trials).
+  double cr1 = 0, cr2 = 0;
+  for (size_t i = epochs.size() - 3; i < epochs.size(); ++i) {
+    cr1 = std::max(cr1, epochs[i]["cr"][0].get<double>());
+    cr2 = std::max(cr2, epochs[i]["cr"][1].get<double>());
+  }
+  EXPECT_GE(cr1, kAssistMinCr1) << t.out;
+  EXPECT_GE(cr2, kAssistMinCr2) << t.out;
+  std::printf("assisted transfer: C.R.1/C.R.2/C.R.3/C.R.4 per epoch:");
+  for (const json& e : epochs) {
+    std::printf(" %.2f/%.2f/%.2f/%.2f", e["cr"][0].get<double>(), e["cr"][1].get<double>(), e["cr"][2].get<double>(),
+                e["cr"][3].get<double>());
+  }
+  std::printf("\n");
   std::filesystem::remove_all(t.dir);
 }
 

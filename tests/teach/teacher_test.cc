@@ -75,6 +75,30 @@ TEST(TeacherScoringTest, WrongOnsetIsAnActionStartOutsideExpectAndNext) {
   EXPECT_FALSE(HasWrongOnset(std::vector<int>{0, 0, 0}, 0, 0, 0));
 }
 
+TEST(TeacherScoringTest, FindOnsetSeesOnlyStartsFromTheGivenTick) {
+  const std::vector<int> ex = {0, 1, 1, 0, 2, 2, 1, 0};
+  EXPECT_EQ(FindOnset(ex, 0, 1), 1u);
+  EXPECT_EQ(FindOnset(ex, 2, 1), 6u);  // tick 2 continues 1; the next start of 1 is at 6
+  EXPECT_EQ(FindOnset(ex, 0, 2), 4u);
+  EXPECT_EQ(FindOnset(ex, 0, 3), kNoOnset);
+  EXPECT_EQ(FindOnset(ex, 0, 0), kNoOnset);  // "no action" has no onset
+  EXPECT_EQ(FindOnset(ex, ex.size(), 1), kNoOnset);
+  EXPECT_EQ(FindOnset(std::vector<int>{2, 2}, 0, 2), 0u);  // a start at the first tick
+}
+
+// --assist: the expected action's onset is held; the next action's only once
+// the expected one was (so that the next one begun early, inside the command,
+// is not completed); an action already held is not held again.
+TEST(TeacherScoringTest, AssistHoldsTheExpectedActionAndThenTheNext) {
+  const std::vector<int> ex = {0, 2, 0, 1, 1, 0, 2, 2};
+  EXPECT_EQ(FindAssistOnset(ex, 0, 1, 2, 0), 3u);  // the early 2 at tick 1 is not held
+  EXPECT_EQ(FindAssistOnset(ex, 4, 1, 2, 1), 6u);  // 1 was held: now its successor
+  EXPECT_EQ(FindAssistOnset(ex, 0, 1, 2, 2), 3u);
+  EXPECT_EQ(FindAssistOnset(ex, 4, 1, 2, 2), kNoOnset);  // 2 was held already
+  EXPECT_EQ(FindAssistOnset(ex, 0, 3, 4, 0), kNoOnset);  // neither 3 nor 4 starts
+  EXPECT_EQ(FindAssistOnset(ex, 0, 2, 0, 0), 1u);
+}
+
 TEST(TeacherOrderTest, SeededShuffleIsAPermutationAndReproducible) {
   std::vector<size_t> a(50), b(50);
   for (size_t i = 0; i < 50; ++i) a[i] = b[i] = i;
