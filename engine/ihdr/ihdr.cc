@@ -711,7 +711,9 @@ void IhdrRegressor::Search(const float* x, SearchResult& out) {
   uint32_t shadow_e = kNoNode;
   const uint32_t k = config_.params.beam;
   const double dx = config_.params.delta_x;
+  ++work_.searches;
   while (!frontier_.empty()) {
+    ++work_.depth_sum;
     cand_.clear();
     uint32_t greedy = kNoNode;
     double greedy_score = 0;
@@ -727,6 +729,7 @@ void IhdrRegressor::Search(const float* x, SearchResult& out) {
       }
       const uint32_t node = Index(ref);
       double* xp = xp_.data() + size_t{e} * kMaxQ;
+      ++work_.nodes_scored;
       Project(node, x, xp);
       const std::byte* r = CNODE(node);
       const uint32_t nc = NodeNc(r);
@@ -854,6 +857,8 @@ void IhdrRegressor::Search(const float* x, SearchResult& out) {
     const uint32_t m = LeafCount(lr);
     const uint32_t* ids = LeafIds(lr);
     const bool is_primary = static_cast<int32_t>(e) == out.primary;
+    ++work_.leaves_scanned;
+    work_.leaf_reads += m;
     // The first block of 64 dims of every microcluster (most distances are
     // abandoned after it), requested at once for the same reason as PrefetchRef.
     for (uint32_t j = 0; j < m; ++j) {
@@ -918,6 +923,7 @@ Retrieval IhdrRegressor::Retrieve(std::span<const float> x) {
       float bound = id == kNoPrototype ? std::numeric_limits<float>::infinity()
                                        : static_cast<float>((1.0 - region_margin_) * d2);
       uint32_t read = 0;
+      ++work_.region_walks;
       region_stack_.clear();
       region_stack_.push_back(entries_[top].ref);
       // Depth first, children in slot order; a deterministic walk of the
@@ -925,6 +931,7 @@ Retrieval IhdrRegressor::Retrieve(std::span<const float> x) {
       while (!region_stack_.empty() && read < region_budget_) {
         const uint32_t ref = region_stack_.back();
         region_stack_.pop_back();
+        ++work_.region_nodes;
         if (!IsLeaf(ref)) {
           const std::byte* nr = CNODE(Index(ref));
           const uint32_t* ch = U32(nr + L.child);
@@ -936,6 +943,7 @@ Retrieval IhdrRegressor::Retrieve(std::span<const float> x) {
         const uint32_t m = std::min(LeafCount(lr), region_budget_ - read);
         const uint32_t* ids = LeafIds(lr);
         read += m;
+        work_.region_reads += m;
         for (uint32_t j = 0; j < m; ++j) {
           const std::byte* px = reinterpret_cast<const std::byte*>(store_->x(ids[j]));
           for (uint32_t o = 0; o < 256; o += 64) __builtin_prefetch(px + o);
@@ -1099,6 +1107,7 @@ Status IhdrRegressor::Rehome(uint32_t node) {
   }
   double xp[kMaxQ];
   double sc[kMaxQ];
+  work_.rehome_reads += below.size();
   for (const auto& [id, c] : below) {
     Project(node, store_->x(id), xp);
     Scores(node, xp, sc);
@@ -1138,6 +1147,7 @@ Status IhdrRegressor::Replace(uint32_t id) {
   double xp[kMaxQ];
   double sc[kMaxQ];
   uint32_t ref = root_;
+  ++work_.rehome_reads;
   while (!IsLeaf(ref)) {
     const uint32_t node = Index(ref);
     Project(node, x, xp);
@@ -1167,6 +1177,7 @@ bool IhdrRegressor::SubtreeAtMost(uint32_t node, uint64_t limit) const {
   while (!stack.empty()) {
     const uint32_t ref = stack.back();
     stack.pop_back();
+    ++work_.subtree_walks;
     if (IsLeaf(ref)) {
       total += LeafCount(leaves_->record(Index(ref)));
       if (total > limit) return false;
@@ -1291,6 +1302,7 @@ Status IhdrRegressor::MigrateStep(uint32_t budget) {
     const uint32_t nc = NodeNc(CNODE(node));
     for (uint32_t id : ids) {
       ++done;
+      ++work_.rehome_reads;
       Project(node, store_->x(id), xp);
       Scores(node, xp, sc);
       uint32_t b = 0;
@@ -1387,6 +1399,7 @@ uint32_t KMeans(const std::vector<const float*>& v, uint32_t dim, uint32_t k,
 }  // namespace
 
 StatusOr<uint32_t> IhdrRegressor::Spawn(uint32_t leaf, uint32_t parent_node, uint32_t slot) {
+  ++work_.spawns;
   const std::byte* lr = leaves_->record(leaf);
   const uint32_t m = LeafCount(lr);
   const uint64_t leaf_n = LeafN(lr);
@@ -1519,6 +1532,7 @@ StatusOr<LearnResult> IhdrRegressor::Learn(std::span<const float> x, std::span<c
   const float dx = config_.params.delta_x;
   LearnResult out;
   ++samples_;
+  ++work_.learns;
   SaveMeta();
   // The path (root first) to an entry, as entry indices.
   auto path_to = [&](int32_t e) {
@@ -1568,6 +1582,7 @@ StatusOr<LearnResult> IhdrRegressor::Learn(std::span<const float> x, std::span<c
   // leaf), then go to the child the node's updated SDNLL picks, so that the
   // retrieval of x right after this call follows the same path.
   out.created = true;
+  ++work_.creates;
   out.distance = s.best == kNoPrototype ? 0.0f : std::sqrt(s.best_d2);
   uint32_t ref = root_;
   uint32_t parent = kNoNode, slot = 0;
@@ -1666,6 +1681,35 @@ TreeStats IhdrRegressor::Stats() const {
   s.memory_bytes = store_->arena().mapped_bytes() + internal_->mapped_bytes() + leaves_->mapped_bytes() +
                    (owners_ ? owners_->mapped_bytes() : 0);
   return s;
+}
+
+std::vector<IhdrRegressor::SpineLevel> IhdrRegressor::Spine() const {
+  // Subtree sizes bottom-up: internal records are appended after their
+  // parents (a spawn appends the new node), so a reverse sweep over the
+  // internal arena sees every child node before its parent.
+  std::vector<uint64_t> below(internal_->size(), 0);
+  auto size_of = [&](uint32_t ref) -> uint64_t {
+    return IsLeaf(ref) ? LeafCount(leaves_->record(Index(ref))) : below[Index(ref)];
+  };
+  for (uint64_t i = internal_->size(); i-- > 0;) {
+    if (i == shadow_) continue;
+    const std::byte* r = internal_->record(i);
+    uint64_t t = 0;
+    for (uint32_t c = 0; c < NodeNc(r); ++c) t += size_of(U32(r + L.child)[c]);
+    below[i] = t;
+  }
+  std::vector<SpineLevel> out;
+  uint32_t ref = root_;
+  while (!IsLeaf(ref)) {
+    const std::byte* r = CNODE(Index(ref));
+    uint32_t best = U32(r + L.child)[0];
+    for (uint32_t c = 1; c < NodeNc(r); ++c)
+      if (size_of(U32(r + L.child)[c]) > size_of(best)) best = U32(r + L.child)[c];
+    const uint64_t n = below[Index(ref)];
+    out.push_back({n, n == 0 ? 0.0 : static_cast<double>(size_of(best)) / static_cast<double>(n)});
+    ref = best;
+  }
+  return out;
 }
 
 Status IhdrRegressor::Flush() {

@@ -101,6 +101,32 @@ class IhdrRegressor final : public Regressor {
   uint64_t sync_rehomes() const noexcept { return sync_rehomes_; }
   uint64_t migrations() const noexcept { return migrations_; }
   size_t migration_queue() const noexcept { return queue_.size() + (active_ != 0xffffffffu ? 1 : 0); }
+  // Work done since open, counted for benchmarks (bench/agent/stress_probe):
+  // not state, not hashed, not persisted.
+  struct WorkCounters {
+    uint64_t searches = 0;        // Search calls (a cached search is not one)
+    uint64_t depth_sum = 0;       // sum over searches of the primary leaf's depth (root leaf = 1)
+    uint64_t nodes_scored = 0;    // internal nodes projected and scored by searches
+    uint64_t leaves_scanned = 0;  // leaves whose prototypes a search read
+    uint64_t leaf_reads = 0;      // prototypes read there (distances begun)
+    uint64_t region_walks = 0;    // Retrieves that walked the primary region
+    uint64_t region_nodes = 0;    // records visited there (internal + leaves)
+    uint64_t region_reads = 0;    // prototypes read there
+    uint64_t learns = 0, creates = 0, spawns = 0;
+    uint64_t rehome_reads = 0;    // prototypes projected by Rehome, MigrateStep and Replace
+    uint64_t subtree_walks = 0;   // records visited by SubtreeAtMost
+  };
+  const WorkCounters& work() const noexcept { return work_; }
+  // The spine: from the root, each level's step into the child whose subtree
+  // holds the most prototypes, down to a leaf. For each internal node on it:
+  // its subtree's prototypes and the share of them in that largest child (1.0:
+  // the node routes every prototype below it to one child, a pass-through
+  // level). O(tree size); for benchmarks.
+  struct SpineLevel {
+    uint64_t prototypes = 0;
+    double largest_share = 0;
+  };
+  std::vector<SpineLevel> Spine() const;
   // The δx-feasible beam pruning (docs/ihdr.md, Retrieval). On by default; off
   // expands every child into the beam (k-best by score only). margin_scale
   // scales the pruning margin: 1 is the sound bound; < 1 is unsound (the
@@ -250,6 +276,8 @@ class IhdrRegressor final : public Regressor {
   std::vector<std::byte> meta_buf_;
   uint64_t sync_rehomes_ = 0, migrations_ = 0;  // counters for the benchmark; not state
   uint64_t fits_ = 0;  // routing snapshots fitted so far (RefreshMdf calls); not state
+  // mutable: SubtreeAtMost (const) counts too. Not state.
+  mutable WorkCounters work_;
 };
 
 }  // namespace sail::engine::ihdr

@@ -5,3 +5,4 @@ sail_test(ihdr_cli_test SOURCES sail_ihdr_cli_test.cc DEPS sail_ihdr ARGS $<TARG
 add_dependencies(ihdr_cli_test sail-ihdr)
 sail_test(ihdr_irrelevant_dims_test SOURCES irrelevant_dims_test.cc DEPS sail_ihdr)
 sail_test(ihdr_layout_test SOURCES layout_test.cc DEPS sail_ihdr)
+sail_test(ihdr_work_counters_test SOURCES work_counters_test.cc DEPS sail_ihdr)
