@@ -15,7 +15,7 @@
 //
 //   taskset -c 1 build/release/bench/agent/stress_probe --wav /work/exp/stress/sound/all.wav
 //       [--corpus DIR --basic one=1,two=2,three=3,four=4] [--minutes 10] [--json out.json]
-//       [--memory DIR] [--verify] [--pause-us 18140]
+//       [--memory DIR] [--verify] [--pause-us 18140 [--spin]]
 //
 // The front end is engine::Agent's (MFCC, loudness normaliser, relative to
 // digital silence), rebuilt here so that the trees can be wrapped with timers;
@@ -185,6 +185,7 @@ int main(int argc, char** argv) {
   std::string wav, corpus_dir, basic_spec, json_path, memory_dir;
   double minutes = 10;
   int pause_us = 0;
+  bool spin = false;
   bool verify = false;
   std::vector<std::string> params;
   app.add_option("--wav", wav, "the sound (11025 Hz mono), e.g. stress.sh's sound/all.wav")->required();
@@ -197,6 +198,7 @@ int main(int argc, char** argv) {
   app.add_option("--pause-us", pause_us,
                  "sleep this long between the timed ticks (18140: the realtime period; a tick then starts as "
                  "saild's does, after a sleep)");
+  app.add_flag("--spin", spin, "--pause-us busy-waits instead of sleeping (the CPU stays busy, nothing else runs)");
   app.add_flag("--verify", verify, "also run engine::Agent on the same input and compare the learned hashes");
   CLI11_PARSE(app, argc, argv);
   auto die = [](const sail::Status& s) {
@@ -301,7 +303,13 @@ int main(int argc, char** argv) {
     for (size_t t = t0; t < t1; ++t) {
       std::copy(pcm.begin() + static_cast<std::ptrdiff_t>(t * kHopSamples),
                 pcm.begin() + static_cast<std::ptrdiff_t>((t + 1) * kHopSamples), hop.begin());
-      if (pause_us > 0) std::this_thread::sleep_for(std::chrono::microseconds(pause_us));
+      if (pause_us > 0 && spin) {
+        const auto until = Clock::now() + std::chrono::microseconds(pause_us);
+        while (Clock::now() < until) {
+        }
+      } else if (pause_us > 0) {
+        std::this_thread::sleep_for(std::chrono::microseconds(pause_us));
+      }
       for (auto& ot : probe.times_) ot = OpTimes{};
       const double c0 = ThreadCpuUs();
       const auto w0 = Clock::now();
