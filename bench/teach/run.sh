@@ -1,9 +1,11 @@
 #!/usr/bin/env bash
 # The paper's experiments through `sailctl teach` against a fresh stepped saild
 # each (docs/experiments.md). One command per experiment:
-#   bash bench/teach/run.sh basic|transfer20|table1-synth|table1-fsdd|unseen|ablations|extinction [OUT]
+#   bash bench/teach/run.sh basic|transfer20|chain20|table1-synth|table1-fsdd|unseen|ablations|extinction [OUT]
 # Env: SAIL_BIN (default build/release), SAIL_FSDD (default /work/shared/fsdd/recordings),
-#      SEEDS (transfer20, default 20; extinction, default 3), EPOCHS (table1, default 20).
+#      SEEDS (transfer20, chain20: default 20; extinction, default 3), EPOCHS (table1, default 20;
+#      chain20, default 40), SET=session6 (table1-*, unseen, ablations: the session-6 transfer set
+#      below instead of the defaults; chain20 always uses it).
 # Writes OUT/<experiment>/*.json and prints a table.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
@@ -42,6 +44,16 @@ teach() {
   rm -rf "$mem"
 }
 
+# The session-6 transfer set (docs/agent.md "Session 6"): the look-ahead PUQ
+# knobs, the blurred-entry rival and a coarser level-1 tree, and a teacher that
+# holds the arm in an action begun as expected and punishes wrong onsets.
+s6_saild=(--param puq1.lookahead=1 --param puq2.lookahead=1 --param puq1.n_cap=3000 --param puq2.n_cap=3000
+  --param puq1.mu=0 --param puq2.mu=0 --param context.attention_in_action=1 --param value.blur_rival=1
+  --param trees.l1.delta_x=4)
+s6_teach=(--hint-pause 0.2 --hint-wait 0.06 --punish-wrong -1 --punish-basic -1 --assist)
+set_saild=(); set_teach=()
+if [ "${SET:-}" = session6 ]; then set_saild=("${s6_saild[@]}"); set_teach=("${s6_teach[@]}"); fi
+
 words=one,two,three,four,start
 basic4=one=1,two=2,three=3,four=4
 case "$exp" in
@@ -64,26 +76,49 @@ case "$exp" in
     done
     echo "whole chain (C.R.4 = 1 in the last epoch) in $full of $n runs"
     ;;
+  chain20)
+    # Issue 7 item 2 with the session-6 set: 20 independent runs, each on its
+    # own one-speaker corpus (seed S) and a fresh daemon.
+    n=${SEEDS:-20}; full=0; trials=0
+    printf '%-5s %-8s %-8s %s\n' seed basic assisted "C.R.1..4 in the last transfer epoch (3 test trials)"
+    for s in $(seq 1 "$n"); do
+      c=$(synth "chain-s$s" --speakers 1 --reps 6 --words $words --seed "$s")
+      teach "$out/seed$s.json" "${s6_saild[@]}" -- --corpus "$c" --basic $basic4 --composite start=one+two+three+four \
+        --train-reps 0,1,2 --test-reps 3,4,5 --transfer-epochs "${EPOCHS:-40}" "${s6_teach[@]}" --silence-test 10
+      printf '%-5s %-8s %-8s %s\n' "$s" "$(jq .basic.accuracy "$out/seed$s.json")" \
+        "$(jq .transfer.epochs[-1].assisted "$out/seed$s.json")" "$(jq -c '.transfer.epochs[-1].cr | map(. * 100 | round / 100)' "$out/seed$s.json")"
+      if [ "$(jq '.transfer.epochs[-1].cr[3] >= 0.999' "$out/seed$s.json")" = true ]; then full=$((full + 1)); fi
+      trials=$((trials + $(jq '.transfer.epochs[-1].cr[3] * 3 | round' "$out/seed$s.json")))
+    done
+    echo "whole chain in all 3 test trials of the last epoch: $full of $n runs; in $trials of $((3 * n)) test trials"
+    ;;
   table1-synth)
     c=$(synth s20 --speakers 20 --reps 5 --words one,two,start --seed 1)
-    teach "$out/table1.json" -- --corpus "$c" --basic one=1,two=2 --composite start=one+two \
-      --train-reps 0,1,2 --test-reps 3,4 --transfer-epochs "${EPOCHS:-20}" --plot-dir "$out/plots"
+    teach "$out/table1.json" "${set_saild[@]}" -- --corpus "$c" --basic one=1,two=2 --composite start=one+two \
+      --train-reps 0,1,2 --test-reps 3,4 --transfer-epochs "${EPOCHS:-20}" --plot-dir "$out/plots" "${set_teach[@]}"
     ;;
   table1-fsdd)
-    teach "$out/table1.json" -- --corpus "$fsdd" --basic 1=1,2=2 --composite 9=1+2 \
-      --train-reps 5,6,7 --test-reps 0,1 --transfer-epochs "${EPOCHS:-20}" --plot-dir "$out/plots"
+    teach "$out/table1.json" "${set_saild[@]}" -- --corpus "$fsdd" --basic 1=1,2=2 --composite 9=1+2 \
+      --train-reps 5,6,7 --test-reps 0,1 --transfer-epochs "${EPOCHS:-20}" --plot-dir "$out/plots" "${set_teach[@]}"
     ;;
   unseen)
     c=$(synth s24 --speakers 24 --reps 5 --words one,two,start --seed 1)
-    teach "$out/unseen.json" -- --corpus "$c" --basic one=1,two=2 --composite start=one+two \
-      --test-speakers s21,s22,s23,s24 --train-reps 0,1,2 --test-reps 0,1,2,3,4 --transfer-epochs "${EPOCHS:-5}"
+    teach "$out/unseen.json" "${set_saild[@]}" -- --corpus "$c" --basic one=1,two=2 --composite start=one+two \
+      --test-speakers s21,s22,s23,s24 --train-reps 0,1,2 --test-reps 0,1,2,3,4 --transfer-epochs "${EPOCHS:-5}" \
+      "${set_teach[@]}"
     ;;
   ablations)
     c=$(synth s1 --speakers 1 --reps 8 --words $words --seed 1)
     for ab in none ptree attention level2 ihdr; do
       fl=(); [ "$ab" = none ] || fl=(--ablate "$ab")
-      teach "$out/$ab.json" "${fl[@]}" -- --corpus "$c" --basic one=1,two=2 --composite start=one+two \
-        --train-reps 0,1,2 --test-reps 3,4,5,6,7 --transfer-epochs 3 --seed 1 --silence-test 10
+      if [ "${SET:-}" = session6 ]; then
+        teach "$out/$ab.json" "${fl[@]}" "${set_saild[@]}" -- --corpus "$c" --basic $basic4 \
+          --composite start=one+two+three+four --train-reps 0,1,2 --test-reps 3,4,5,6,7 \
+          --transfer-epochs "${EPOCHS:-40}" --seed 1 --silence-test 10 "${set_teach[@]}"
+      else
+        teach "$out/$ab.json" "${fl[@]}" -- --corpus "$c" --basic one=1,two=2 --composite start=one+two \
+          --train-reps 0,1,2 --test-reps 3,4,5,6,7 --transfer-epochs 3 --seed 1 --silence-test 10
+      fi
     done
     ;;
   extinction)

@@ -9,6 +9,7 @@
 #   SAIL_BIN=build/release  where saild and sailctl are
 #   SAIL_STRESS_CPU=1       the CPU the realtime saild is pinned to (taskset;
 #                           "" = not pinned); the clients are not pinned
+#   SAIL_SAILD_FLAGS=""     extra saild flags for both runs, e.g. "--param trees.l1.delta_x=4"
 #
 # Steps:
 #  1. basic skills one..four -> 1..4 (one espeak-ng speaker, 3 reps, stepped);
@@ -41,7 +42,8 @@ wait_socket() { for _ in $(seq 200); do [ -S "$sock" ] && return 0; sleep 0.1; d
 
 echo "== 1. basic skills (stepped)"
 "$sailctl" corpus synth --out "$out/corpus" --speakers 1 --reps 5 --words one,two,three,four --seed 1 >/dev/null
-"$saild" --memory "$mem" --clock stepped 2>"$out/saild-stepped.log" &
+read -r -a extra <<< "${SAIL_SAILD_FLAGS:-}"
+"$saild" --memory "$mem" --clock stepped "${extra[@]}" 2>"$out/saild-stepped.log" &
 pid=$!
 trap 'kill -TERM $pid 2>/dev/null || true' EXIT
 wait_socket
@@ -104,7 +106,8 @@ echo "$(soxi -D "$out/sound/all.wav") s of sound in $n_chunks chunks"
 
 echo "== 3. realtime: the sound to the trained agent${cpu:+ (saild pinned to CPU $cpu)}"
 uptime >"$out/load-start.txt"
-"${pin[@]}" "$saild" --memory "$mem" --clock realtime --telemetry-seconds $((total + 120)) 2>"$out/saild-realtime.log" &
+"${pin[@]}" "$saild" --memory "$mem" --clock realtime --telemetry-seconds $((total + 120)) "${extra[@]}" \
+  2>"$out/saild-realtime.log" &
 pid=$!
 wait_socket
 "$sailctl" --socket "$sock" watch --json >"$out/watch.jsonl" &
