@@ -182,17 +182,23 @@ class Teacher {
   int hints_spoken_ = 0, hints_skipped_ = 0;  // this transfer epoch (--hint-wait skips)
   int punished_ = 0;                          // this epoch (--punish-wrong, --punish-basic)
   int assisted_ = 0;                          // this transfer epoch (--assist)
-  int assisted_last_ = 0;                     // the action last held by --assist in this trial
+  std::vector<int> held_;                     // --assist: actions held (or run to full length) this trial
   // What Judge does in the current phase: the reward pressed on a wrong onset
   // (0: none) and whether --assist holds the arm.
   int press_ = 0;
   bool assist_now_ = false;
   // --punish-wrong, --assist: audio and silence go in chunks of this many
   // ticks, so that the punishment (or the held arm) lands within a few ticks
-  // of the onset it answers
-  // (the reward is credited to the latest action start, and the P-tree's
-  // credit needs it still in the 30-tick queue).
+  // of the onset it answers (the reward is credited to the latest action start
+  // before it, and the P-tree's credit needs it still in the 30-tick queue).
+  // The hold needs shorter chunks: an action the agent stops before the chunk
+  // ends is not held at all.
   static constexpr int kJudgeTicks = 5;
+  static constexpr int kAssistJudgeTicks = 2;
+  int JudgeTicks() const { return assist_now_ ? kAssistJudgeTicks : kJudgeTicks; }
+  // WaitActionEnd in judged chunks when punishing or assisting (a hold
+  // imposed meanwhile is waited for as well).
+  void WaitActionEndJudged(int max_ticks, std::vector<int>* trial, size_t* seen, int expect, int next);
   void SayJudged(const std::vector<float>& pcm, std::vector<int>* trial, size_t* seen, int expect, int next);
   void SilenceJudged(int ticks, std::vector<int>* trial, size_t* seen, int expect, int next);
   void Judge(const std::vector<int>& trial, size_t* seen, int expect, int next);
@@ -310,14 +316,15 @@ void Teacher::WaitActionEnd(int max_ticks, std::vector<int>* executed) {
 void Teacher::Judge(const std::vector<int>& trial, size_t* seen, int expect, int next) {
   const bool wrong = sim::HasWrongOnset(trial, *seen, expect, next);
   if (assist_now_ && expect > 0) {
-    const size_t at = sim::FindAssistOnset(trial, *seen, expect, next, assisted_last_);
+    const size_t at = sim::FindAssistOnset(trial, *seen, expect, next, held_);
     if (at != sim::kNoOnset) {
-      // The agent has run its action since the onset on its own; the teacher
-      // holds the arm for the rest of --action-ticks.
-      const int held = static_cast<int>(trial.size() - at);
-      assisted_last_ = trial[at];
-      if (held < a_.action_ticks) {
-        Impose(trial[at], a_.action_ticks - held);
+      // The agent is still running the action it began at `at`; the teacher
+      // holds the arm for the rest of --action-ticks (an action it already
+      // ran that long counts as held).
+      const int ran = static_cast<int>(trial.size() - at);
+      held_.push_back(trial[at]);
+      if (ran < a_.action_ticks) {
+        Impose(trial[at], a_.action_ticks - ran);
         ++assisted_;
       }
     }
@@ -335,7 +342,7 @@ void Teacher::SayJudged(const std::vector<float>& pcm, std::vector<int>* trial, 
     Say(pcm, trial);
     return;
   }
-  const size_t chunk = static_cast<size_t>(kJudgeTicks) * kHop;
+  const size_t chunk = static_cast<size_t>(JudgeTicks()) * kHop;
   for (size_t off = 0; off < pcm.size(); off += chunk) {
     const size_t n = std::min(chunk, pcm.size() - off);
     Say(std::vector<float>(pcm.begin() + static_cast<std::ptrdiff_t>(off),
@@ -350,9 +357,29 @@ void Teacher::SilenceJudged(int ticks, std::vector<int>* trial, size_t* seen, in
     SilenceTicks(ticks, trial);
     return;
   }
-  for (int t = 0; t < ticks; t += kJudgeTicks) {
-    SilenceTicks(std::min(kJudgeTicks, ticks - t), trial);
+  for (int t = 0; t < ticks; t += JudgeTicks()) {
+    SilenceTicks(std::min(JudgeTicks(), ticks - t), trial);
     Judge(*trial, seen, expect, next);
+  }
+}
+
+void Teacher::WaitActionEndJudged(int max_ticks, std::vector<int>* trial, size_t* seen, int expect, int next) {
+  if (press_ == 0 && !assist_now_) {
+    WaitActionEnd(max_ticks, trial);
+    return;
+  }
+  bool moving = false;
+  for (int t = 0; t < max_ticks; t += JudgeTicks()) {
+    const size_t before = trial->size();
+    SilenceTicks(std::min(JudgeTicks(), max_ticks - t), trial);
+    Judge(*trial, seen, expect, next);
+    for (size_t i = before; i < trial->size(); ++i) {
+      if ((*trial)[i] != 0) {
+        moving = true;
+      } else if (moving) {
+        return;  // the first idle tick after a moving one, as WaitActionEnd
+      }
+    }
   }
 }
 
@@ -381,7 +408,7 @@ void Teacher::TransferEpoch(int epoch) {
     auto next_of = [&](size_t i) { return i + 1 < chain.size() ? chain[i + 1] : 0; };
     std::vector<int> ex;
     size_t seen = 0;
-    assisted_last_ = 0;
+    held_.clear();
     SayJudged(Audio(Entry(it.c->label, it.speaker, it.rep)), &ex, &seen, chain.front(), next_of(0));
     // The paper keeps consecutive commands "well separated" (its footnote
     // 2): a hint spoken with no pause after the command is, in the 30-frame
@@ -409,7 +436,7 @@ void Teacher::TransferEpoch(int epoch) {
         }
         if (began) {
           ++hints_skipped_;
-          if (trial.back() == want) WaitActionEnd(wait, &trial);
+          if (trial.back() == want) WaitActionEndJudged(wait, &trial, &seen, want, next_of(i));
           Judge(trial, &seen, want, next_of(i));
           const size_t at = sim::FindOnset(trial, element_from, want);
           element_from = at + 1;
@@ -418,7 +445,10 @@ void Teacher::TransferEpoch(int epoch) {
       }
       ++hints_spoken_;
       SayJudged(Audio(Entry(it.c->hints[i], it.speaker, it.rep)), &trial, &seen, want, next_of(i));
-      WaitActionEnd(wait, &trial);
+      // An action begun and ended during the hint is over: waiting for the
+      // end of one would wait out the whole gap.
+      const size_t began_at = sim::FindOnset(trial, element_from, want);
+      if (began_at == sim::kNoOnset || trial.back() == want) WaitActionEndJudged(wait, &trial, &seen, want, next_of(i));
       Judge(trial, &seen, want, next_of(i));
       const size_t at = sim::FindOnset(trial, element_from, want);
       element_from = at != sim::kNoOnset ? at + 1 : trial.size();
@@ -426,8 +456,10 @@ void Teacher::TransferEpoch(int epoch) {
     ++tried_;
     if (sim::FirstOnsetAction(ex, 0) == it.c->chain.front()) ++correct_;
     if (a_.punish_wrong != 0) {
-      // After the chain every onset is wrong.
+      // After the chain every onset is wrong. The remainder of a hop keeps
+      // the stream's phase the same as the unjudged gap's.
       SilenceJudged(static_cast<int>(gap_samples_ / kHop), &trial, &seen, 0, 0);
+      Silence(gap_samples_ % kHop, &trial);
     } else {
       Silence(gap_samples_, nullptr);
     }
@@ -707,7 +739,7 @@ int Teacher::Run() {
   for (int e = 1; e <= a_.basic_epochs; ++e) {
     BasicEpoch(e);
     const bool last = e == a_.basic_epochs;
-    const int punished = punished_;
+    const int punished = punished_;  // this basic epoch's presses, before the test
     basic_result = BasicTest(last ? "basic-test" : "");
     basic_epochs.push_back({{"epoch", e}, {"accuracy", basic_result["accuracy"]}, {"punished", punished}});
     Snapshot("basic-" + std::to_string(e));
@@ -815,10 +847,10 @@ void RegisterTeachCommand(CLI::App& app, Context& ctx) {
       ->check(CLI::Range(-1, 0));
   cmd->add_flag("--assist", a->assist,
                "transfer training: when the agent begins the expected action (or, after it, the next one) on its "
-               "own, hold the arm in it for the rest of --action-ticks");
+               "own, hold the arm in it for the rest of --action-ticks (once per action and trial)");
   cmd->add_option("--punish-basic", a->punish_basic,
                   "basic training: press this reward (-1) when the agent begins a wrong action during the utterance "
-                  "(default 0: never)")
+                  "or the delay before the imposed action (default 0: never)")
       ->check(CLI::Range(-1, 0));
   cmd->add_option("--gap", a->gap, "seconds of silence after each trial (default 3.5)")->check(CLI::Range(0.5, 60.0));
   cmd->add_option("--action-ticks", a->action_ticks, "ticks an imposed action is held (default 20)")

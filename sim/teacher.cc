@@ -193,12 +193,17 @@ size_t FindOnset(std::span<const int> executed, size_t from, int action) {
   return kNoOnset;
 }
 
-size_t FindAssistOnset(std::span<const int> executed, size_t from, int expect, int next, int last_assisted) {
+size_t FindAssistOnset(std::span<const int> executed, size_t from, int expect, int next,
+                       std::span<const int> held) {
+  auto is_held = [&](int a) { return std::find(held.begin(), held.end(), a) != held.end(); };
   for (size_t i = from; i < executed.size(); ++i) {
     const int a = executed[i];
     const int before = i == 0 ? 0 : executed[i - 1];
-    if (a == 0 || a == before || a == last_assisted) continue;
-    if (a == expect || (next != 0 && a == next && last_assisted == expect)) return i;
+    if (a == 0 || a == before || is_held(a)) continue;
+    if (a != expect && !(next != 0 && a == next && is_held(expect))) continue;
+    bool running = true;
+    for (size_t k = i; k < executed.size(); ++k) running = running && executed[k] == a;
+    if (running) return i;
   }
   return kNoOnset;
 }

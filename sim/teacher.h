@@ -96,17 +96,22 @@ int ChainPrefix(std::span<const int> sequence, std::span<const int> chain);
 // neither `expect` nor `next`. REQUIRES: from <= executed.size().
 bool HasWrongOnset(std::span<const int> executed, size_t from, int expect, int next);
 
+// "No such onset": what FindOnset and FindAssistOnset return when there is none.
 inline constexpr size_t kNoOnset = static_cast<size_t>(-1);
 
 // The index of the first onset of `action` (as in HasWrongOnset) at or after
 // `from`, or kNoOnset if there is none. REQUIRES: from <= executed.size().
 size_t FindOnset(std::span<const int> executed, size_t from, int action);
 
-// The transfer teacher's --assist rule: the onset at or after `from` of the
-// action the teacher expects (`expect`), or of the one after it (`next`, once
-// `expect` was assisted, i.e. last_assisted == expect), that it has not held
-// yet (≠ last_assisted). Returns its index, or kNoOnset.
-size_t FindAssistOnset(std::span<const int> executed, size_t from, int expect, int next, int last_assisted);
+// The transfer teacher's --assist rule: the first onset at or after `from` of
+// the action the teacher expects (`expect`) or, once `expect` is in `held`,
+// of the one after it (`next`; 0 = none), that is not in `held` (the actions
+// already held, or run to full length, in this trial) and that is still
+// running at the end of `executed` (an action the agent has already stopped is
+// not restarted). Returns its index, or kNoOnset.
+// REQUIRES: from <= executed.size().
+size_t FindAssistOnset(std::span<const int> executed, size_t from, int expect, int next,
+                       std::span<const int> held);
 
 // A correct-rate-per-epoch chart (PNG): one line per series, epochs on x,
 // rate 0..1 on y, with a legend. Series may have different lengths.

@@ -57,7 +57,7 @@ struct Probe {
   int assist_ticks = 0;
   int assist_left = 0;
   int assist_action = 0;
-  int assisted_last = 0;  // an action is held once per trial element: a re-start of it is not extended
+  std::vector<int> held;  // actions held this trial (once per action and trial, as cmd_teach)
   int assisted = 0;
   std::vector<int> trial_exec;  // every executed action of the current transfer trial
 
@@ -87,11 +87,11 @@ struct Probe {
       ++punished;
     }
     if (assist_ticks > 0 && expect > 0 && imposed == 0 &&
-        sail::sim::FindAssistOnset(trial_exec, trial_exec.size() - 1, expect, expect_next, assisted_last) !=
+        sail::sim::FindAssistOnset(trial_exec, trial_exec.size() - 1, expect, expect_next, held) !=
             sail::sim::kNoOnset) {
       assist_left = assist_ticks - 1;
       assist_action = t.executed_action;
-      assisted_last = t.executed_action;
+      held.push_back(t.executed_action);
       ++assisted;
     }
     last_executed = t.executed_action;
@@ -114,7 +114,6 @@ struct Probe {
   bool continuous = true;
   std::vector<float> carry;  // samples of a partial hop (continuous only)
   void Push(const float* samples, size_t n, int imposed) {
-    std::vector<float> hop(kHopSamples, 0.0f);
     for (size_t i = 0; i < n; ++i) {
       carry.push_back(samples[i]);
       if (carry.size() == static_cast<size_t>(kHopSamples)) {
@@ -181,12 +180,14 @@ int main(int argc, char** argv) {
                  "ticks the teacher waits for the agent to begin a hint's action on its own before speaking the hint "
                  "(0: always speak it)");
   app.add_option("--punish-wrong", punish_wrong,
-                 "transfer training: reward (-1) given when the agent begins an action other than the chain's next");
+                 "transfer training: reward (-1) given when the agent begins an action other than the chain's next")
+      ->check(CLI::Range(-1, 0));
   app.add_flag("--assist", assist,
               "transfer training: when the agent begins the expected action on its own, impose it for the rest of "
               "--action-ticks (the teacher holds the arm)");
   app.add_option("--punish-basic", punish_basic,
-                 "basic training: reward (-1) given when the agent begins a wrong action during the word");
+                 "basic training: reward (-1) given when the agent begins a wrong action during the word or the delay")
+      ->check(CLI::Range(-1, 0));
   app.add_flag("--aligned", probe_aligned,
               "start every utterance on a hop boundary (zero-padding its last hop), as the probe did until session 6; "
               "default: one sample stream, as through the daemon");
@@ -338,7 +339,8 @@ int main(int argc, char** argv) {
       probe.expect = c.chain[0];
       probe.expect_next = c.chain.size() > 1 ? c.chain[1] : 0;
       probe.trial_exec.clear();
-      probe.assisted_last = 0;
+      probe.held.clear();
+      probe.assist_left = 0;
       size_t elem_from = 0;
       probe.Say(audio(c.label, s, rep));
       probe.executed.clear();
@@ -356,11 +358,9 @@ int main(int argc, char** argv) {
         // previous action; it may be over already) gets no hint and no wait.
         bool begun = hint_wait > 0 && sail::sim::FindOnset(probe.trial_exec, elem_from, c.chain[hi]) != sail::sim::kNoOnset;
         if (hint_wait > 0 && !begun) {
-          const int want = c.chain[hi];
-          skip = !probe.executed.empty() && probe.executed.back() == want;
           for (int t = 0; t < hint_wait && !skip; ++t) {
             probe.Silence(1);
-            skip = probe.executed.back() == want;
+            skip = sail::sim::FindOnset(probe.trial_exec, elem_from, c.chain[hi]) != sail::sim::kNoOnset;
           }
         }
         if (begun) skip = true;
@@ -368,7 +368,10 @@ int main(int argc, char** argv) {
         else probe.Say(audio(h, s, rep));
         // The next hint as soon as the running action ends (cmd_teach's WaitActionEnd).
         bool seen = false;
-        const bool over = begun && probe.trial_exec.back() != c.chain[hi];
+        // An action begun (on its own, or after the hint) and already ended:
+        // no waiting for its end (as cmd_teach).
+        const bool over = sail::sim::FindOnset(probe.trial_exec, elem_from, c.chain[hi]) != sail::sim::kNoOnset &&
+                          probe.trial_exec.back() != c.chain[hi];
         for (int t = 0; t < gap_ticks && !over; ++t) {
           probe.executed.clear();
           probe.Silence(1);

@@ -9,7 +9,7 @@
 # Writes OUT/<experiment>/*.json and prints a table.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
-exp=${1:?usage: run.sh basic|transfer20|table1-synth|table1-fsdd|unseen|ablations|extinction [OUT]}
+exp=${1:?usage: run.sh basic|transfer20|chain20|table1-synth|table1-fsdd|unseen|ablations|extinction [OUT]}
 out=${2:-build/experiments}/$exp
 bin=${SAIL_BIN:-build/release}
 saild=$bin/daemon/saild
@@ -52,7 +52,11 @@ s6_saild=(--param puq1.lookahead=1 --param puq2.lookahead=1 --param puq1.n_cap=3
   --param trees.l1.delta_x=4)
 s6_teach=(--hint-pause 0.2 --hint-wait 0.06 --punish-wrong -1 --punish-basic -1 --assist)
 set_saild=(); set_teach=()
-if [ "${SET:-}" = session6 ]; then set_saild=("${s6_saild[@]}"); set_teach=("${s6_teach[@]}"); fi
+case "${SET:-}" in
+  "") ;;
+  session6) set_saild=("${s6_saild[@]}"); set_teach=("${s6_teach[@]}") ;;
+  *) echo "run.sh: unknown SET '${SET}' (known: session6)" >&2; exit 2 ;;
+esac
 
 words=one,two,three,four,start
 basic4=one=1,two=2,three=3,four=4
@@ -86,9 +90,10 @@ case "$exp" in
       teach "$out/seed$s.json" "${s6_saild[@]}" -- --corpus "$c" --basic $basic4 --composite start=one+two+three+four \
         --train-reps 0,1,2 --test-reps 3,4,5 --transfer-epochs "${EPOCHS:-40}" "${s6_teach[@]}" --silence-test 10
       printf '%-5s %-8s %-8s %s\n' "$s" "$(jq .basic.accuracy "$out/seed$s.json")" \
-        "$(jq .transfer.epochs[-1].assisted "$out/seed$s.json")" "$(jq -c '.transfer.epochs[-1].cr | map(. * 100 | round / 100)' "$out/seed$s.json")"
-      if [ "$(jq '.transfer.epochs[-1].cr[3] >= 0.999' "$out/seed$s.json")" = true ]; then full=$((full + 1)); fi
-      trials=$((trials + $(jq '.transfer.epochs[-1].cr[3] * 3 | round' "$out/seed$s.json")))
+        "$(jq '.transfer.epochs[-1].assisted' "$out/seed$s.json")" \
+        "$(jq -c '.transfer.epochs[-1].cr | map(. * 100 | round / 100)' "$out/seed$s.json")"
+      if [ "$(jq '.transfer.epochs[-1].cr[3] >= 0.999' "$out/seed$s.json" || true)" = true ]; then full=$((full + 1)); fi
+      trials=$((trials + $(jq '.transfer.epochs[-1].cr[3] * 3 | round' "$out/seed$s.json" 2>/dev/null || echo 0)))
     done
     echo "whole chain in all 3 test trials of the last epoch: $full of $n runs; in $trials of $((3 * n)) test trials"
     ;;

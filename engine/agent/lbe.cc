@@ -139,7 +139,8 @@ void Lbe::Recall(std::span<const float> x, LbeRecall* out) {
     // a rival: the winner fires only if it is clearly ahead of all of them.
     double rival = 0;
     for (const std::vector<double>* per : {&rival_r_, &rival_p_}) {
-      // The last slot (a blurred entry) rivals every action.
+      // The last slot (a blurred entry) is never the winner's own action, so
+      // it rivals every action.
       for (size_t a = 1; a < per->size(); ++a) {
         if (static_cast<int>(a) != out->action) rival = std::max(rival, (*per)[a]);
       }
@@ -338,6 +339,9 @@ Status Lbe::Learn(const LbeLearnInput& in) {
     float support = in.support;
     if (rtree_ != nullptr && Resolve(rtree_.get(), pending_r_, &e)) support = e.value();
     last_support_ = support;
+    // Credited before this tick's item enters: when the queue is full and the
+    // action start is its oldest item, the push below evicts it, so the
+    // reward reaches that entry's value here but not the sweep.
     if (in.reward != 0) {
       const int idx = puq_.CreditActionStart(in.reward);
       if (idx >= 0) {

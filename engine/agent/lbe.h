@@ -135,7 +135,9 @@ class Lbe {
   Ref r_action_start_;            // R-tree entry where the latest action began
   std::vector<float> y_;          // scratch: K + S
   std::vector<float> sens_r_, sens_p_;  // scratch: recall sensations
-  std::vector<double> rival_r_, rival_p_;  // scratch: best c per proposed action (value.rival_margin)
+  // scratch: best c per proposed action (value.rival_margin), then one slot for
+  // the best blurred entry (value.blur_rival)
+  std::vector<double> rival_r_, rival_p_;
 };
 
 }  // namespace sail::engine

@@ -2,6 +2,7 @@
 // (value.action_share), on one Lbe with brute-force trees and hand-made
 // inputs: each input is its own prototype, so every figure below follows from
 // the update rules in engine/agent/params.h alone.
+#include <algorithm>
 #include <cmath>
 #include <memory>
 #include <vector>
@@ -21,7 +22,7 @@ constexpr int kLength = 5;    // PUQ length
 
 class LookaheadTest : public ::testing::Test {
  protected:
-  void Make(int lookahead, double share = 0, double rival = 0, int blur_rival = 0) {
+  void Make(int lookahead, double share = 0, double rival = 0, int blur_rival = 0, bool with_rtree = false) {
     params_ = DefaultAgentParams();
     params_.value.action_share = share;
     params_.value.rival_margin = rival;
@@ -40,7 +41,14 @@ class LookaheadTest : public ::testing::Test {
     spec.name = "l1.p";
     auto p = factory(spec);
     ASSERT_TRUE(p.ok()) << p.status().ToString();
-    lbe_ = std::make_unique<Lbe>("l1", layout_, params_, puq, nullptr, std::move(p).value());
+    std::unique_ptr<Regressor> r;
+    if (with_rtree) {
+      spec.name = "l1.r";
+      auto rt = factory(spec);
+      ASSERT_TRUE(rt.ok()) << rt.status().ToString();
+      r = std::move(rt).value();
+    }
+    lbe_ = std::make_unique<Lbe>("l1", layout_, params_, puq, std::move(r), std::move(p).value());
   }
 
   // Input i: far from every other (distance 10·√2), so it is its own prototype.
@@ -264,6 +272,21 @@ TEST_F(LookaheadTest, RewardIsCreditedToTheActionStartBeforeItsTick) {
     }
     EXPECT_LT(Entry(0).value(), control - 0.5f) << "the earlier start took the punishment";
     EXPECT_FLOAT_EQ(Entry(1).value(), 1.0f) << "the start on the reward's own tick did not";
+  }
+  // The R-tree's entry at the action start is overwritten the same way:
+  // (1 − ρ)·1 + ρ·(−1) at the earlier start, the later one keeps its 1.
+  Make(0, 0, 0, 0, /*with_rtree=*/true);
+  Tick(0, 1, true);
+  Tick(1, 2, true, -1.0f);
+  const double rho = params_.value.credit_weight;
+  for (int input : {0, 1}) {
+    const LbeRecall rec = Recall(input);
+    ASSERT_TRUE(rec.r.found);
+    PrimedList list(lbe_->rtree()->Payload(rec.r.prototype), layout_);
+    float best = -2;
+    for (int k = 0; k < list.size(); ++k) best = std::max(best, list.at(k).value());
+    if (input == 0) EXPECT_NEAR(best, (1 - rho) * 1.0 + rho * -1.0, 1e-6) << "R entry at the earlier start";
+    else EXPECT_FLOAT_EQ(best, 1.0f) << "R entry at the reward's own tick";
   }
 }
 

@@ -30,6 +30,7 @@ constexpr double kMinCr2 = 0.5;
 constexpr double kAssistMinAccuracy = 0.75;
 constexpr double kAssistMinCr1 = 0.5;
 constexpr double kAssistMinCr2 = 0.5;
+constexpr double kAssistMinCr3 = 0.5;
 
 struct TeachRun {
   json j;
@@ -136,14 +137,17 @@ TEST(TeachEndToEndTest, AssistedTransferReachesTheSecondLink) {
   int assisted = 0;
   for (const json& e : epochs) assisted += e.at("assisted").get<int>();
   EXPECT_GT(assisted, 0) << "the teacher held the arm at least once" << t.out;
-  // Best of the last three epochs (each has 2 test trials).
-  double cr1 = 0, cr2 = 0;
+  // Best of the last three epochs: each has only 2 test trials, and single
+  // epochs collapse and recover (measured: see docs/experiments.md "CI run").
+  double cr1 = 0, cr2 = 0, cr3 = 0;
   for (size_t i = epochs.size() - 3; i < epochs.size(); ++i) {
     cr1 = std::max(cr1, epochs[i]["cr"][0].get<double>());
     cr2 = std::max(cr2, epochs[i]["cr"][1].get<double>());
+    cr3 = std::max(cr3, epochs[i]["cr"][2].get<double>());
   }
   EXPECT_GE(cr1, kAssistMinCr1) << t.out;
   EXPECT_GE(cr2, kAssistMinCr2) << t.out;
+  EXPECT_GE(cr3, kAssistMinCr3) << t.out;
   std::printf("assisted transfer: C.R.1/C.R.2/C.R.3/C.R.4 per epoch:");
   for (const json& e : epochs) {
     std::printf(" %.2f/%.2f/%.2f/%.2f", e["cr"][0].get<double>(), e["cr"][1].get<double>(), e["cr"][2].get<double>(),

@@ -88,15 +88,25 @@ TEST(TeacherScoringTest, FindOnsetSeesOnlyStartsFromTheGivenTick) {
 
 // --assist: the expected action's onset is held; the next action's only once
 // the expected one was (so that the next one begun early, inside the command,
-// is not completed); an action already held is not held again.
+// is not completed); an action already held is not held again, and one the
+// agent has already stopped is not restarted.
 TEST(TeacherScoringTest, AssistHoldsTheExpectedActionAndThenTheNext) {
-  const std::vector<int> ex = {0, 2, 0, 1, 1, 0, 2, 2};
-  EXPECT_EQ(FindAssistOnset(ex, 0, 1, 2, 0), 3u);  // the early 2 at tick 1 is not held
-  EXPECT_EQ(FindAssistOnset(ex, 4, 1, 2, 1), 6u);  // 1 was held: now its successor
-  EXPECT_EQ(FindAssistOnset(ex, 0, 1, 2, 2), 3u);
-  EXPECT_EQ(FindAssistOnset(ex, 4, 1, 2, 2), kNoOnset);  // 2 was held already
-  EXPECT_EQ(FindAssistOnset(ex, 0, 3, 4, 0), kNoOnset);  // neither 3 nor 4 starts
-  EXPECT_EQ(FindAssistOnset(ex, 0, 2, 0, 0), 1u);
+  const std::vector<int> none, one = {1}, two = {2}, both = {1, 2};
+  const std::vector<int> ex = {0, 2, 0, 1, 1};
+  EXPECT_EQ(FindAssistOnset(ex, 0, 1, 2, none), 3u);  // the early 2 at tick 1 is not held
+  EXPECT_EQ(FindAssistOnset(ex, 0, 1, 2, one), kNoOnset);  // 1 was held; 2 is not running
+  EXPECT_EQ(FindAssistOnset(ex, 0, 3, 4, none), kNoOnset);  // neither 3 nor 4 starts
+  const std::vector<int> chain = {0, 1, 1, 0, 2, 2};
+  EXPECT_EQ(FindAssistOnset(chain, 0, 1, 2, one), 4u);  // 1 was held: now its successor
+  EXPECT_EQ(FindAssistOnset(chain, 0, 1, 2, both), kNoOnset);  // both held already
+  EXPECT_EQ(FindAssistOnset(chain, 0, 2, 0, two), kNoOnset);
+  EXPECT_EQ(FindAssistOnset(chain, 0, 2, 0, none), 4u);
+  // Stopped before the teacher looked: 1 ran at ticks 1-2 and is over.
+  const std::vector<int> stopped = {0, 1, 1, 0, 0};
+  EXPECT_EQ(FindAssistOnset(stopped, 0, 1, 2, none), kNoOnset);
+  // ... but a later start of it, still running, is held.
+  const std::vector<int> again = {0, 1, 0, 1, 1};
+  EXPECT_EQ(FindAssistOnset(again, 0, 1, 2, none), 3u);
 }
 
 TEST(TeacherOrderTest, SeededShuffleIsAPermutationAndReproducible) {
