@@ -3,6 +3,7 @@
 // inputs: each input is its own prototype, so every figure below follows from
 // the update rules in engine/agent/params.h alone.
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <memory>
 #include <vector>
@@ -93,6 +94,24 @@ class LookaheadTest : public ::testing::Test {
   }
 
   double gamma() const { return params_.puq1.gamma; }
+
+  // Input 0's P-tree prototype gets two entries: a clear action 1 at value 1,
+  // and `second` (its two action components) at value `v`. Returns the recall.
+  LbeRecall RecallWithTwoEntries(std::array<float, 2> second, float v) {
+    Tick(0, 1, true);
+    Tick(0, 2, true);
+    const LbeRecall r0 = Recall(0);
+    EXPECT_TRUE(r0.p.found);
+    PrimedList list(lbe_->ptree()->Payload(r0.p.prototype), layout_);
+    EXPECT_EQ(list.size(), 2);
+    for (int s = 0; s < list.size(); ++s) {
+      PrimedEntry e = list.at(s);
+      e.action()[0] = s == 0 ? 1.0f : second[0];
+      e.action()[1] = s == 0 ? 0.0f : second[1];
+      e.set_value(s == 0 ? 1.0f : v);
+    }
+    return Recall(0);
+  }
 
   AgentParams params_;
   PrimedLayout layout_;
@@ -207,19 +226,7 @@ TEST_F(LookaheadTest, RivalMarginSilencesAContextPrimedForTwoActions) {
   };
   for (const Case c : {Case{0, 0.8f, 1}, Case{0.5, 0.8f, 0}, Case{0.5, 0.6f, 1}}) {
     Make(0, 0, c.margin);
-    Tick(0, 1, true);
-    Tick(0, 2, true);
-    const LbeRecall r0 = Recall(0);
-    ASSERT_TRUE(r0.p.found);
-    PrimedList list(lbe_->ptree()->Payload(r0.p.prototype), layout_);
-    ASSERT_EQ(list.size(), 2);
-    for (int s = 0; s < list.size(); ++s) {
-      PrimedEntry e = list.at(s);
-      e.action()[0] = s == 0 ? 1.0f : 0.0f;
-      e.action()[1] = s == 0 ? 0.0f : 1.0f;
-      e.set_value(s == 0 ? 1.0f : c.rival);
-    }
-    const LbeRecall r = Recall(0);
+    const LbeRecall r = RecallWithTwoEntries({0.0f, 1.0f}, c.rival);
     EXPECT_EQ(r.p.action, 1) << "the tree's own best entry is unchanged";
     EXPECT_EQ(r.action, c.expect) << "margin " << c.margin << " rival " << c.rival;
   }
@@ -238,19 +245,7 @@ TEST_F(LookaheadTest, BlurredEntryRivalsEveryActionWhenAsked) {
   };
   for (const Case c : {Case{0, 0.8f, 1}, Case{1, 0.8f, 0}, Case{1, 0.6f, 1}}) {
     Make(0, /*share=*/0.6, /*rival=*/0.5, c.blur);
-    Tick(0, 1, true);
-    Tick(0, 2, true);
-    const LbeRecall r0 = Recall(0);
-    ASSERT_TRUE(r0.p.found);
-    PrimedList list(lbe_->ptree()->Payload(r0.p.prototype), layout_);
-    ASSERT_EQ(list.size(), 2);
-    for (int s = 0; s < list.size(); ++s) {
-      PrimedEntry e = list.at(s);
-      e.action()[0] = s == 0 ? 1.0f : 0.5f;
-      e.action()[1] = s == 0 ? 0.0f : 0.5f;
-      e.set_value(s == 0 ? 1.0f : c.blurred);
-    }
-    const LbeRecall r = Recall(0);
+    const LbeRecall r = RecallWithTwoEntries({0.5f, 0.5f}, c.blurred);
     EXPECT_EQ(r.p.action, 1) << "the tree's own best entry is unchanged";
     EXPECT_EQ(r.action, c.expect) << "blur_rival " << c.blur << " blurred " << c.blurred;
   }
