@@ -29,41 +29,10 @@
 #include "audio/context.h"
 #include "engine/agent/core.h"
 #include "engine/agent/primed.h"
+#include "bench/agent/timed_regressor.h"
 
 namespace sail::engine {
 namespace {
-
-// Forwards to a regressor and accumulates the time spent inside it, so the
-// agent's own share of a tick (everything but the trees) can be reported.
-class TimedRegressor final : public Regressor {
- public:
-  TimedRegressor(std::unique_ptr<Regressor> r, double* ns) : r_(std::move(r)), ns_(ns) {}
-  const RegressorShape& shape() const noexcept override { return r_->shape(); }
-  std::string_view kind() const noexcept override { return r_->kind(); }
-  Retrieval Retrieve(std::span<const float> x) override {
-    const auto t0 = std::chrono::steady_clock::now();
-    Retrieval r = r_->Retrieve(x);
-    *ns_ += std::chrono::duration<double, std::nano>(std::chrono::steady_clock::now() - t0).count();
-    return r;
-  }
-  StatusOr<LearnResult> Learn(std::span<const float> x, std::span<const float> y) override {
-    const auto t0 = std::chrono::steady_clock::now();
-    auto r = r_->Learn(x, y);
-    *ns_ += std::chrono::duration<double, std::nano>(std::chrono::steady_clock::now() - t0).count();
-    return r;
-  }
-  std::span<std::byte> Payload(uint32_t p) override { return r_->Payload(p); }
-  std::span<const float> XMean(uint32_t p) const override { return r_->XMean(p); }
-  std::span<const float> YMean(uint32_t p) const override { return r_->YMean(p); }
-  uint64_t prototype_count() const noexcept override { return r_->prototype_count(); }
-  void HashState(Hasher& h) const override { r_->HashState(h); }
-  TreeStats Stats() const override { return r_->Stats(); }
-  Status Flush() override { return r_->Flush(); }
-
- private:
-  std::unique_ptr<Regressor> r_;
-  double* ns_;
-};
 
 struct Result {
   uint64_t n = 0;
@@ -163,12 +132,12 @@ StatusOr<Result> RunOne(uint64_t n, bool nn, int ticks) {
   CoreConfig c;
   c.effectors = 4;
   c.ablate.ihdr = nn;
-  double tree_ns = 0;
+  RegressorTimes tree_times;  // every tree's Retrieve and Learn, summed
   RegressorFactory base = MakeTreeFactory("");
   RegressorFactory timed = [&](const TreeSpec& spec) -> StatusOr<std::unique_ptr<Regressor>> {
     auto r = base(spec);
     if (!r.ok()) return r.status();
-    return std::unique_ptr<Regressor>(new TimedRegressor(std::move(r).value(), &tree_ns));
+    return std::unique_ptr<Regressor>(new TimedRegressor(std::move(r).value(), &tree_times));
   };
   auto core_or = TwoLevelCore::Create(c, timed);
   if (!core_or.ok()) return core_or.status();
@@ -199,7 +168,7 @@ StatusOr<Result> RunOne(uint64_t n, bool nn, int ticks) {
     in.imposed_action = (phase >= 25 && phase < 45) ? 1 + (t / 85) % 4 : 0;
     in.reward = (phase == 50 && (t / 85) % 5 == 4) ? -1 : 0;
     CoreTelemetry tel;
-    tree_ns = 0;
+    tree_times = RegressorTimes{};
     rusage ru0{}, ru1{};
     getrusage(RUSAGE_THREAD, &ru0);
     timespec c0{}, c1{};
@@ -210,7 +179,7 @@ StatusOr<Result> RunOne(uint64_t n, bool nn, int ticks) {
     clock_gettime(CLOCK_THREAD_CPUTIME_ID, &c1);
     getrusage(RUSAGE_THREAD, &ru1);
     us.push_back(tick_us);
-    own.push_back(tick_us - tree_ns / 1000.0);
+    own.push_back(tick_us - tree_times.total_ns() / 1000.0);
     cpu.push_back(1e6 * static_cast<double>(c1.tv_sec - c0.tv_sec) + 1e-3 * static_cast<double>(c1.tv_nsec - c0.tv_nsec));
     if (ru1.ru_nivcsw != ru0.ru_nivcsw) {
       ++res.preempted;

@@ -44,6 +44,7 @@
 #include "audio/normalizer.h"
 #include "engine/agent/agent.h"
 #include "engine/agent/core.h"
+#include "bench/agent/timed_regressor.h"
 #include "engine/ihdr/ihdr.h"
 #include "sim/teacher.h"
 
@@ -52,41 +53,10 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
-struct OpTimes {
-  double retrieve_ns = 0, learn_ns = 0;
-};
-
-// Forwards to a tree and adds the time of every Retrieve and Learn to *t.
-class TimedRegressor final : public Regressor {
- public:
-  TimedRegressor(std::unique_ptr<Regressor> r, OpTimes* t) : r_(std::move(r)), t_(t) {}
-  const RegressorShape& shape() const noexcept override { return r_->shape(); }
-  std::string_view kind() const noexcept override { return r_->kind(); }
-  Retrieval Retrieve(std::span<const float> x) override {
-    const auto t0 = Clock::now();
-    Retrieval r = r_->Retrieve(x);
-    t_->retrieve_ns += std::chrono::duration<double, std::nano>(Clock::now() - t0).count();
-    return r;
-  }
-  StatusOr<LearnResult> Learn(std::span<const float> x, std::span<const float> y) override {
-    const auto t0 = Clock::now();
-    auto r = r_->Learn(x, y);
-    t_->learn_ns += std::chrono::duration<double, std::nano>(Clock::now() - t0).count();
-    return r;
-  }
-  std::span<std::byte> Payload(uint32_t p) override { return r_->Payload(p); }
-  std::span<const float> XMean(uint32_t p) const override { return r_->XMean(p); }
-  std::span<const float> YMean(uint32_t p) const override { return r_->YMean(p); }
-  uint64_t prototype_count() const noexcept override { return r_->prototype_count(); }
-  void HashState(Hasher& h) const override { r_->HashState(h); }
-  TreeStats Stats() const override { return r_->Stats(); }
-  Status Flush() override { return r_->Flush(); }
-  const ihdr::IhdrRegressor* ihdr() const { return dynamic_cast<const ihdr::IhdrRegressor*>(r_.get()); }
-
- private:
-  std::unique_ptr<Regressor> r_;
-  OpTimes* t_;
-};
+// The IHDR tree under a timed one, for its work counters (nullptr: not IHDR).
+const ihdr::IhdrRegressor* AsIhdr(const TimedRegressor* t) {
+  return t ? dynamic_cast<const ihdr::IhdrRegressor*>(&t->inner()) : nullptr;
+}
 
 double Percentile(std::vector<double> v, double q) {
   if (v.empty()) return 0;
@@ -155,7 +125,7 @@ class Probe {
   }
 
   TwoLevelCore& core() { return *core_; }
-  OpTimes times_[kTrees];
+  RegressorTimes times_[kTrees];
   TimedRegressor* timed_[kTrees] = {nullptr, nullptr, nullptr};
 
  private:
@@ -298,7 +268,7 @@ int main(int argc, char** argv) {
   for (size_t t0 = 0; t0 < total; t0 += ticks_per_min) {
     Minute m;
     for (int i = 0; i < Probe::kTrees; ++i)
-      if (probe.timed_[i] && probe.timed_[i]->ihdr()) m.w0[i] = probe.timed_[i]->ihdr()->work();
+      if (const auto* ih = AsIhdr(probe.timed_[i])) m.w0[i] = ih->work();
     const size_t t1 = std::min(total, t0 + ticks_per_min);
     for (size_t t = t0; t < t1; ++t) {
       std::copy(pcm.begin() + static_cast<std::ptrdiff_t>(t * kHopSamples),
@@ -310,7 +280,7 @@ int main(int argc, char** argv) {
       } else if (pause_us > 0) {
         std::this_thread::sleep_for(std::chrono::microseconds(pause_us));
       }
-      for (auto& ot : probe.times_) ot = OpTimes{};
+      for (auto& ot : probe.times_) ot = RegressorTimes{};
       const double c0 = ThreadCpuUs();
       const auto w0 = Clock::now();
       if (auto s = probe.Tick(hop, 0, &front, &tel); !s.ok()) die(s);
@@ -362,7 +332,7 @@ int main(int argc, char** argv) {
                            {"prototypes", st.prototypes}, {"depth", st.depth}, {"memory_bytes", st.memory_bytes},
                            {"nodes_per_depth", st.nodes_per_depth}, {"prototypes_per_depth", st.prototypes_per_depth},
                            {"retrieve_us", us(m.tree_ns[i][0])}, {"learn_us", us(m.tree_ns[i][1])}};
-      if (const auto* ih = probe.timed_[i]->ihdr()) {
+      if (const auto* ih = AsIhdr(probe.timed_[i])) {
         m.w1[i] = ih->work();
         const auto& a = m.w0[i];
         const auto& z = m.w1[i];

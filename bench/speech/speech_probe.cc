@@ -352,26 +352,25 @@ int main(int argc, char** argv) {
         // --hint-wait: the paper's step 2)/4) teacher does not speak a hint
         // whose action the agent already began on its own (at the end of the
         // previous action, or after the command).
-        bool skip = false;
         // As cmd_teach: with --hint-wait, an action the agent began on its own
         // since the previous one began (during the command, or right after the
-        // previous action; it may be over already) gets no hint and no wait.
-        bool begun = hint_wait > 0 && sail::sim::FindOnset(probe.trial_exec, elem_from, c.chain[hi]) != sail::sim::kNoOnset;
-        if (hint_wait > 0 && !begun) {
-          for (int t = 0; t < hint_wait && !skip; ++t) {
-            probe.Silence(1);
-            skip = sail::sim::FindOnset(probe.trial_exec, elem_from, c.chain[hi]) != sail::sim::kNoOnset;
-          }
+        // previous action; it may be over already), or begins within the wait,
+        // gets no hint.
+        auto begun = [&] {
+          return sail::sim::FindOnset(probe.trial_exec, elem_from, c.chain[hi]) != sail::sim::kNoOnset;
+        };
+        bool skip = hint_wait > 0 && begun();
+        for (int t = 0; t < hint_wait && !skip; ++t) {
+          probe.Silence(1);
+          skip = begun();
         }
-        if (begun) skip = true;
         if (skip) ++hints_skipped;
         else probe.Say(audio(h, s, rep));
         // The next hint as soon as the running action ends (cmd_teach's WaitActionEnd).
         bool seen = false;
         // An action begun (on its own, or after the hint) and already ended:
         // no waiting for its end (as cmd_teach).
-        const bool over = sail::sim::FindOnset(probe.trial_exec, elem_from, c.chain[hi]) != sail::sim::kNoOnset &&
-                          probe.trial_exec.back() != c.chain[hi];
+        const bool over = begun() && probe.trial_exec.back() != c.chain[hi];
         for (int t = 0; t < gap_ticks && !over; ++t) {
           probe.executed.clear();
           probe.Silence(1);

@@ -8,7 +8,15 @@ namespace sail::engine {
 
 namespace {
 
-int ArgmaxAction(std::span<const float> a, double action_min, double action_share) {
+// What an entry's primed action proposes: the action (1..K; 0 = none) and
+// whether it is blurred: its largest component reaches action_min but fails
+// action_share ("something follows, not clear which").
+struct Proposal {
+  int action = 0;
+  bool blurred = false;
+};
+
+Proposal Propose(std::span<const float> a, double action_min, double action_share) {
   int best = -1;
   float bv = 0;
   double positive = 0;
@@ -19,23 +27,9 @@ int ArgmaxAction(std::span<const float> a, double action_min, double action_shar
       bv = a[i];
     }
   }
-  if (best < 0 || bv < action_min) return 0;
-  if (action_share > 0 && bv < action_share * positive) return 0;
-  return best + 1;
-}
-
-// An entry that primes an action (its largest component reaches action_min)
-// but not one clearly (it fails action_share): "something follows, not clear
-// which".
-bool Blurred(std::span<const float> a, double action_min, double action_share) {
-  if (action_share <= 0) return false;
-  float bv = 0;
-  double positive = 0;
-  for (float v : a) {
-    if (v > 0) positive += v;
-    bv = std::max(bv, v);
-  }
-  return bv >= action_min && bv > 0 && bv < action_share * positive;
+  if (best < 0 || bv < action_min) return {};
+  if (action_share > 0 && bv < action_share * positive) return {0, true};
+  return {best + 1, false};
 }
 
 void Blend(std::span<float> dst, std::span<const float> src, double w) {
@@ -91,7 +85,7 @@ void Lbe::RecallTree(Regressor* tree, std::span<const float> x, TreeRecall* out,
     }
   }
   const PrimedEntry best = list.at(out->slot);
-  out->action = ArgmaxAction(best.action(), params_.value.action_min, params_.value.action_share);
+  out->action = Propose(best.action(), params_.value.action_min, params_.value.action_share).action;
   for (float a : best.action()) out->strength = std::max(out->strength, a);
   if (params_.value.rival_margin > 0) {
     // Best c per proposed action, for Recall's rival rule.
@@ -100,12 +94,9 @@ void Lbe::RecallTree(Regressor* tree, std::span<const float> x, TreeRecall* out,
     per.assign(static_cast<size_t>(layout_.effectors) + 2, 0.0);
     for (int s = 0; s < list.size(); ++s) {
       const PrimedEntry e = list.at(s);
-      const int a = ArgmaxAction(e.action(), params_.value.action_min, params_.value.action_share);
-      per[static_cast<size_t>(a)] = std::max(per[static_cast<size_t>(a)], e.value() / denom);
-      if (params_.value.blur_rival != 0 && a == 0 &&
-          Blurred(e.action(), params_.value.action_min, params_.value.action_share)) {
-        per.back() = std::max(per.back(), e.value() / denom);
-      }
+      const Proposal pr = Propose(e.action(), params_.value.action_min, params_.value.action_share);
+      const size_t slot = pr.blurred && params_.value.blur_rival != 0 ? per.size() - 1 : static_cast<size_t>(pr.action);
+      per[slot] = std::max(per[slot], e.value() / denom);
     }
   }
   sensation->assign(best.sensation().begin(), best.sensation().end());
