@@ -67,7 +67,8 @@ struct TeachArgs {
   int punish_wrong = 0;
   // Transfer training: when the agent begins the expected action (or, after
   // that, the next one) on its own, hold the arm in it for the rest of
-  // action_ticks (the teacher completes what the agent started).
+  // action_ticks (the teacher completes what the agent started). A hint
+  // being spoken when the hold begins is not spoken to its end.
   bool assist = false;
   // Basic training: reward (-1) pressed when the agent begins a wrong action
   // during the utterance or the delay before the imposition (0: never).
@@ -199,9 +200,14 @@ class Teacher {
   // WaitActionEnd in judged chunks when punishing or assisting (a hold
   // imposed meanwhile is waited for as well).
   void WaitActionEndJudged(int max_ticks, std::vector<int>* trial, size_t* seen, int expect, int next);
-  void SayJudged(const std::vector<float>& pcm, std::vector<int>* trial, size_t* seen, int expect, int next);
+  // With cut_on_hold (a hint, --assist), the rest of the utterance is not
+  // spoken once Judge holds the arm in the action the hint asks for.
+  void SayJudged(const std::vector<float>& pcm, std::vector<int>* trial, size_t* seen, int expect, int next,
+                 bool cut_on_hold = false);
   void SilenceJudged(int ticks, std::vector<int>* trial, size_t* seen, int expect, int next);
-  void Judge(const std::vector<int>& trial, size_t* seen, int expect, int next);
+  // Punishes a wrong onset (press_) and, with --assist, holds the arm in an
+  // expected action the agent is running; returns whether it began a hold.
+  bool Judge(const std::vector<int>& trial, size_t* seen, int expect, int next);
   nlohmann::json trials_ = nlohmann::json::array();  // --trace: the last test's trials
   static nlohmann::json TrialJson(const char* kind, const std::string& label, const std::string& speaker, int rep,
                                   const std::vector<int>& ex) {
@@ -313,8 +319,9 @@ void Teacher::WaitActionEnd(int max_ticks, std::vector<int>* executed) {
   Advance(Call("silence", args), executed);
 }
 
-void Teacher::Judge(const std::vector<int>& trial, size_t* seen, int expect, int next) {
+bool Teacher::Judge(const std::vector<int>& trial, size_t* seen, int expect, int next) {
   const bool wrong = sim::HasWrongOnset(trial, *seen, expect, next);
+  bool hold = false;
   if (assist_now_ && expect > 0) {
     const size_t at = sim::FindAssistOnset(trial, *seen, expect, next, held_);
     if (at != sim::kNoOnset) {
@@ -326,6 +333,7 @@ void Teacher::Judge(const std::vector<int>& trial, size_t* seen, int expect, int
       if (ran < a_.action_ticks) {
         Impose(trial[at], a_.action_ticks - ran);
         ++assisted_;
+        hold = true;
       }
     }
   }
@@ -334,10 +342,11 @@ void Teacher::Judge(const std::vector<int>& trial, size_t* seen, int expect, int
     Reward(press_);
     ++punished_;
   }
+  return hold;
 }
 
 void Teacher::SayJudged(const std::vector<float>& pcm, std::vector<int>* trial, size_t* seen, int expect,
-                        int next) {
+                        int next, bool cut_on_hold) {
   if (press_ == 0 && !assist_now_) {
     Say(pcm, trial);
     return;
@@ -348,7 +357,10 @@ void Teacher::SayJudged(const std::vector<float>& pcm, std::vector<int>* trial, 
     Say(std::vector<float>(pcm.begin() + static_cast<std::ptrdiff_t>(off),
                            pcm.begin() + static_cast<std::ptrdiff_t>(off + n)),
         trial);
-    Judge(*trial, seen, expect, next);
+    // The teacher stops speaking once it holds the arm: the rest of the hint
+    // would sound while the arm is held, and the word's first frames (shared
+    // by every word) would learn the held action (docs/agent.md "Session 7").
+    if (Judge(*trial, seen, expect, next) && cut_on_hold) return;
   }
 }
 
@@ -444,7 +456,7 @@ void Teacher::TransferEpoch(int epoch) {
         }
       }
       ++hints_spoken_;
-      SayJudged(Audio(Entry(it.c->hints[i], it.speaker, it.rep)), &trial, &seen, want, next_of(i));
+      SayJudged(Audio(Entry(it.c->hints[i], it.speaker, it.rep)), &trial, &seen, want, next_of(i), true);
       // An action begun and ended during the hint is over: waiting for the
       // end of one would wait out the whole gap.
       const size_t began_at = sim::FindOnset(trial, element_from, want);
@@ -847,7 +859,8 @@ void RegisterTeachCommand(CLI::App& app, Context& ctx) {
       ->check(CLI::Range(-1, 0));
   cmd->add_flag("--assist", a->assist,
                "transfer training: when the agent begins the expected action (or, after it, the next one) on its "
-               "own, hold the arm in it for the rest of --action-ticks (once per action and trial)");
+               "own, hold the arm in it for the rest of --action-ticks (once per action and trial); a hint being "
+               "spoken then is cut short");
   cmd->add_option("--punish-basic", a->punish_basic,
                   "basic training: press this reward (-1) when the agent begins a wrong action during the utterance "
                   "or the delay before the imposed action (default 0: never)")

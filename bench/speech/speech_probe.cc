@@ -60,6 +60,10 @@ struct Probe {
   std::vector<int> held;  // actions held this trial (once per action and trial, as cmd_teach)
   int assisted = 0;
   std::vector<int> trial_exec;  // every executed action of the current transfer trial
+  // A hint is being spoken; once a hold begins during it, the rest of the
+  // hint is not spoken (hint_cut), as cmd_teach's SayJudged.
+  bool in_hint = false;
+  bool hint_cut = false;
 
   void Tick(const float* samples, int imposed) {
     if (imposed == 0 && assist_left > 0 && expect > 0) {
@@ -93,6 +97,7 @@ struct Probe {
       assist_action = t.executed_action;
       held.push_back(t.executed_action);
       ++assisted;
+      if (in_hint) hint_cut = true;
     }
     last_executed = t.executed_action;
     if (csv.is_open()) {
@@ -119,6 +124,7 @@ struct Probe {
       if (carry.size() == static_cast<size_t>(kHopSamples)) {
         Tick(carry.data(), imposed);
         carry.clear();
+        if (hint_cut) return;
       }
     }
   }
@@ -132,6 +138,7 @@ struct Probe {
       std::fill(hop.begin(), hop.end(), 0.0f);
       for (size_t j = 0; j < static_cast<size_t>(kHopSamples) && i + j < pcm.size(); ++j) hop[j] = pcm[i + j];
       Tick(hop.data(), 0);
+      if (hint_cut) return;
     }
   }
   void Silence(int ticks, int imposed = 0) {
@@ -184,7 +191,7 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(-1, 0));
   app.add_flag("--assist", assist,
               "transfer training: when the agent begins the expected action on its own, impose it for the rest of "
-              "--action-ticks (the teacher holds the arm)");
+              "--action-ticks (the teacher holds the arm); a hint being spoken then is cut short (as sailctl teach)");
   app.add_option("--punish-basic", punish_basic,
                  "basic training: reward (-1) given when the agent begins a wrong action during the word or the delay")
       ->check(CLI::Range(-1, 0));
@@ -365,7 +372,13 @@ int main(int argc, char** argv) {
           skip = begun();
         }
         if (skip) ++hints_skipped;
-        else probe.Say(audio(h, s, rep));
+        else {
+          probe.in_hint = true;
+          probe.hint_cut = false;
+          probe.Say(audio(h, s, rep));
+          probe.in_hint = false;
+          probe.hint_cut = false;
+        }
         // The next hint as soon as the running action ends (cmd_teach's WaitActionEnd).
         bool seen = false;
         // An action begun (on its own, or after the hint) and already ended:

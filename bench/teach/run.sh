@@ -4,8 +4,9 @@
 #   bash bench/teach/run.sh basic|transfer20|chain20|table1-synth|table1-fsdd|unseen|ablations|extinction [OUT]
 # Env: SAIL_BIN (default build/release), SAIL_FSDD (default /work/shared/fsdd/recordings),
 #      SEEDS (transfer20, chain20: default 20; extinction, default 3), EPOCHS (table1, default 20;
-#      chain20, default 40), SET=session6 (table1-*, unseen, ablations: the session-6 transfer set
-#      below instead of the defaults; chain20 always uses it).
+#      chain20, default 40), SET=session6|session7|session8 (table1-*, unseen, ablations: that
+#      transfer set below instead of the defaults; chain20 always uses one, session8 unless SET
+#      names another).
 # Writes OUT/<experiment>/*.json and prints a table.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
@@ -51,12 +52,26 @@ s6_saild=(--param puq1.lookahead=1 --param puq2.lookahead=1 --param puq1.n_cap=3
   --param puq1.mu=0 --param puq2.mu=0 --param context.attention_in_action=1 --param value.blur_rival=1
   --param trees.l1.delta_x=4)
 s6_teach=(--hint-pause 0.2 --hint-wait 0.06 --punish-wrong -1 --punish-basic -1 --assist)
+# The session-7 set (docs/agent.md "Session 7"): the session-6 set with θ = 0.10
+# (the same teacher flags; since session 7 --assist also cuts a hint short when
+# the agent begins its action while the hint is spoken).
+s7_saild=("${s6_saild[@]}" --param value.theta=0.10)
+s7_teach=("${s6_teach[@]}")
+# The session-8 set (docs/agent.md "Session 8"): the session-7 set with a
+# 0.11 s (6-tick) wait before each hint instead of 0.06 s.
+s8_saild=("${s7_saild[@]}")
+s8_teach=(--hint-pause 0.2 --hint-wait 0.11 --punish-wrong -1 --punish-basic -1 --assist)
 set_saild=(); set_teach=()
 case "${SET:-}" in
   "") ;;
   session6) set_saild=("${s6_saild[@]}"); set_teach=("${s6_teach[@]}") ;;
-  *) echo "run.sh: unknown SET '${SET}' (known: session6)" >&2; exit 2 ;;
+  session7) set_saild=("${s7_saild[@]}"); set_teach=("${s7_teach[@]}") ;;
+  session8) set_saild=("${s8_saild[@]}"); set_teach=("${s8_teach[@]}") ;;
+  *) echo "run.sh: unknown SET '${SET}' (known: session6, session7, session8)" >&2; exit 2 ;;
 esac
+# chain20 uses a transfer set always: the one named, else session 8's.
+chain_saild=("${s8_saild[@]}"); chain_teach=("${s8_teach[@]}")
+if [ -n "${SET:-}" ]; then chain_saild=("${set_saild[@]}"); chain_teach=("${set_teach[@]}"); fi
 
 words=one,two,three,four,start
 basic4=one=1,two=2,three=3,four=4
@@ -81,14 +96,14 @@ case "$exp" in
     echo "whole chain (C.R.4 = 1 in the last epoch) in $full of $n runs"
     ;;
   chain20)
-    # Issue 7 item 2 with the session-6 set: 20 independent runs, each on its
+    # Issue 7 item 2 with a transfer set (session 8's unless SET names one): 20 independent runs, each on its
     # own one-speaker corpus (seed S) and a fresh daemon.
     n=${SEEDS:-20}; full=0; trials=0
     printf '%-5s %-8s %-8s %s\n' seed basic assisted "C.R.1..4 in the last transfer epoch (3 test trials)"
     for s in $(seq 1 "$n"); do
       c=$(synth "chain-s$s" --speakers 1 --reps 6 --words $words --seed "$s")
-      teach "$out/seed$s.json" "${s6_saild[@]}" -- --corpus "$c" --basic $basic4 --composite start=one+two+three+four \
-        --train-reps 0,1,2 --test-reps 3,4,5 --transfer-epochs "${EPOCHS:-40}" "${s6_teach[@]}" --silence-test 10
+      teach "$out/seed$s.json" "${chain_saild[@]}" -- --corpus "$c" --basic $basic4 --composite start=one+two+three+four \
+        --train-reps 0,1,2 --test-reps 3,4,5 --transfer-epochs "${EPOCHS:-40}" "${chain_teach[@]}" --silence-test 10
       printf '%-5s %-8s %-8s %s\n' "$s" "$(jq .basic.accuracy "$out/seed$s.json")" \
         "$(jq '.transfer.epochs[-1].assisted' "$out/seed$s.json")" \
         "$(jq -c '.transfer.epochs[-1].cr | map(. * 100 | round / 100)' "$out/seed$s.json")"
@@ -116,7 +131,7 @@ case "$exp" in
     c=$(synth s1 --speakers 1 --reps 8 --words $words --seed 1)
     for ab in none ptree attention level2 ihdr; do
       fl=(); [ "$ab" = none ] || fl=(--ablate "$ab")
-      if [ "${SET:-}" = session6 ]; then
+      if [ -n "${SET:-}" ]; then
         teach "$out/$ab.json" "${fl[@]}" "${set_saild[@]}" -- --corpus "$c" --basic $basic4 \
           --composite start=one+two+three+four --train-reps 0,1,2 --test-reps 3,4,5,6,7 \
           --transfer-epochs "${EPOCHS:-40}" --seed 1 --silence-test 10 "${set_teach[@]}"

@@ -26,11 +26,12 @@ constexpr int kMaxSilenceFires = 0;
 constexpr int kMaxWrongActions = 1;
 constexpr double kMinCr1 = 0.5;
 constexpr double kMinCr2 = 0.5;
-// AssistedTransferReachesTheSecondLink (measured: see the test).
+// AssistedTransferReachesTheWholeChain (measured: see the test).
 constexpr double kAssistMinAccuracy = 0.75;
 constexpr double kAssistMinCr1 = 0.5;
 constexpr double kAssistMinCr2 = 0.5;
 constexpr double kAssistMinCr3 = 0.5;
+constexpr double kAssistMinCr4 = 0.5;
 
 struct TeachRun {
   json j;
@@ -114,19 +115,20 @@ TEST(TeachEndToEndTest, TransferOnTheBuiltInCorpus) {
   std::filesystem::remove_all(t.dir);
 }
 
-// The session-6 transfer set (docs/agent.md "Session 6"): the look-ahead
-// knobs plus value.blur_rival and trees.l1.delta_x = 4, and a teacher that
-// holds the arm in an action the agent began as expected (--assist),
+// The session-8 transfer set (docs/agent.md "Sessions 6 to 8"): the look-ahead
+// knobs plus value.blur_rival, trees.l1.delta_x = 4 and θ = 0.10, and a
+// teacher that holds the arm in an action the agent began as expected
+// (--assist, which also cuts a hint short once it holds),
 // punishes wrong onsets in both phases, and does not speak a hint whose
-// action already ran. Asserts what the run shows through the real daemon
+// action already ran or begins within 0.11 s. Asserts what the run shows through the real daemon
 // (thresholds below the measured figures, docs/experiments.md "CI run") and
 // that the teacher's JSON reports the holds and presses.
-TEST(TeachEndToEndTest, AssistedTransferReachesTheSecondLink) {
+TEST(TeachEndToEndTest, AssistedTransferReachesTheWholeChain) {
   const TeachRun t = RunTeach(
       {"--param", "puq1.lookahead=1", "--param", "puq2.lookahead=1", "--param", "puq1.n_cap=3000", "--param",
        "puq2.n_cap=3000", "--param", "puq1.mu=0", "--param", "puq2.mu=0", "--param", "context.attention_in_action=1",
-       "--param", "value.blur_rival=1", "--param", "trees.l1.delta_x=4"},
-      {"--transfer-epochs", "12", "--hint-pause", "0.2", "--hint-wait", "0.06", "--punish-wrong", "-1",
+       "--param", "value.blur_rival=1", "--param", "trees.l1.delta_x=4", "--param", "value.theta=0.10"},
+      {"--transfer-epochs", "12", "--hint-pause", "0.2", "--hint-wait", "0.11", "--punish-wrong", "-1",
        "--punish-basic", "-1", "--assist"});
   ASSERT_TRUE(t.j.is_object()) << t.out;
   EXPECT_GE(t.j["basic"]["accuracy"].get<double>(), kAssistMinAccuracy) << t.out;
@@ -139,15 +141,17 @@ TEST(TeachEndToEndTest, AssistedTransferReachesTheSecondLink) {
   EXPECT_GT(assisted, 0) << "the teacher held the arm at least once" << t.out;
   // Best of the last three epochs: each has only 2 test trials, and single
   // epochs collapse and recover (measured: see docs/experiments.md "CI run").
-  double cr1 = 0, cr2 = 0, cr3 = 0;
+  double cr1 = 0, cr2 = 0, cr3 = 0, cr4 = 0;
   for (size_t i = epochs.size() - 3; i < epochs.size(); ++i) {
     cr1 = std::max(cr1, epochs[i]["cr"][0].get<double>());
     cr2 = std::max(cr2, epochs[i]["cr"][1].get<double>());
     cr3 = std::max(cr3, epochs[i]["cr"][2].get<double>());
+    cr4 = std::max(cr4, epochs[i]["cr"][3].get<double>());
   }
   EXPECT_GE(cr1, kAssistMinCr1) << t.out;
   EXPECT_GE(cr2, kAssistMinCr2) << t.out;
   EXPECT_GE(cr3, kAssistMinCr3) << t.out;
+  EXPECT_GE(cr4, kAssistMinCr4) << t.out;
   std::printf("assisted transfer: C.R.1/C.R.2/C.R.3/C.R.4 per epoch:");
   for (const json& e : epochs) {
     std::printf(" %.2f/%.2f/%.2f/%.2f", e["cr"][0].get<double>(), e["cr"][1].get<double>(), e["cr"][2].get<double>(),
