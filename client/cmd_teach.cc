@@ -65,6 +65,10 @@ struct TeachArgs {
   // Transfer training: reward (-1) pressed when the agent begins an action
   // that is neither the chain's expected one nor the one after it (0: never).
   int punish_wrong = 0;
+  // With punish_wrong: the one after the expected action is exempt only once
+  // the expected one has begun; before that its onset skips the expected
+  // action and is punished too (sim::ExemptNext).
+  bool punish_skip = false;
   // Transfer training: when the agent begins the expected action (or, after
   // that, the next one) on its own, hold the arm in it for the rest of
   // action_ticks (the teacher completes what the agent started). A hint
@@ -184,6 +188,7 @@ class Teacher {
   int punished_ = 0;                          // this epoch (--punish-wrong, --punish-basic)
   int assisted_ = 0;                          // this transfer epoch (--assist)
   std::vector<int> held_;                     // --assist: actions held (or run to full length) this trial
+  size_t element_from_ = 0;                   // this trial: where the expected action's onset is looked for
   // What Judge does in the current phase: the reward pressed on a wrong onset
   // (0: none) and whether --assist holds the arm.
   int press_ = 0;
@@ -320,7 +325,8 @@ void Teacher::WaitActionEnd(int max_ticks, std::vector<int>* executed) {
 }
 
 bool Teacher::Judge(const std::vector<int>& trial, size_t* seen, int expect, int next) {
-  const bool wrong = sim::HasWrongOnset(trial, *seen, expect, next);
+  const bool wrong =
+      sim::HasWrongOnset(trial, *seen, expect, sim::ExemptNext(trial, element_from_, expect, next, a_.punish_skip));
   bool hold = false;
   if (assist_now_ && expect > 0) {
     const size_t at = sim::FindAssistOnset(trial, *seen, expect, next, held_);
@@ -421,6 +427,7 @@ void Teacher::TransferEpoch(int epoch) {
     std::vector<int> ex;
     size_t seen = 0;
     held_.clear();
+    element_from_ = 0;
     SayJudged(Audio(Entry(it.c->label, it.speaker, it.rep)), &ex, &seen, chain.front(), next_of(0));
     // The paper keeps consecutive commands "well separated" (its footnote
     // 2): a hint spoken with no pause after the command is, in the 30-frame
@@ -452,6 +459,7 @@ void Teacher::TransferEpoch(int epoch) {
           Judge(trial, &seen, want, next_of(i));
           const size_t at = sim::FindOnset(trial, element_from, want);
           element_from = at + 1;
+          element_from_ = element_from;
           continue;
         }
       }
@@ -464,6 +472,7 @@ void Teacher::TransferEpoch(int epoch) {
       Judge(trial, &seen, want, next_of(i));
       const size_t at = sim::FindOnset(trial, element_from, want);
       element_from = at != sim::kNoOnset ? at + 1 : trial.size();
+      element_from_ = element_from;
     }
     ++tried_;
     if (sim::FirstOnsetAction(ex, 0) == it.c->chain.front()) ++correct_;
@@ -857,6 +866,9 @@ void RegisterTeachCommand(CLI::App& app, Context& ctx) {
                   "transfer training: press this reward (-1) when the agent begins an action that is neither the "
                   "chain's next nor the one after it (default 0: never)")
       ->check(CLI::Range(-1, 0));
+  cmd->add_flag("--punish-skip", a->punish_skip,
+               "with --punish-wrong: the action after the expected one is punished too while the expected one has "
+               "not begun (it skips it)");
   cmd->add_flag("--assist", a->assist,
                "transfer training: when the agent begins the expected action (or, after it, the next one) on its "
                "own, hold the arm in it for the rest of --action-ticks (once per action and trial); a hint being "

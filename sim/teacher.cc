@@ -193,6 +193,12 @@ size_t FindOnset(std::span<const int> executed, size_t from, int action) {
   return kNoOnset;
 }
 
+int ExemptNext(std::span<const int> executed, size_t element_from, int expect, int next, bool skip_rule) {
+  if (!skip_rule || next == 0 || expect <= 0) return next;
+  const size_t from = std::min(element_from, executed.size());
+  return FindOnset(executed, from, expect) != kNoOnset ? next : 0;
+}
+
 size_t FindAssistOnset(std::span<const int> executed, size_t from, int expect, int next,
                        std::span<const int> held) {
   auto is_held = [&](int a) { return std::find(held.begin(), held.end(), a) != held.end(); };

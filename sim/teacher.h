@@ -96,6 +96,13 @@ int ChainPrefix(std::span<const int> sequence, std::span<const int> chain);
 // neither `expect` nor `next`. REQUIRES: from <= executed.size().
 bool HasWrongOnset(std::span<const int> executed, size_t from, int expect, int next);
 
+// The `next` that HasWrongOnset should exempt under the --punish-skip rule:
+// an early onset of the action after the expected one is anticipation only
+// once the expected one has begun (an onset of `expect` at or after
+// `element_from`); before that it skips the expected action and is wrong, so
+// this returns 0. Without skip_rule it returns `next` unchanged.
+int ExemptNext(std::span<const int> executed, size_t element_from, int expect, int next, bool skip_rule);
+
 // "No such onset": what FindOnset and FindAssistOnset return when there is none.
 inline constexpr size_t kNoOnset = static_cast<size_t>(-1);
 

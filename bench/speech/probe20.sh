@@ -1,12 +1,12 @@
 #!/usr/bin/env bash
 # The in-process chain sweep of docs/agent.md (sessions 6-8): speech_probe's
 # transfer curriculum on 20 one-speaker built-in corpora (seeds 1..SEEDS), a
-# continuous sample stream, 40 transfer epochs, the session-8 transfer set
-# unless SET names another (session7, session6). Extra arguments go to every speech_probe run (e.g.
+# continuous sample stream, 40 transfer epochs, the session-10 transfer set
+# unless SET names another (session8, session7, session6). Extra arguments go to every speech_probe run (e.g.
 # --param value.theta=0.095, --seed 2 for another teacher seed).
 #   bash bench/speech/probe20.sh OUT [speech_probe args...]
 # Env: SAIL_BIN (default build/release), SEEDS (20), EPOCHS (40), PAR (2
-#      runs at once), SET (session8|session7|session6).
+#      runs at once), SET (session10|session8|session7|session6).
 # Writes OUT/seedS.txt (speech_probe's output) and prints, per corpus, the
 # basic accuracy and the last epoch's C.R.1..4, then the sums the tables use:
 # whole-chain test trials of the last epoch (and the runs with all three),
@@ -26,11 +26,12 @@ mkdir -p "$out/corpus"
 flags=(--param puq1.lookahead=1 --param puq2.lookahead=1 --param puq1.n_cap=3000 --param puq2.n_cap=3000
   --param puq1.mu=0 --param puq2.mu=0 --param context.attention_in_action=1 --param value.blur_rival=1
   --param trees.l1.delta_x=4 --hint-pause 0.2 --punish-wrong -1 --punish-basic -1 --assist)
-case "${SET:-session8}" in
+case "${SET:-session10}" in
+  session10) flags+=(--param value.theta=0.10 --hint-wait 6 --param attention.salience_floor=0.3 --punish-skip) ;;
   session8) flags+=(--param value.theta=0.10 --hint-wait 6) ;;
   session7) flags+=(--param value.theta=0.10 --hint-wait 3) ;;
   session6) flags+=(--hint-wait 3) ;;
-  *) echo "probe20.sh: unknown SET '${SET}' (known: session6, session7, session8)" >&2; exit 2 ;;
+  *) echo "probe20.sh: unknown SET '${SET}' (known: session6, session7, session8, session10)" >&2; exit 2 ;;
 esac
 
 # An argument given on the command line replaces the set's flag of that name
@@ -41,7 +42,7 @@ i=0
 while [ $i -lt ${#flags[@]} ]; do
   f=${flags[$i]}
   if [ "$f" = --param ]; then kept+=("$f" "${flags[$((i + 1))]}"); i=$((i + 2)); continue; fi
-  takes=1; [ "$f" = --assist ] && takes=0
+  takes=1; case "$f" in --assist|--punish-skip) takes=0 ;; esac
   if [[ "$given" != *" $f "* ]]; then kept+=("${flags[@]:$i:$((takes + 1))}"); fi
   i=$((i + takes + 1))
 done

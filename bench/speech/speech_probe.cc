@@ -52,6 +52,10 @@ struct Probe {
   int pending_reward = 0;
   int last_executed = 0;
   int punished = 0;
+  // --punish-skip (as sailctl teach): where the expected action's onset is
+  // looked for in trial_exec.
+  bool punish_skip = false;
+  size_t elem_from = 0;
   // --assist: when the agent begins the expected action on its own, the
   // teacher holds the arm for the rest of --action-ticks.
   int assist_ticks = 0;
@@ -86,7 +90,8 @@ struct Probe {
     executed.push_back(t.executed_action);
     trial_exec.push_back(t.executed_action);
     const int pair[2] = {last_executed, t.executed_action};
-    if (punish != 0 && expect >= 0 && sail::sim::HasWrongOnset(pair, 1, expect, expect_next)) {
+    const int exempt = sail::sim::ExemptNext(trial_exec, elem_from, expect, expect_next, punish_skip);
+    if (punish != 0 && expect >= 0 && sail::sim::HasWrongOnset(pair, 1, expect, exempt)) {
       pending_reward = punish;
       ++punished;
     }
@@ -171,6 +176,7 @@ int main(int argc, char** argv) {
   int hints_skipped = 0;
   int punish_wrong = 0;
   bool assist = false;
+  bool punish_skip = false;
   int punish_basic = 0;
   bool probe_aligned = false;
   std::string corpus_dir, basic_spec, train_list = "0,1,2", test_list = "3,4,5", speakers_list, csv_path;
@@ -189,6 +195,9 @@ int main(int argc, char** argv) {
   app.add_option("--punish-wrong", punish_wrong,
                  "transfer training: reward (-1) given when the agent begins an action other than the chain's next")
       ->check(CLI::Range(-1, 0));
+  app.add_flag("--punish-skip", punish_skip,
+              "with --punish-wrong: the action after the expected one is punished too while the expected one has not "
+              "begun (as sailctl teach)");
   app.add_flag("--assist", assist,
               "transfer training: when the agent begins the expected action on its own, impose it for the rest of "
               "--action-ticks (the teacher holds the arm); a hint being spoken then is cut short (as sailctl teach)");
@@ -246,6 +255,7 @@ int main(int argc, char** argv) {
   auto agent = sail::engine::Agent::Open(cfg);
   if (!agent.ok()) die(agent.status());
   Probe probe;
+  probe.punish_skip = punish_skip;
   probe.agent = std::move(agent).value();
   probe.continuous = !probe_aligned;
   if (!csv_path.empty()) {
@@ -349,6 +359,7 @@ int main(int argc, char** argv) {
       probe.held.clear();
       probe.assist_left = 0;
       size_t elem_from = 0;
+      probe.elem_from = 0;
       probe.Say(audio(c.label, s, rep));
       probe.executed.clear();
       probe.Silence(static_cast<int>(hint_pause * kSampleRate / kHopSamples));
@@ -392,6 +403,7 @@ int main(int argc, char** argv) {
         }
         const size_t at = sail::sim::FindOnset(probe.trial_exec, elem_from, c.chain[hi]);
         elem_from = at != sail::sim::kNoOnset ? at + 1 : probe.trial_exec.size();
+        probe.elem_from = elem_from;
       }
       probe.expect = 0;
       probe.expect_next = 0;

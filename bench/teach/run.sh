@@ -4,9 +4,9 @@
 #   bash bench/teach/run.sh basic|transfer20|chain20|table1-synth|table1-fsdd|unseen|ablations|extinction [OUT]
 # Env: SAIL_BIN (default build/release), SAIL_FSDD (default /work/shared/fsdd/recordings),
 #      SEEDS (transfer20, chain20: default 20; extinction, default 3), EPOCHS (table1, default 20;
-#      chain20, default 40), SET=session6|session7|session8 (table1-*, unseen, ablations: that
-#      transfer set below instead of the defaults; chain20 always uses one, session8 unless SET
-#      names another).
+#      chain20, default 40), SET=session6|session7|session8|session10 (table1-*, unseen,
+#      ablations: that transfer set below instead of the defaults; chain20 always uses one,
+#      session10 unless SET names another).
 # Writes OUT/<experiment>/*.json and prints a table.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
@@ -61,16 +61,23 @@ s7_teach=("${s6_teach[@]}")
 # 0.11 s (6-tick) wait before each hint instead of 0.06 s.
 s8_saild=("${s7_saild[@]}")
 s8_teach=(--hint-pause 0.2 --hint-wait 0.11 --punish-wrong -1 --punish-basic -1 --assist)
+# The session-10 set (docs/agent.md "Session 10"): the session-8 set with the
+# attention's salience floor at 0.3 (in silence after an action neither
+# channel is zeroed) and a teacher that also punishes a skip of the expected
+# action (--punish-skip).
+s10_saild=("${s8_saild[@]}" --param attention.salience_floor=0.3)
+s10_teach=("${s8_teach[@]}" --punish-skip)
 set_saild=(); set_teach=()
 case "${SET:-}" in
   "") ;;
   session6) set_saild=("${s6_saild[@]}"); set_teach=("${s6_teach[@]}") ;;
   session7) set_saild=("${s7_saild[@]}"); set_teach=("${s7_teach[@]}") ;;
   session8) set_saild=("${s8_saild[@]}"); set_teach=("${s8_teach[@]}") ;;
-  *) echo "run.sh: unknown SET '${SET}' (known: session6, session7, session8)" >&2; exit 2 ;;
+  session10) set_saild=("${s10_saild[@]}"); set_teach=("${s10_teach[@]}") ;;
+  *) echo "run.sh: unknown SET '${SET}' (known: session6, session7, session8, session10)" >&2; exit 2 ;;
 esac
-# chain20 uses a transfer set always: the one named, else session 8's.
-chain_saild=("${s8_saild[@]}"); chain_teach=("${s8_teach[@]}")
+# chain20 uses a transfer set always: the one named, else session 10's.
+chain_saild=("${s10_saild[@]}"); chain_teach=("${s10_teach[@]}")
 if [ -n "${SET:-}" ]; then chain_saild=("${set_saild[@]}"); chain_teach=("${set_teach[@]}"); fi
 
 words=one,two,three,four,start

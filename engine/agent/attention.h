@@ -10,7 +10,9 @@
 // the onset of the next utterance and the hint of Fig. 13 is never heard.
 // Winner-take-all: action sensation wins iff e_action > e_audio (ties go to
 // audition, the external channel); the owner zeroes the losing channel in the
-// last context and senses the choice in the next frame.
+// last context and senses the choice in the next frame. With a salience floor
+// (AttentionParams::salience_floor > 0) a tick on which both eligibilities are
+// below it is not salient(): the owner then zeroes neither channel.
 //
 // Thread-safety: none. Deterministic (double arithmetic).
 #ifndef SAIL_ENGINE_AGENT_ATTENTION_H_
@@ -34,6 +36,11 @@ class IntermodalAttention {
   double eligibility_audio() const noexcept { return e_audio_; }
   double eligibility_action() const noexcept { return e_action_; }
   Winner winner() const noexcept { return winner_; }
+  // Whether the last Update found a salient channel (always true with the
+  // floor at 0). Derived from the eligibilities, so it adds no state.
+  bool salient() const noexcept {
+    return p_.salience_floor <= 0 || e_audio_ >= p_.salience_floor || e_action_ >= p_.salience_floor;
+  }
 
   void HashState(Hasher& h) const;
   // The two tracks, eligibilities and winner as bytes, and back. LoadState

@@ -181,7 +181,10 @@ Status TwoLevelCore::Tick(const CoreInput& in, CoreTelemetry* out) {
   const std::span<const float> ctx = window_.vector();
   std::copy(ctx.begin(), ctx.end(), x1_.begin());
   const int attended = ablate_.attention ? 0 : static_cast<int>(winner);
-  if (!ablate_.attention) {
+  // Below the salience floor nothing changed lately in either channel: hiding
+  // one of them would only hide the action that just ended (docs/agent.md
+  // "Session 10").
+  if (!ablate_.attention && attention_.salient()) {
     audio::ZeroChannel(window_.layout(), x1_,
                        winner == IntermodalAttention::kAction ? audio::Channel::kAudition
                                                               : audio::Channel::kAction);

@@ -57,6 +57,9 @@ Status ValidateParams(const AgentParams& p) {
   if (!(p.attention.beta_mean > 0 && p.attention.beta_mean <= 1)) return bad("attention.beta_mean");
   if (!(p.attention.audio_scale > 0)) return bad("attention.audio_scale");
   if (!(p.attention.action_scale > 0)) return bad("attention.action_scale");
+  if (!(p.attention.salience_floor >= 0 && std::isfinite(p.attention.salience_floor))) {
+    return bad("attention.salience_floor");
+  }
   const ContextParams& c = p.context;
   for (double g : {c.audio_gain, c.reward_gain, c.action_gain, c.attention_gain, c.mfcc_scale}) {
     if (!(g >= 0 && std::isfinite(g))) return bad("context gains");
@@ -96,6 +99,7 @@ std::vector<std::pair<std::string, FieldPtr>> Fields(AgentParams& p) {
   f.emplace_back("value.inherit", &p.value.inherit);
   f.emplace_back("value.r_action_floor", &p.value.r_action_floor);
   f.emplace_back("attention.beta", &p.attention.beta);
+  f.emplace_back("attention.salience_floor", &p.attention.salience_floor);
   f.emplace_back("attention.beta_mean", &p.attention.beta_mean);
   f.emplace_back("attention.audio_scale", &p.attention.audio_scale);
   f.emplace_back("attention.action_scale", &p.attention.action_scale);
@@ -205,6 +209,10 @@ void HashParams(const AgentParams& p, Hasher& h) {
   if (p.value.blur_rival != 0) {
     h.UpdateString("blur_rival");
     h.UpdateI64(p.value.blur_rival);
+  }
+  if (p.attention.salience_floor != 0) {
+    h.UpdateString("salience_floor");
+    h.UpdateF64(p.attention.salience_floor);
   }
   h.UpdateI64(p.primed.capacity);
   h.UpdateI64(p.primed.sensation_blocks);

@@ -109,6 +109,12 @@ struct AttentionParams {
   double beta_mean = 0.3;    // forgetting rate of the mean m̄ the deviation is taken from (~3 frames)
   double audio_scale = 1.0;  // e_audio = σ_audio / audio_scale
   double action_scale = 1.0; // e_action = σ_action / action_scale
+  // Salience floor (session 10): when both eligibilities are below it, neither
+  // channel has changed lately (silence after an action ended), nothing is
+  // salient and neither channel is zeroed in the context, so the trees see the
+  // action that just ended. 0: off (the paper's rule: the loser is always
+  // zeroed). The transfer sets use 0.3 (docs/agent.md "Session 10").
+  double salience_floor = 0.0;
 };
 
 // The gains of the context blocks (the paper's context is the raw concatenation;

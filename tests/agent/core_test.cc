@@ -103,6 +103,69 @@ TEST(AttentionTest, TreesSeeTheLosingChannelZeroed) {
   EXPECT_GT(audio::ChannelNorm(layout, ctx, audio::Channel::kAudition), 0.0);
 }
 
+// attention.salience_floor (session 10): a tick on which neither channel's
+// eligibility reaches the floor zeroes neither channel, so in the silence
+// after an action the context still shows it; on a salient tick the loser is
+// zeroed as before. With the floor at 0 the action is hidden once audition
+// wins back in that silence.
+TEST(AttentionTest, BelowTheSalienceFloorNeitherChannelIsZeroed) {
+  const double kFloor = 0.5;
+  for (double floor : {0.0, kFloor}) {
+    Options o;
+    o.ablate.ihdr = true;
+    o.params.attention.salience_floor = floor;
+    Harness h(o);
+    ASSERT_TRUE(h.ok());
+    const audio::ContextLayout layout = h.core().layout();
+    h.Silence(40);
+    h.Play(Pattern::Make(1));
+    h.Impose(1);
+    // The agent may go on with the action by itself for a while.
+    for (int t = 0; t < kGapTicks && h.log().back().executed_action != 0; ++t) h.Silence(1);
+    ASSERT_EQ(h.log().back().executed_action, 0);
+    size_t last_action = h.now();
+    while (last_action > 0 && h.log()[last_action - 1].executed_action == 0) --last_action;
+    // A short sound after the action: audition wins, and it stays fresher
+    // than the action in the silence that follows.
+    h.Play(Pattern::Make(2));
+    int quiet = 0, in_window = 0, hidden = 0;
+    for (int t = 0; t < audio::ContextLayout::kFrames; ++t) {
+      h.Silence(1);
+      const CoreTelemetry& e = h.log().back();
+      ASSERT_EQ(e.executed_action, 0) << "tick " << t;
+      const auto ctx = h.core().last_context();
+      const double action = audio::ChannelNorm(layout, ctx, audio::Channel::kAction);
+      const bool salient = floor == 0 || e.eligibility_audio >= floor || e.eligibility_action >= floor;
+      // A frame senses the action of the tick before; the window holds 30 frames.
+      const bool visible = h.now() - last_action < static_cast<size_t>(audio::ContextLayout::kFrames) - 1;
+      if (!salient) {
+        ++quiet;
+        if (visible) {
+          EXPECT_GT(action, 0.0) << "a quiet tick hides the action that ended (tick " << t << ")";
+        }
+      } else if (e.attention == 0) {
+        EXPECT_EQ(action, 0.0) << "a salient tick keeps the loser (tick " << t << ")";
+      } else {
+        EXPECT_EQ(audio::ChannelNorm(layout, ctx, audio::Channel::kAudition), 0.0) << "tick " << t;
+      }
+      if (visible) {
+        ++in_window;
+        if (action == 0.0) ++hidden;
+      }
+    }
+    std::printf("salience floor %.1f: %d quiet ticks; the action hidden on %d of the %d ticks it was in the window\n",
+                floor, quiet, hidden, in_window);
+    ASSERT_GT(in_window, 0);
+    if (floor == 0) {
+      EXPECT_EQ(quiet, 0);
+      EXPECT_EQ(hidden, in_window);  // audition wins in the silence and zeroes the action
+    } else {
+      EXPECT_GT(quiet, 0);
+      EXPECT_EQ(hidden, 0);
+    }
+  }
+}
+
 // context.action_history = 1: when action 2 directly follows action 1, the
 // context shows only action 2's run (action 1's frames lose their action
 // channel); a window holding a single run is exactly the unmasked one.

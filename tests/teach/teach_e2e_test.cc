@@ -115,21 +115,23 @@ TEST(TeachEndToEndTest, TransferOnTheBuiltInCorpus) {
   std::filesystem::remove_all(t.dir);
 }
 
-// The session-8 transfer set (docs/agent.md "Sessions 6 to 8"): the look-ahead
-// knobs plus value.blur_rival, trees.l1.delta_x = 4 and θ = 0.10, and a
-// teacher that holds the arm in an action the agent began as expected
-// (--assist, which also cuts a hint short once it holds),
-// punishes wrong onsets in both phases, and does not speak a hint whose
-// action already ran or begins within 0.11 s. Asserts what the run shows through the real daemon
+// The session-10 transfer set (docs/agent.md "Sessions 6 to 8", "Session 10"):
+// the look-ahead knobs plus value.blur_rival, trees.l1.delta_x = 4, θ = 0.10
+// and the attention's salience floor 0.3, and a teacher that holds the arm in
+// an action the agent began as expected (--assist, which also cuts a hint
+// short once it holds), punishes wrong onsets in both phases and a skip of the
+// expected action (--punish-skip), and does not speak a hint whose action
+// already ran or begins within 0.11 s. Asserts what the run shows through the real daemon
 // (thresholds below the measured figures, docs/experiments.md "CI run") and
 // that the teacher's JSON reports the holds and presses.
 TEST(TeachEndToEndTest, AssistedTransferReachesTheWholeChain) {
   const TeachRun t = RunTeach(
       {"--param", "puq1.lookahead=1", "--param", "puq2.lookahead=1", "--param", "puq1.n_cap=3000", "--param",
        "puq2.n_cap=3000", "--param", "puq1.mu=0", "--param", "puq2.mu=0", "--param", "context.attention_in_action=1",
-       "--param", "value.blur_rival=1", "--param", "trees.l1.delta_x=4", "--param", "value.theta=0.10"},
+       "--param", "value.blur_rival=1", "--param", "trees.l1.delta_x=4", "--param", "value.theta=0.10", "--param",
+       "attention.salience_floor=0.3"},
       {"--transfer-epochs", "12", "--hint-pause", "0.2", "--hint-wait", "0.11", "--punish-wrong", "-1",
-       "--punish-basic", "-1", "--assist"});
+       "--punish-basic", "-1", "--assist", "--punish-skip"});
   ASSERT_TRUE(t.j.is_object()) << t.out;
   EXPECT_GE(t.j["basic"]["accuracy"].get<double>(), kAssistMinAccuracy) << t.out;
   EXPECT_EQ(t.j["basic"]["silence_fires"].get<int>(), 0) << t.out;

@@ -75,6 +75,24 @@ TEST(TeacherScoringTest, WrongOnsetIsAnActionStartOutsideExpectAndNext) {
   EXPECT_FALSE(HasWrongOnset(std::vector<int>{0, 0, 0}, 0, 0, 0));
 }
 
+// --punish-skip: the action after the expected one is anticipation only once
+// the expected one has begun within the current chain element.
+TEST(TeacherScoringTest, SkipRuleExemptsTheNextActionOnlyAfterTheExpectedOne) {
+  const std::vector<int> skip = {0, 0, 3, 3};       // 3 while 2 is expected and has not begun
+  const std::vector<int> early = {0, 2, 2, 3, 3};   // 3 begun at the end of 2: anticipation
+  EXPECT_EQ(ExemptNext(skip, 0, 2, 3, false), 3);  // without the rule: always exempt
+  EXPECT_EQ(ExemptNext(skip, 0, 2, 3, true), 0);
+  EXPECT_TRUE(HasWrongOnset(skip, 0, 2, ExemptNext(skip, 0, 2, 3, true)));
+  EXPECT_FALSE(HasWrongOnset(skip, 0, 2, ExemptNext(skip, 0, 2, 3, false)));
+  EXPECT_EQ(ExemptNext(early, 0, 2, 3, true), 3);
+  EXPECT_FALSE(HasWrongOnset(early, 0, 2, ExemptNext(early, 0, 2, 3, true)));
+  // An onset of 2 before element_from belongs to an earlier element: 3 skips this one's 2.
+  EXPECT_EQ(ExemptNext(early, 2, 2, 3, true), 0);
+  EXPECT_EQ(ExemptNext(early, 99, 2, 3, true), 0);  // element_from past the end is clamped
+  EXPECT_EQ(ExemptNext(skip, 0, 2, 0, true), 0);    // no next action: nothing to exempt
+  EXPECT_EQ(ExemptNext(skip, 0, 0, 0, true), 0);    // after the chain
+}
+
 TEST(TeacherScoringTest, FindOnsetSeesOnlyStartsFromTheGivenTick) {
   const std::vector<int> ex = {0, 1, 1, 0, 2, 2, 1, 0};
   EXPECT_EQ(FindOnset(ex, 0, 1), 1u);
