@@ -443,23 +443,21 @@ void Teacher::TransferEpoch(int epoch) {
     // the wait, is not spoken.
     std::vector<int> trial = ex;
     const int hint_wait = static_cast<int>(std::lround(a_.hint_wait / kTickSeconds));
-    size_t element_from = 0;  // where the current chain element's onset is looked for
     for (size_t i = 0; i < it.c->hints.size(); ++i) {
       const int want = chain[i];
       if (hint_wait > 0) {
-        bool began = sim::FindOnset(trial, element_from, want) != sim::kNoOnset;
+        bool began = sim::FindOnset(trial, element_from_, want) != sim::kNoOnset;
         for (int t = 0; t < hint_wait && !began; ++t) {
           SilenceTicks(1, &trial);
           Judge(trial, &seen, want, next_of(i));
-          began = sim::FindOnset(trial, element_from, want) != sim::kNoOnset;
+          began = sim::FindOnset(trial, element_from_, want) != sim::kNoOnset;
         }
         if (began) {
           ++hints_skipped_;
           if (trial.back() == want) WaitActionEndJudged(wait, &trial, &seen, want, next_of(i));
           Judge(trial, &seen, want, next_of(i));
-          const size_t at = sim::FindOnset(trial, element_from, want);
-          element_from = at + 1;
-          element_from_ = element_from;
+          const size_t at = sim::FindOnset(trial, element_from_, want);
+          element_from_ = at + 1;
           continue;
         }
       }
@@ -467,12 +465,11 @@ void Teacher::TransferEpoch(int epoch) {
       SayJudged(Audio(Entry(it.c->hints[i], it.speaker, it.rep)), &trial, &seen, want, next_of(i), true);
       // An action begun and ended during the hint is over: waiting for the
       // end of one would wait out the whole gap.
-      const size_t began_at = sim::FindOnset(trial, element_from, want);
+      const size_t began_at = sim::FindOnset(trial, element_from_, want);
       if (began_at == sim::kNoOnset || trial.back() == want) WaitActionEndJudged(wait, &trial, &seen, want, next_of(i));
       Judge(trial, &seen, want, next_of(i));
-      const size_t at = sim::FindOnset(trial, element_from, want);
-      element_from = at != sim::kNoOnset ? at + 1 : trial.size();
-      element_from_ = element_from;
+      const size_t at = sim::FindOnset(trial, element_from_, want);
+      element_from_ = at != sim::kNoOnset ? at + 1 : trial.size();
     }
     ++tried_;
     if (sim::FirstOnsetAction(ex, 0) == it.c->chain.front()) ++correct_;

@@ -52,8 +52,8 @@ struct Probe {
   int pending_reward = 0;
   int last_executed = 0;
   int punished = 0;
-  // --punish-skip (as sailctl teach): where the expected action's onset is
-  // looked for in trial_exec.
+  // --punish-skip (as sailctl teach), and where the current chain element's
+  // onset is looked for in trial_exec.
   bool punish_skip = false;
   size_t elem_from = 0;
   // --assist: when the agent begins the expected action on its own, the
@@ -90,8 +90,9 @@ struct Probe {
     executed.push_back(t.executed_action);
     trial_exec.push_back(t.executed_action);
     const int pair[2] = {last_executed, t.executed_action};
-    const int exempt = sail::sim::ExemptNext(trial_exec, elem_from, expect, expect_next, punish_skip);
-    if (punish != 0 && expect >= 0 && sail::sim::HasWrongOnset(pair, 1, expect, exempt)) {
+    if (punish != 0 && expect >= 0 &&
+        sail::sim::HasWrongOnset(pair, 1, expect,
+                                 sail::sim::ExemptNext(trial_exec, elem_from, expect, expect_next, punish_skip))) {
       pending_reward = punish;
       ++punished;
     }
@@ -358,7 +359,6 @@ int main(int argc, char** argv) {
       probe.trial_exec.clear();
       probe.held.clear();
       probe.assist_left = 0;
-      size_t elem_from = 0;
       probe.elem_from = 0;
       probe.Say(audio(c.label, s, rep));
       probe.executed.clear();
@@ -375,7 +375,7 @@ int main(int argc, char** argv) {
         // previous action; it may be over already), or begins within the wait,
         // gets no hint.
         auto begun = [&] {
-          return sail::sim::FindOnset(probe.trial_exec, elem_from, c.chain[hi]) != sail::sim::kNoOnset;
+          return sail::sim::FindOnset(probe.trial_exec, probe.elem_from, c.chain[hi]) != sail::sim::kNoOnset;
         };
         bool skip = hint_wait > 0 && begun();
         for (int t = 0; t < hint_wait && !skip; ++t) {
@@ -401,9 +401,8 @@ int main(int argc, char** argv) {
           if (probe.executed.back() != 0) seen = true;
           if (seen && probe.executed.back() == 0) break;
         }
-        const size_t at = sail::sim::FindOnset(probe.trial_exec, elem_from, c.chain[hi]);
-        elem_from = at != sail::sim::kNoOnset ? at + 1 : probe.trial_exec.size();
-        probe.elem_from = elem_from;
+        const size_t at = sail::sim::FindOnset(probe.trial_exec, probe.elem_from, c.chain[hi]);
+        probe.elem_from = at != sail::sim::kNoOnset ? at + 1 : probe.trial_exec.size();
       }
       probe.expect = 0;
       probe.expect_next = 0;

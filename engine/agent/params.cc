@@ -99,10 +99,10 @@ std::vector<std::pair<std::string, FieldPtr>> Fields(AgentParams& p) {
   f.emplace_back("value.inherit", &p.value.inherit);
   f.emplace_back("value.r_action_floor", &p.value.r_action_floor);
   f.emplace_back("attention.beta", &p.attention.beta);
-  f.emplace_back("attention.salience_floor", &p.attention.salience_floor);
   f.emplace_back("attention.beta_mean", &p.attention.beta_mean);
   f.emplace_back("attention.audio_scale", &p.attention.audio_scale);
   f.emplace_back("attention.action_scale", &p.attention.action_scale);
+  f.emplace_back("attention.salience_floor", &p.attention.salience_floor);
   f.emplace_back("context.audio_gain", &p.context.audio_gain);
   f.emplace_back("context.reward_gain", &p.context.reward_gain);
   f.emplace_back("context.action_gain", &p.context.action_gain);
