@@ -74,6 +74,9 @@ struct TeachArgs {
   // action_ticks (the teacher completes what the agent started). A hint
   // being spoken when the hold begins is not spoken to its end.
   bool assist = false;
+  // With punish_wrong, punish_basic or assist: audio and silence go in chunks
+  // of this many ticks, each judged when it ends (a hold uses at most 2).
+  int judge_ticks = 5;
   // Basic training: reward (-1) pressed when the agent begins a wrong action
   // during the utterance or the delay before the imposition (0: never).
   int punish_basic = 0;
@@ -193,15 +196,15 @@ class Teacher {
   // (0: none) and whether --assist holds the arm.
   int press_ = 0;
   bool assist_now_ = false;
-  // --punish-wrong, --assist: audio and silence go in chunks of this many
-  // ticks, so that the punishment (or the held arm) lands within a few ticks
-  // of the onset it answers (the reward is credited to the latest action start
-  // before it, and the P-tree's credit needs it still in the 30-tick queue).
-  // The hold needs shorter chunks: an action the agent stops before the chunk
-  // ends is not held at all.
-  static constexpr int kJudgeTicks = 5;
+  // --punish-wrong, --punish-basic, --assist: audio and silence go in chunks
+  // of --judge-ticks (default 5), so that the punishment (or the held arm)
+  // lands within a few ticks of the onset it answers (the reward is credited
+  // to the latest action start before it, and the P-tree's credit needs it
+  // still in the 30-tick queue). The hold needs chunks of at most 2: an action
+  // the agent stops before the chunk ends is not held at all. With 1, every
+  // tick is judged, as speech_probe does (docs/experiments.md §2).
   static constexpr int kAssistJudgeTicks = 2;
-  int JudgeTicks() const { return assist_now_ ? kAssistJudgeTicks : kJudgeTicks; }
+  int JudgeTicks() const { return assist_now_ ? std::min(kAssistJudgeTicks, a_.judge_ticks) : a_.judge_ticks; }
   // WaitActionEnd in judged chunks when punishing or assisting (a hold
   // imposed meanwhile is waited for as well).
   void WaitActionEndJudged(int max_ticks, std::vector<int>* trial, size_t* seen, int expect, int next);
@@ -870,6 +873,10 @@ void RegisterTeachCommand(CLI::App& app, Context& ctx) {
                "transfer training: when the agent begins the expected action (or, after it, the next one) on its "
                "own, hold the arm in it for the rest of --action-ticks (once per action and trial); a hint being "
                "spoken then is cut short");
+  cmd->add_option("--judge-ticks", a->judge_ticks,
+                  "with --punish-wrong, --punish-basic or --assist: send audio and silence in chunks of this many "
+                  "ticks and judge each (a hold uses at most 2; default 5)")
+      ->check(CLI::Range(1, 100));
   cmd->add_option("--punish-basic", a->punish_basic,
                   "basic training: press this reward (-1) when the agent begins a wrong action during the utterance "
                   "or the delay before the imposed action (default 0: never)")

@@ -6,7 +6,8 @@
 #      SEEDS (transfer20, chain20: default 20; extinction, default 3), EPOCHS (table1, default 20;
 #      chain20, default 40), SET=session6|session7|session8|session10 (table1-*, unseen,
 #      ablations: that transfer set below instead of the defaults; chain20 always uses one,
-#      session10 unless SET names another).
+#      session10 unless SET names another), TEACH_ARGS / SAILD_ARGS (extra flags, split on
+#      spaces, appended to every run's sailctl teach / saild flags, e.g. TEACH_ARGS="--seed 2").
 # Writes OUT/<experiment>/*.json and prints a table.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
@@ -35,10 +36,11 @@ teach() {
   while [ $# -gt 0 ] && [ "$1" != "--" ]; do dflags+=("$1"); shift; done
   shift
   local mem; mem=$(mktemp -d)
-  "$saild" --memory "$mem/m" --clock stepped "${dflags[@]}" 2>"$mem/saild.log" &
+  # shellcheck disable=SC2086  # TEACH_ARGS / SAILD_ARGS are word lists
+  "$saild" --memory "$mem/m" --clock stepped "${dflags[@]}" ${SAILD_ARGS:-} 2>"$mem/saild.log" &
   local pid=$!
   for _ in $(seq 100); do [ -S "$mem/m/saild.sock" ] && break; sleep 0.1; done
-  if ! "$sailctl" --socket "$mem/m/saild.sock" teach "$@" --json >"$result"; then
+  if ! "$sailctl" --socket "$mem/m/saild.sock" teach "$@" ${TEACH_ARGS:-} --json >"$result"; then
     echo "teach failed; saild log:" >&2; tail -5 "$mem/saild.log" >&2
   fi
   kill -TERM "$pid"; wait "$pid" || true

@@ -246,6 +246,9 @@ TEST(TeachEndToEndTest, BadArgumentsAreOneLineErrors) {
   EXPECT_NE(r2.exit_code, 0);
   const RunResult r3 = Sailctl(d.socket(), {"teach", "--corpus", "/tmp", "--basic", "one=1", "--extinguish", "two"});
   EXPECT_NE(r3.exit_code, 0);
+  const RunResult r4 = Sailctl(d.socket(), {"teach", "--corpus", "/tmp", "--basic", "one=1", "--judge-ticks", "0"});
+  EXPECT_NE(r4.exit_code, 0);
+  EXPECT_NE(r4.err.find("--judge-ticks"), std::string::npos) << r4.err;
   EXPECT_EQ(Status(d.socket())["tick"], 0);  // nothing was sent
 }
 
