@@ -7,7 +7,9 @@
 #      chain20, default 40), SET=session6|session7|session8|session10 (table1-*, unseen,
 #      ablations: that transfer set below instead of the defaults; chain20 always uses one,
 #      session10 unless SET names another), TEACH_ARGS / SAILD_ARGS (extra flags, split on
-#      spaces, appended to every run's sailctl teach / saild flags, e.g. TEACH_ARGS="--seed 2").
+#      spaces, appended to every run's sailctl teach / saild flags, e.g. TEACH_ARGS="--seed 2";
+#      a single-value flag the experiment already passes is refused as repeated: --seed works
+#      only for chain20, table1-* and unseen).
 # Writes OUT/<experiment>/*.json and prints a table.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
@@ -30,13 +32,13 @@ synth() {
 }
 
 # teach RESULT.json [saild flags --] teach flags...: one run on a fresh daemon.
+# shellcheck disable=SC2086  # TEACH_ARGS / SAILD_ARGS are word lists
 teach() {
   local result=$1; shift
   local dflags=()
   while [ $# -gt 0 ] && [ "$1" != "--" ]; do dflags+=("$1"); shift; done
   shift
   local mem; mem=$(mktemp -d)
-  # shellcheck disable=SC2086  # TEACH_ARGS / SAILD_ARGS are word lists
   "$saild" --memory "$mem/m" --clock stepped "${dflags[@]}" ${SAILD_ARGS:-} 2>"$mem/saild.log" &
   local pid=$!
   for _ in $(seq 100); do [ -S "$mem/m/saild.sock" ] && break; sleep 0.1; done
