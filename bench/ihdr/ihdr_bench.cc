@@ -245,6 +245,7 @@ class RegressorMethod final : public Method {
       if (const char* v = std::getenv("IHDR_Q")) o.params.q = static_cast<uint32_t>(std::atoi(v));
       if (const char* v = std::getenv("IHDR_LEAF")) o.params.leaf_capacity = static_cast<uint32_t>(std::atoi(v));
       if (const char* v = std::getenv("IHDR_BEAM")) o.params.beam = static_cast<uint32_t>(std::atoi(v));
+      if (const char* v = std::getenv("IHDR_DELTA_X")) o.params.delta_x = static_cast<float>(std::atof(v));
     }
     params_ = o.params;
     r_ = std::move(sail::engine::OpenRegressor(o)).value();
