@@ -4,9 +4,9 @@
 #   bash bench/teach/run.sh basic|transfer20|chain20|table1-synth|table1-fsdd|unseen|ablations|extinction [OUT]
 # Env: SAIL_BIN (default build/release), SAIL_FSDD (default /work/shared/fsdd/recordings),
 #      SEEDS (transfer20, chain20: default 20; extinction, default 3), EPOCHS (table1, default 20;
-#      chain20, default 40), SET=session6|session7|session8|session10 (table1-*, unseen,
-#      ablations: that transfer set below instead of the defaults; chain20 always uses one,
-#      session10 unless SET names another), TEACH_ARGS / SAILD_ARGS (extra flags, split on
+#      chain20, default 40), SET=session6|session7|session8|session10|session12 (table1-*,
+#      unseen, ablations: that transfer set below instead of the defaults; chain20 always uses
+#      one, session12 unless SET names another), TEACH_ARGS / SAILD_ARGS (extra flags, split on
 #      spaces, appended to every run's sailctl teach / saild flags, e.g. TEACH_ARGS="--seed 2";
 #      a single-value flag the experiment already passes is refused as repeated: --seed works
 #      only for chain20, table1-* and unseen).
@@ -71,6 +71,12 @@ s8_teach=(--hint-pause 0.2 --hint-wait 0.11 --punish-wrong -1 --punish-basic -1 
 # action (--punish-skip).
 s10_saild=("${s8_saild[@]}" --param attention.salience_floor=0.3)
 s10_teach=("${s8_teach[@]}" --punish-skip)
+# The session-12 set (docs/agent.md "Session 12"): the session-10 set with an
+# own action started only on its second proposing tick (value.confirm_ticks=1)
+# and stopped after one petal, 40 ticks, until it is no longer proposed
+# (value.max_run_ticks=40). The same teacher flags.
+s12_saild=("${s10_saild[@]}" --param value.confirm_ticks=1 --param value.max_run_ticks=40)
+s12_teach=("${s10_teach[@]}")
 set_saild=(); set_teach=()
 case "${SET:-}" in
   "") ;;
@@ -78,10 +84,11 @@ case "${SET:-}" in
   session7) set_saild=("${s7_saild[@]}"); set_teach=("${s7_teach[@]}") ;;
   session8) set_saild=("${s8_saild[@]}"); set_teach=("${s8_teach[@]}") ;;
   session10) set_saild=("${s10_saild[@]}"); set_teach=("${s10_teach[@]}") ;;
-  *) echo "run.sh: unknown SET '${SET}' (known: session6, session7, session8, session10)" >&2; exit 2 ;;
+  session12) set_saild=("${s12_saild[@]}"); set_teach=("${s12_teach[@]}") ;;
+  *) echo "run.sh: unknown SET '${SET}' (known: session6, session7, session8, session10, session12)" >&2; exit 2 ;;
 esac
-# chain20 uses a transfer set always: the one named, else session 10's.
-chain_saild=("${s10_saild[@]}"); chain_teach=("${s10_teach[@]}")
+# chain20 uses a transfer set always: the one named, else session 12's.
+chain_saild=("${s12_saild[@]}"); chain_teach=("${s12_teach[@]}")
 if [ -n "${SET:-}" ]; then chain_saild=("${set_saild[@]}"); chain_teach=("${set_teach[@]}"); fi
 
 words=one,two,three,four,start
@@ -107,7 +114,7 @@ case "$exp" in
     echo "whole chain (C.R.4 = 1 in the last epoch) in $full of $n runs"
     ;;
   chain20)
-    # Issue 7 item 2 with a transfer set (session 8's unless SET names one): 20 independent runs, each on its
+    # Issue 7 item 2 with a transfer set (session 12's unless SET names one): 20 independent runs, each on its
     # own one-speaker corpus (seed S) and a fresh daemon.
     n=${SEEDS:-20}; full=0; trials=0
     printf '%-5s %-8s %-8s %s\n' seed basic assisted "C.R.1..4 in the last transfer epoch (3 test trials)"

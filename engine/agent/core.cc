@@ -214,7 +214,30 @@ Status TwoLevelCore::Tick(const CoreInput& in, CoreTelemetry* out) {
   }
 
   // 5. The executed action.
-  const int executed = in.imposed_action > 0 ? in.imposed_action : (passed ? rec1_.action : 0);
+  int own = passed ? rec1_.action : 0;
+  if (params_.value.max_run_ticks > 0) {
+    // A run longer than any the teacher showed meets contexts never learned,
+    // whose nearest prototype keeps saying "continue"; a stopped action stays
+    // stopped until its proposal lapses, so it cannot simply resume.
+    if (own != blocked_action_) blocked_action_ = 0;
+    if (own != 0 && own == last_executed_ && run_ticks_ >= params_.value.max_run_ticks) blocked_action_ = own;
+    if (own == blocked_action_) own = 0;
+  }
+  if (params_.value.confirm_ticks > 0) {
+    // One tick's proposal at a word onset is often a guess the next tick
+    // withdraws (docs/agent.md "Session 12").
+    if (own != 0 && own != last_executed_) {
+      pending_run_ = own == pending_action_ ? pending_run_ + 1 : 1;
+      pending_action_ = own;
+      if (pending_run_ <= params_.value.confirm_ticks) own = 0;
+    } else {
+      pending_action_ = 0;
+      pending_run_ = 0;
+    }
+  }
+  const int executed = in.imposed_action > 0 ? in.imposed_action : own;
+  constexpr int kRunCap = 1 << 30;  // a never-ending run saturates instead of overflowing
+  run_ticks_ = executed == 0 ? 0 : (executed == last_executed_ ? std::min(run_ticks_ + 1, kRunCap) : 1);
   const bool action_start = executed != 0 && executed != last_executed_;
 
   // 6. Learning.
@@ -300,6 +323,10 @@ void TwoLevelCore::SaveState(StateWriter& w) const {
   w.PutI64(last_attention_);
   w.PutBool(frozen_);
   w.PutU64(tick_);
+  w.PutI64(pending_action_);
+  w.PutI64(pending_run_);
+  w.PutI64(run_ticks_);
+  w.PutI64(blocked_action_);
   l1_->SaveState(w);
   w.PutBool(l2_ != nullptr);
   if (l2_) l2_->SaveState(w);
@@ -310,15 +337,25 @@ bool TwoLevelCore::LoadState(StateReader& r) {
   int64_t last_executed = 0, last_attention = 0;
   bool frozen = false, has_l2 = false;
   uint64_t tick = 0;
+  int64_t pending_action = 0, pending_run = 0, run_ticks = 0, blocked_action = 0;
   if (!r.GetI64(&last_executed) || !r.GetI64(&last_attention) || !r.GetBool(&frozen) || !r.GetU64(&tick)) {
     return false;
   }
+  if (!r.GetI64(&pending_action) || !r.GetI64(&pending_run) || !r.GetI64(&run_ticks) || !r.GetI64(&blocked_action)) {
+    return false;
+  }
   if (last_executed < 0 || last_executed > k_ || last_attention < 0 || last_attention > 1) return r.Fail();
+  if (pending_action < 0 || pending_action > k_ || pending_run < 0 || pending_run > 1000) return r.Fail();
+  if (run_ticks < 0 || run_ticks > (1 << 30) || blocked_action < 0 || blocked_action > k_) return r.Fail();
   if (!l1_->LoadState(r) || !r.GetBool(&has_l2)) return false;
   if (has_l2 != (l2_ != nullptr)) return r.Fail();
   if (l2_ && !l2_->LoadState(r)) return false;
   last_executed_ = static_cast<int>(last_executed);
   last_attention_ = static_cast<int>(last_attention);
+  pending_action_ = static_cast<int>(pending_action);
+  pending_run_ = static_cast<int>(pending_run);
+  run_ticks_ = static_cast<int>(run_ticks);
+  blocked_action_ = static_cast<int>(blocked_action);
   frozen_ = frozen;
   tick_ = tick;
   return true;
@@ -332,6 +369,16 @@ void TwoLevelCore::HashState(Hasher& h) const {
   h.UpdateI64(last_attention_);
   h.UpdateU64(frozen_ ? 1 : 0);
   h.UpdateU64(tick_);
+  // Hashed only with the rule on, so that the default agent's hashes are what
+  // they were before the rules existed.
+  if (params_.value.confirm_ticks != 0) {
+    h.UpdateI64(pending_action_);
+    h.UpdateI64(pending_run_);
+  }
+  if (params_.value.max_run_ticks != 0) {
+    h.UpdateI64(run_ticks_);
+    h.UpdateI64(blocked_action_);
+  }
 }
 
 std::vector<std::pair<std::string, Regressor*>> TwoLevelCore::Trees() {

@@ -102,10 +102,11 @@ class TwoLevelCore {
   // payloads), the PUQs and deferred writes. Constant while frozen.
   uint64_t LearnedHash() const;
   // Feeds everything (learned + behavioural: attention, context window, last
-  // action, tick) into h.
+  // action, tick; the action-timing fields when their rules are on) into h.
   void HashState(Hasher& h) const;
   // Everything not in the trees' files (attention, context window, PUQs,
-  // deferred writes, last action/attention, frozen, tick) as bytes, and back.
+  // deferred writes, last action/attention, frozen, tick, the action awaiting
+  // confirmation, the run length and the stopped action) as bytes, and back.
   // LoadState returns false on short/damaged bytes, possibly partly loaded.
   void SaveState(StateWriter& w) const;
   bool LoadState(StateReader& r);
@@ -138,6 +139,14 @@ class TwoLevelCore {
   uint64_t tick_ = 0;
   int last_executed_ = 0;
   int last_attention_ = 0;
+  // value.confirm_ticks: the action level 1 has proposed (and level 2 passed)
+  // without being executed yet, and in how many consecutive ticks.
+  int pending_action_ = 0;
+  int pending_run_ = 0;
+  // value.max_run_ticks: ticks the last executed action has run so far, and
+  // the action stopped for its length until level 1 stops proposing it.
+  int run_ticks_ = 0;
+  int blocked_action_ = 0;
   // Scratch.
   std::vector<float> x1_, compact1_, onehot_, proposal_, frame_effectors_, l2_in_;
   LbeRecall rec1_, rec2_;

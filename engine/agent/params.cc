@@ -47,6 +47,8 @@ Status ValidateParams(const AgentParams& p) {
   if (!(v.credit_weight >= 0 && v.credit_weight <= 1)) return bad("value.credit_weight");
   if (!(v.internal_weight >= 0 && v.internal_weight <= 1)) return bad("value.internal_weight");
   if (!(v.r_action_floor >= 0 && v.r_action_floor <= 1)) return bad("value.r_action_floor");
+  if (!(v.confirm_ticks >= 0 && v.confirm_ticks <= 50)) return bad("value.confirm_ticks");
+  if (!(v.max_run_ticks >= 0 && v.max_run_ticks <= 100000)) return bad("value.max_run_ticks");
   if (v.internal_rtree != 0 && v.internal_rtree != 1) return bad("value.internal_rtree");
   if (v.blur_rival != 0 && v.blur_rival != 1) return bad("value.blur_rival");
   if (v.r_support != 0 && v.r_support != 1) return bad("value.r_support");
@@ -98,6 +100,8 @@ std::vector<std::pair<std::string, FieldPtr>> Fields(AgentParams& p) {
   f.emplace_back("value.r_support", &p.value.r_support);
   f.emplace_back("value.inherit", &p.value.inherit);
   f.emplace_back("value.r_action_floor", &p.value.r_action_floor);
+  f.emplace_back("value.confirm_ticks", &p.value.confirm_ticks);
+  f.emplace_back("value.max_run_ticks", &p.value.max_run_ticks);
   f.emplace_back("attention.beta", &p.attention.beta);
   f.emplace_back("attention.beta_mean", &p.attention.beta_mean);
   f.emplace_back("attention.audio_scale", &p.attention.audio_scale);
@@ -209,6 +213,14 @@ void HashParams(const AgentParams& p, Hasher& h) {
   if (p.value.blur_rival != 0) {
     h.UpdateString("blur_rival");
     h.UpdateI64(p.value.blur_rival);
+  }
+  if (p.value.confirm_ticks != 0) {
+    h.UpdateString("confirm_ticks");
+    h.UpdateI64(p.value.confirm_ticks);
+  }
+  if (p.value.max_run_ticks != 0) {
+    h.UpdateString("max_run_ticks");
+    h.UpdateI64(p.value.max_run_ticks);
   }
   if (p.attention.salience_floor != 0) {
     h.UpdateString("salience_floor");

@@ -99,6 +99,16 @@ struct ValueParams {
   int inherit = 0;
   // Weight of the R-tree's pull towards the executed action (its amnesic floor).
   double r_action_floor = 0.1;
+  // An action the agent starts on its own (not imposed, not the one it is
+  // already executing) is executed only once level 1 has proposed it, and
+  // level 2 passed it, in confirm_ticks + 1 consecutive ticks (0: off, the
+  // paper's rule: it fires on the first such tick).
+  int confirm_ticks = 0;
+  // An action the agent runs on its own stops once the run of that action
+  // (imposed ticks included) has lasted max_run_ticks, and it cannot start
+  // again until level 1 stops proposing it (0: off, the paper's rule: an
+  // action runs while it is proposed).
+  int max_run_ticks = 0;
 };
 
 // Intermodal attention (§III-D): eligibility = amnesic (upper semi-)deviation

@@ -1,6 +1,7 @@
 // Items 3-5 of issue 4: basic skill, task transfer, and the ablations that
 // break transfer, on synthetic sensory streams.
 #include <cstdio>
+#include <memory>
 
 #include <gtest/gtest.h>
 
@@ -166,6 +167,118 @@ TEST_P(SkillTest, TransferFailsWithoutAttention) {
   std::printf("transfer (--ablate attention): training a %d/6; test C -> a %d/%d, C -> a then b %d/%d\n",
               r.training_a, r.first, r.trials, r.chain, r.trials);
   EXPECT_LE(r.chain * 10, 2 * r.trials);
+}
+
+// Three basic skills trained with 3 pairings, then tested frozen (7 reps):
+// the harness and its trial score, the test starting at tick `test_start`.
+struct FrozenSkillRun {
+  std::unique_ptr<Harness> h;
+  size_t test_start = 0;
+  Trial trial;
+};
+FrozenSkillRun TrainAndTestThreeSkills(const Options& o) {
+  FrozenSkillRun r;
+  r.h = std::make_unique<Harness>(o);
+  if (!r.h->ok()) return r;
+  const std::vector<std::pair<Pattern, int>> skills = {{Pattern::Make(1), 1}, {Pattern::Make(2), 2},
+                                                       {Pattern::Make(3), 3}};
+  TrainBasic(*r.h, skills, 3);
+  r.h->core().SetFrozen(true);
+  r.test_start = r.h->now();
+  r.trial = TestSkill(*r.h, skills, 7);
+  return r;
+}
+
+// value.confirm_ticks = N: an action the agent starts on its own is executed
+// only after level 1 proposed it (and level 2 passed it) in N + 1 consecutive
+// ticks. Without the rule a start is the first tick of its proposal, so the
+// check below fails for the rule's absence as well as for an off-by-one.
+TEST_P(SkillTest, OwnActionStartsOnlyAfterConfirmTicksOfTheSameProposal) {
+  for (int confirm : {0, 2}) {
+    Options o;
+    o.ablate.ihdr = GetParam();
+    o.params.value.confirm_ticks = confirm;
+    const FrozenSkillRun run = TrainAndTestThreeSkills(o);
+    ASSERT_TRUE(run.h->ok()) << run.h->status().ToString();
+    ASSERT_TRUE(run.h->status().ok()) << run.h->status().ToString();
+    const Harness& h = *run.h;
+    const size_t s = run.test_start;
+    const Trial& t = run.trial;
+    int starts = 0, confirmed = 0;
+    for (size_t i = s + static_cast<size_t>(confirm) + 1; i < h.now(); ++i) {
+      const int a = h.log()[i].executed_action;
+      if (a == 0 || a == h.log()[i - 1].executed_action) continue;
+      ++starts;  // nothing is imposed in the frozen test: every start is the agent's own
+      bool held = true;
+      for (int k = 0; k <= confirm; ++k) {
+        const CoreTelemetry& e = h.log()[i - static_cast<size_t>(k)];
+        held = held && e.proposed_action == a && !e.gated;
+      }
+      // Before the start, the proposal was not yet confirmed: its run began
+      // exactly `confirm` ticks earlier.
+      const CoreTelemetry& before = h.log()[i - static_cast<size_t>(confirm) - 1];
+      const bool fresh = before.proposed_action != a || before.gated;
+      confirmed += held && fresh ? 1 : 0;
+    }
+    std::printf("[%s] confirm_ticks %d: %d/%d hits, %d wrong, %d silence fires; %d own starts, %d after exactly %d+1 "
+                "proposing ticks\n",
+                GetParam() ? "nn" : "ihdr", confirm, t.hits, t.trials, t.wrong, t.silence_fires, starts, confirmed,
+                confirm);
+    EXPECT_GE(starts, t.trials / 2);
+    EXPECT_EQ(confirmed, starts);
+    EXPECT_GE(t.hits * 100, 95 * t.trials);
+    EXPECT_EQ(t.silence_fires, 0);
+  }
+}
+
+// value.max_run_ticks = N: an action the agent runs on its own stops after N
+// ticks and starts again only after level 1 has stopped proposing it. The
+// synthetic skills' own runs last about 20 ticks, so N = 8 stops them.
+TEST_P(SkillTest, OwnActionStopsAfterMaxRunTicksUntilNoLongerProposed) {
+  constexpr int kMax = 8;
+  Options o;
+  o.ablate.ihdr = GetParam();
+  o.params.value.max_run_ticks = kMax;
+  const FrozenSkillRun frozen = TrainAndTestThreeSkills(o);
+  ASSERT_TRUE(frozen.h->ok()) << frozen.h->status().ToString();
+  ASSERT_TRUE(frozen.h->status().ok()) << frozen.h->status().ToString();
+  const Harness& h = *frozen.h;
+  const size_t s = frozen.test_start;
+  const Trial& t = frozen.trial;
+  int runs = 0, longest = 0, stopped = 0, bad_restarts = 0;
+  int run = 0, stopped_action = 0;
+  bool lapsed = true;
+  for (size_t i = s; i < h.now(); ++i) {
+    const CoreTelemetry& e = h.log()[i];
+    const int prev = i > s ? h.log()[i - 1].executed_action : 0;
+    const int a = e.executed_action;
+    if (a != 0 && a != prev) {
+      ++runs;
+      if (a == stopped_action && !lapsed) ++bad_restarts;  // restarted while still proposed
+    }
+    run = a == 0 ? 0 : (a == prev ? run + 1 : 1);
+    longest = std::max(longest, run);
+    if (a == 0 && prev != 0 && run == 0 && i > s) {
+      // The run of `prev` ended here. It was stopped by the rule if it had
+      // lasted kMax ticks and level 1 still proposes it.
+      int len = 0;
+      for (size_t j = i; j > s && h.log()[j - 1].executed_action == prev; --j) ++len;
+      if (len == kMax && e.proposed_action == prev && !e.gated) {
+        ++stopped;
+        stopped_action = prev;
+        lapsed = false;
+      }
+    }
+    if (stopped_action != 0 && (e.proposed_action != stopped_action || e.gated)) lapsed = true;
+  }
+  std::printf("[%s] max_run_ticks %d: %d/%d hits, %d wrong; %d own runs, longest %d ticks, %d stopped by the rule, "
+              "%d restarted while still proposed\n",
+              GetParam() ? "nn" : "ihdr", kMax, t.hits, t.trials, t.wrong, runs, longest, stopped, bad_restarts);
+  EXPECT_GE(runs, t.trials / 2);
+  EXPECT_EQ(longest, kMax);
+  EXPECT_GE(stopped, t.trials / 2);
+  EXPECT_EQ(bad_restarts, 0);
+  EXPECT_GE(t.hits * 100, 95 * t.trials);
 }
 
 INSTANTIATE_TEST_SUITE_P(Regressors, SkillTest, ::testing::Values(false, true),

@@ -126,6 +126,65 @@ TEST(AgentStateTest, SaveRestoreContinueIsBitIdentical) {
   fs::remove_all(db);
 }
 
+// value.confirm_ticks and value.max_run_ticks: an action proposed but not yet
+// confirmed, and an action stopped for its length while still proposed, are
+// part of the state. Saves are taken at ticks where one or the other holds
+// (proposed, passed, not executed), so a restore that forgot it would start or
+// resume that action at another tick, and the telemetry would differ.
+TEST(AgentStateTest, PendingAndStoppedActionsSurviveSaveAndLoad) {
+  const fs::path da = Fresh("sail_agent_state_pa"), db = Fresh("sail_agent_state_pb");
+  AgentConfig ca = Config(da);
+  ca.params.value.confirm_ticks = 3;
+  ca.params.value.max_run_ticks = 6;
+  auto a = Agent::Open(ca);
+  ASSERT_TRUE(a.ok()) << a.status().ToString();
+  Agent& A = *a.value();
+  int pending_saves = 0, stopped_saves = 0;
+  int last_executed = 0;
+  std::vector<TickTelemetry> step;
+  while ((pending_saves < 2 || stopped_saves < 2) && A.tick() < 20000) {
+    step.clear();
+    RunScript(A, A.tick(), A.tick() + 1, &step);
+    const TickTelemetry& t = step.back();
+    const bool held_back = t.proposed_action != 0 && !t.gated && t.executed_action != t.proposed_action &&
+                           t.executed_action == 0 && !A.frozen();
+    // The tick a run was stopped: the action ran last tick and is still
+    // proposed. Otherwise a start awaiting confirmation, or a stopped action
+    // still proposed some ticks later.
+    const bool stopped = held_back && last_executed == t.proposed_action;
+    last_executed = t.executed_action;
+    if (!held_back || (stopped ? stopped_saves : pending_saves) >= 2) continue;
+    ++(stopped ? stopped_saves : pending_saves);
+    SCOPED_TRACE("save at tick " + std::to_string(A.tick()) + (stopped ? " (stopped)" : " (held back)"));
+    ASSERT_TRUE(A.Flush().ok());
+    const std::string blob = A.SaveState();
+    fs::remove_all(db);
+    fs::copy(da, db, fs::copy_options::recursive);
+    AgentConfig cb = Config(db);
+    cb.params = ca.params;
+    auto b = Agent::Open(cb);
+    ASSERT_TRUE(b.ok()) << b.status().ToString();
+    Agent& B = *b.value();
+    const Status ls = B.LoadState(blob);
+    ASSERT_TRUE(ls.ok()) << ls.ToString();
+    EXPECT_EQ(B.StateHash(), A.StateHash());
+    const uint64_t n = A.tick(), m = n + 200;
+    std::vector<TickTelemetry> la, lb;
+    RunScript(A, n, m, &la);
+    RunScript(B, n, m, &lb);
+    EXPECT_EQ(B.StateHash(), A.StateHash());
+    ExpectSameTelemetry(la, lb);
+    last_executed = la.back().executed_action;
+  }
+  std::printf("[ info ] %d saves with an action held back, %d at the tick a run was stopped, last at tick %llu\n",
+              pending_saves,
+              stopped_saves, static_cast<unsigned long long>(A.tick()));
+  EXPECT_EQ(pending_saves, 2);
+  EXPECT_EQ(stopped_saves, 2);
+  fs::remove_all(da);
+  fs::remove_all(db);
+}
+
 // A blob loaded over other trees is refused, and nothing changes.
 TEST(AgentStateTest, OtherTreesAreRefusedAndNothingChanges) {
   AgentConfig c;
