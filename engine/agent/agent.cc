@@ -39,9 +39,10 @@ constexpr std::string_view kStateMagic = "SAILAGS1";
 // v3: the saved StateHash is "sail.agent.v2" (trees hashed through their
 // arenas' chunk checksums, docs/agent.md "Determinism"); the body is v2's, but
 // a v2 blob's hash cannot be checked by this build, so it is refused by version.
-// v4: the core's action timing after the tick (value.confirm_ticks: the
-// pending action and its run; value.max_run_ticks: the run length and the
-// stopped action); older blobs are refused by version, as before.
+// v4: after the core's tick, four fields of value.confirm_ticks and
+// value.max_run_ticks (the action awaiting confirmation and its run, the
+// executed action's run length, the action stopped for that length); older
+// blobs are refused by version, as before.
 constexpr uint32_t kStateVersion = 4;
 constexpr size_t kStateHeaderBytes = 8 + 4 + 4 + 1 + 8 + 8;
 

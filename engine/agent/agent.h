@@ -125,9 +125,10 @@ class Agent {
   virtual Status Flush() = 0;
 
   // Everything of the agent's state that is NOT in the trees' files, as a
-  // versioned, checksummed blob (format "SAILAGS1" v3, docs/storage.md §9a):
+  // versioned, checksummed blob (format "SAILAGS1" v4, docs/storage.md §9a):
   // tick, frozen, both PUQs and the deferred primed writes, attention, the
-  // context window, last action and attention, the MFCC extractor's
+  // context window, last action and attention, the action-timing state of
+  // value.confirm_ticks and value.max_run_ticks, the MFCC extractor's
   // streaming state, the normaliser and the last MFCC frame; plus the
   // StateHash() at the time of saving. Together with a copy of the trees'
   // files taken at the same moment (after Flush()), it is the whole state.

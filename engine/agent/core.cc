@@ -227,7 +227,9 @@ Status TwoLevelCore::Tick(const CoreInput& in, CoreTelemetry* out) {
     // One tick's proposal at a word onset is often a guess the next tick
     // withdraws (docs/agent.md "Session 12").
     if (own != 0 && own != last_executed_) {
-      pending_run_ = own == pending_action_ ? pending_run_ + 1 : 1;
+      // Saturates at confirm_ticks + 1: a proposal other than an imposed action
+      // can last indefinitely, and a larger count would mean nothing more.
+      pending_run_ = own == pending_action_ ? std::min(pending_run_ + 1, params_.value.confirm_ticks + 1) : 1;
       pending_action_ = own;
       if (pending_run_ <= params_.value.confirm_ticks) own = 0;
     } else {
@@ -236,8 +238,7 @@ Status TwoLevelCore::Tick(const CoreInput& in, CoreTelemetry* out) {
     }
   }
   const int executed = in.imposed_action > 0 ? in.imposed_action : own;
-  constexpr int kRunCap = 1 << 30;  // a never-ending run saturates instead of overflowing
-  run_ticks_ = executed == 0 ? 0 : (executed == last_executed_ ? std::min(run_ticks_ + 1, kRunCap) : 1);
+  run_ticks_ = executed == 0 ? 0 : (executed == last_executed_ ? std::min(run_ticks_ + 1, kRunTicksCap) : 1);
   const bool action_start = executed != 0 && executed != last_executed_;
 
   // 6. Learning.
@@ -345,8 +346,10 @@ bool TwoLevelCore::LoadState(StateReader& r) {
     return false;
   }
   if (last_executed < 0 || last_executed > k_ || last_attention < 0 || last_attention > 1) return r.Fail();
-  if (pending_action < 0 || pending_action > k_ || pending_run < 0 || pending_run > 1000) return r.Fail();
-  if (run_ticks < 0 || run_ticks > (1 << 30) || blocked_action < 0 || blocked_action > k_) return r.Fail();
+  if (pending_action < 0 || pending_action > k_ || pending_run < 0 || pending_run > kMaxConfirmTicks + 1) {
+    return r.Fail();
+  }
+  if (run_ticks < 0 || run_ticks > kRunTicksCap || blocked_action < 0 || blocked_action > k_) return r.Fail();
   if (!l1_->LoadState(r) || !r.GetBool(&has_l2)) return false;
   if (has_l2 != (l2_ != nullptr)) return r.Fail();
   if (l2_ && !l2_->LoadState(r)) return false;

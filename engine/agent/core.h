@@ -143,7 +143,8 @@ class TwoLevelCore {
   // without being executed yet, and in how many consecutive ticks.
   int pending_action_ = 0;
   int pending_run_ = 0;
-  // value.max_run_ticks: ticks the last executed action has run so far, and
+  // value.max_run_ticks: ticks the last executed action has run so far
+  // (saturating at kRunTicksCap, so that an endless run cannot overflow), and
   // the action stopped for its length until level 1 stops proposing it.
   int run_ticks_ = 0;
   int blocked_action_ = 0;

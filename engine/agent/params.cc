@@ -47,8 +47,8 @@ Status ValidateParams(const AgentParams& p) {
   if (!(v.credit_weight >= 0 && v.credit_weight <= 1)) return bad("value.credit_weight");
   if (!(v.internal_weight >= 0 && v.internal_weight <= 1)) return bad("value.internal_weight");
   if (!(v.r_action_floor >= 0 && v.r_action_floor <= 1)) return bad("value.r_action_floor");
-  if (!(v.confirm_ticks >= 0 && v.confirm_ticks <= 50)) return bad("value.confirm_ticks");
-  if (!(v.max_run_ticks >= 0 && v.max_run_ticks <= 100000)) return bad("value.max_run_ticks");
+  if (!(v.confirm_ticks >= 0 && v.confirm_ticks <= kMaxConfirmTicks)) return bad("value.confirm_ticks");
+  if (!(v.max_run_ticks >= 0 && v.max_run_ticks <= kMaxRunTicks)) return bad("value.max_run_ticks");
   if (v.internal_rtree != 0 && v.internal_rtree != 1) return bad("value.internal_rtree");
   if (v.blur_rival != 0 && v.blur_rival != 1) return bad("value.blur_rival");
   if (v.r_support != 0 && v.r_support != 1) return bad("value.r_support");

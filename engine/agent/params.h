@@ -56,6 +56,12 @@ struct PrimedParams {
 };
 
 // Value system: confidence index (15) c = v / (d + ε) and the action selector.
+// Bounds ValidateParams enforces on ValueParams::confirm_ticks and
+// max_run_ticks, and the saturation of the core's run-length counter.
+inline constexpr int kMaxConfirmTicks = 50;
+inline constexpr int kMaxRunTicks = 100000;
+inline constexpr int kRunTicksCap = 1 << 30;
+
 struct ValueParams {
   double epsilon = 2.0;    // ε, context units (docs/agent.md "Speech": why not "a small number")
   double theta = 0.12;     // θ: an action fires iff the best c > θ
@@ -103,12 +109,14 @@ struct ValueParams {
   // already executing) is executed only once level 1 has proposed it, and
   // level 2 passed it, in confirm_ticks + 1 consecutive ticks (0: off, the
   // paper's rule: it fires on the first such tick).
-  int confirm_ticks = 0;
+  int confirm_ticks = 0;  // 0..kMaxConfirmTicks
   // An action the agent runs on its own stops once the run of that action
   // (imposed ticks included) has lasted max_run_ticks, and it cannot start
-  // again until level 1 stops proposing it (0: off, the paper's rule: an
-  // action runs while it is proposed).
-  int max_run_ticks = 0;
+  // again until a tick on which level 1 does not propose it, or level 2 gates
+  // it (0: off, the paper's rule: an action runs while it is proposed). An
+  // imposed action is always executed, but imposing the stopped action does not
+  // release it.
+  int max_run_ticks = 0;  // 0..kMaxRunTicks
 };
 
 // Intermodal attention (§III-D): eligibility = amnesic (upper semi-)deviation

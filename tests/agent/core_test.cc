@@ -370,6 +370,38 @@ TEST(CoreTest, AblationsShapeTheTrees) {
   EXPECT_EQ(small.value()->Trees()[0].second->kind(), "nn");
 }
 
+// value.confirm_ticks and value.max_run_ticks are off by default, bounded by
+// ValidateParams, and enter the parameter hash only when set (so every hash of
+// the default agent is what it was before they existed).
+TEST(ParamsTest, ActionTimingRulesAreBoundedAndHashedOnlyWhenSet) {
+  const AgentParams d = DefaultAgentParams();
+  EXPECT_EQ(d.value.confirm_ticks, 0);
+  EXPECT_EQ(d.value.max_run_ticks, 0);
+  Hasher h0;
+  HashParams(d, h0);
+  const struct {
+    const char* name;
+    int max;
+  } rules[] = {{"value.confirm_ticks", kMaxConfirmTicks}, {"value.max_run_ticks", kMaxRunTicks}};
+  for (const auto& r : rules) {
+    SCOPED_TRACE(r.name);
+    for (const int bad : {-1, r.max + 1}) {
+      AgentParams p = d;
+      ASSERT_TRUE(SetParam(&p, r.name, std::to_string(bad)).ok());
+      EXPECT_FALSE(ValidateParams(p).ok()) << bad;
+    }
+    AgentParams zero = d, one = d;
+    ASSERT_TRUE(SetParam(&zero, r.name, "0").ok());
+    ASSERT_TRUE(SetParam(&one, r.name, std::to_string(r.max)).ok());
+    EXPECT_TRUE(ValidateParams(one).ok());
+    Hasher hz, h1;
+    HashParams(zero, hz);
+    HashParams(one, h1);
+    EXPECT_EQ(hz.Digest(), h0.Digest());
+    EXPECT_NE(h1.Digest(), h0.Digest());
+  }
+}
+
 TEST(ParamsTest, SetParamByNameAndItsErrors) {
   AgentParams p = DefaultAgentParams();
   ASSERT_TRUE(SetParam(&p, "value.theta", "0.2").ok());

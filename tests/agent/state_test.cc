@@ -128,9 +128,9 @@ TEST(AgentStateTest, SaveRestoreContinueIsBitIdentical) {
 
 // value.confirm_ticks and value.max_run_ticks: an action proposed but not yet
 // confirmed, and an action stopped for its length while still proposed, are
-// part of the state. Saves are taken at ticks where one or the other holds
-// (proposed, passed, not executed), so a restore that forgot it would start or
-// resume that action at another tick, and the telemetry would differ.
+// part of the state. Saves are taken at ticks of both kinds, so a restore that
+// forgot either would start or resume an action at another tick than the
+// uninterrupted agent, and the telemetry would differ.
 TEST(AgentStateTest, PendingAndStoppedActionsSurviveSaveAndLoad) {
   const fs::path da = Fresh("sail_agent_state_pa"), db = Fresh("sail_agent_state_pb");
   AgentConfig ca = Config(da);
@@ -140,22 +140,23 @@ TEST(AgentStateTest, PendingAndStoppedActionsSurviveSaveAndLoad) {
   ASSERT_TRUE(a.ok()) << a.status().ToString();
   Agent& A = *a.value();
   int pending_saves = 0, stopped_saves = 0;
-  int last_executed = 0;
+  TickTelemetry last;  // the previous tick's telemetry
   std::vector<TickTelemetry> step;
   while ((pending_saves < 2 || stopped_saves < 2) && A.tick() < 20000) {
     step.clear();
     RunScript(A, A.tick(), A.tick() + 1, &step);
-    const TickTelemetry& t = step.back();
-    const bool held_back = t.proposed_action != 0 && !t.gated && t.executed_action != t.proposed_action &&
-                           t.executed_action == 0 && !A.frozen();
-    // The tick a run was stopped: the action ran last tick and is still
-    // proposed. Otherwise a start awaiting confirmation, or a stopped action
-    // still proposed some ticks later.
-    const bool stopped = held_back && last_executed == t.proposed_action;
-    last_executed = t.executed_action;
-    if (!held_back || (stopped ? stopped_saves : pending_saves) >= 2) continue;
+    const TickTelemetry t = step.back();
+    const bool passed = t.proposed_action != 0 && !t.gated;
+    const bool last_passed = last.proposed_action == t.proposed_action && !last.gated;
+    // Stopped: the action ran last tick, is still proposed, and is not run.
+    const bool stopped = passed && t.executed_action == 0 && last.executed_action == t.proposed_action;
+    // Pending: the first tick of a fresh proposal, which a confirm of 3 holds
+    // back (a stopped action is released by any tick that does not propose it).
+    const bool pending = passed && t.executed_action == 0 && !last_passed && last.executed_action == 0;
+    last = t;
+    if (A.frozen() || !(stopped ? stopped_saves < 2 : pending && pending_saves < 2)) continue;
     ++(stopped ? stopped_saves : pending_saves);
-    SCOPED_TRACE("save at tick " + std::to_string(A.tick()) + (stopped ? " (stopped)" : " (held back)"));
+    SCOPED_TRACE("save at tick " + std::to_string(A.tick()) + (stopped ? " (stopped)" : " (pending)"));
     ASSERT_TRUE(A.Flush().ok());
     const std::string blob = A.SaveState();
     fs::remove_all(db);
@@ -174,11 +175,10 @@ TEST(AgentStateTest, PendingAndStoppedActionsSurviveSaveAndLoad) {
     RunScript(B, n, m, &lb);
     EXPECT_EQ(B.StateHash(), A.StateHash());
     ExpectSameTelemetry(la, lb);
-    last_executed = la.back().executed_action;
+    last = la.back();
   }
-  std::printf("[ info ] %d saves with an action held back, %d at the tick a run was stopped, last at tick %llu\n",
-              pending_saves,
-              stopped_saves, static_cast<unsigned long long>(A.tick()));
+  std::printf("[ info ] %d saves with a start awaiting confirmation, %d at the tick a run was stopped, last at tick %llu\n",
+              pending_saves, stopped_saves, static_cast<unsigned long long>(A.tick()));
   EXPECT_EQ(pending_saves, 2);
   EXPECT_EQ(stopped_saves, 2);
   fs::remove_all(da);
