@@ -24,10 +24,13 @@ TEST(ConcurrencyTest, ThirtyTwoClientsWhileATeacherStreams) {
   // The buffer must hold a burst of events for a *reading* watcher: the
   // daemon counts a frame as unsent until its write's completion handler
   // runs, so after the I/O thread was kept from running (a loaded machine,
-  // ASan) every watcher briefly holds several ticks of events. 64 KiB is
-  // ~2 s of them; the watcher that never reads still passes it once its
-  // kernel buffers are full, which the test waits for without a time limit.
-  Daemon d("realtime", {"--watch-buffer", "65536"});
+  // ASan) every watcher briefly holds several ticks of events, and 16 reading
+  // clients under ASan on 2 cores can fall behind for a while. The daemon's
+  // default, 256 KiB, is ~8 s of events (64 KiB, ~2 s, cut off all 16 reading
+  // watchers in a CI run at lateness max 178 ms); the watcher that never reads
+  // still passes it once its kernel buffers are full, which the test waits for
+  // without a time limit.
+  Daemon d("realtime", {"--watch-buffer", "262144"});
   ASSERT_TRUE(d.ok()) << d.log();
   const std::string corpus = d.dir() + "/corpus";
   ASSERT_EQ(Sailctl(d.socket(), {"corpus", "synth", "--out", corpus, "--speakers", "2", "--reps", "2", "--words",
