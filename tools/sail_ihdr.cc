@@ -1,7 +1,7 @@
 // sail-ihdr: the regressor on its own (docs/contract.md "sail-ihdr").
 //   sail-ihdr train   --x X.npy --y Y.npy --model DIR [--regressor ihdr|nn] [params]
-//   sail-ihdr predict --model DIR --x X.npy --out Y.npy
-//   sail-ihdr stream  --x X.npy --y Y.npy --out Y.npy [--model DIR] [--regressor ihdr|nn]
+//   sail-ihdr predict --model DIR --x X.npy --out Y.npy [--backtrack N]
+//   sail-ihdr stream  --x X.npy --y Y.npy --out Y.npy [--model DIR] [--regressor ihdr|nn] [--backtrack N]
 // Each prints one JSON summary line {"samples","seconds","prototypes","nodes","depth"}
 // (stream adds "mse" and "argmax_error", the prequential errors). Any error is
 // one line on stderr ("sail-ihdr: error: ...") and exit status 1.
@@ -10,8 +10,9 @@
 #include <cstdio>
 #include <nlohmann/json.hpp>
 
-#include "engine/ihdr/open_regressor.h"
+#include "engine/ihdr/ihdr.h"
 #include "engine/ihdr/model_config.h"
+#include "engine/ihdr/open_regressor.h"
 #include "tools/npy.h"
 
 namespace {
@@ -26,6 +27,7 @@ using sail::tools::Matrix;
 struct Args {
   std::string x, y, out, model, regressor;
   sail::engine::IhdrParams params;
+  int backtrack = -1;  // IHDR's retrieval backtracking (leaves); -1: its default
 };
 
 int Fail(const Status& s) {
@@ -53,6 +55,12 @@ StatusOr<std::unique_ptr<Regressor>> Open(const Args& a, uint32_t x_dim, uint32_
   if ((*r)->shape().x_dim != x_dim) {
     return Status::InvalidArgument("X has " + std::to_string(x_dim) + " columns but the model's x_dim is " +
                                    std::to_string((*r)->shape().x_dim));
+  }
+  if (a.backtrack >= 0) {
+    // Retrieval only, not stored in the model: it applies to this run.
+    auto* t = dynamic_cast<sail::engine::ihdr::IhdrRegressor*>(r->get());
+    if (t == nullptr) return Status::InvalidArgument("--backtrack applies to ihdr models only, this one is nn");
+    t->set_backtrack(static_cast<uint32_t>(a.backtrack));
   }
   if (y_dim != 0 && (*r)->shape().y_dim != y_dim) {
     return Status::InvalidArgument("Y has " + std::to_string(y_dim) + " columns but the model's y_dim is " +
@@ -186,11 +194,14 @@ int main(int argc, char** argv) {
   predict->add_option("--x", a.x, "inputs, .npy float32 2-D")->required();
   predict->add_option("--out", a.out, "outputs to write (.npy)")->required();
   predict->add_option("--regressor", a.regressor, "ihdr|nn (must match the model)")->check(CLI::IsMember({"ihdr", "nn"}));
+  const char* backtrack_help = "ihdr: leaves of retrieval's priority backtracking, 0 = off (default 4; not stored)";
+  predict->add_option("--backtrack", a.backtrack, backtrack_help)->check(CLI::Range(0, 4096));
   auto* stream = app.add_subcommand("stream", "prequential: predict each row, then learn it");
   stream->add_option("--x", a.x, "inputs, .npy float32 2-D")->required();
   stream->add_option("--y", a.y, "outputs, .npy float32 2-D")->required();
   stream->add_option("--out", a.out, "predictions to write (.npy)")->required();
   stream->add_option("--model", a.model, "model directory (default: anonymous memory)");
+  stream->add_option("--backtrack", a.backtrack, backtrack_help)->check(CLI::Range(0, 4096));
   AddParams(stream, a);
   try {
     app.parse(argc, argv);

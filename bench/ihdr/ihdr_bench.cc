@@ -227,15 +227,19 @@ class Method {
   std::vector<uint8_t> labels_;
 };
 
+using sail::bench::ApplyBacktrackEnv;
 using sail::bench::ApplyRegionEnv;
 
 // IHDR or brute force behind the Regressor interface.
 class RegressorMethod final : public Method {
  public:
-  // leaf_only: IHDR answering from the primary leaf alone (version 3's answer,
-  // no primary region), reported as "ihdr_leaf" to show the region's cost.
-  RegressorMethod(sail::engine::RegressorKind kind, uint32_t y_dim, bool leaf_only = false)
-      : Method(y_dim), kind_(kind), leaf_only_(leaf_only) {
+  // IHDR's answer rules, to show what each costs and buys: kDefault (primary
+  // region and backtracking, "ihdr"), kRegion (session 4's answer, no
+  // backtracking, "ihdr_region") and kLeaf (version 3's answer, the primary
+  // leaf alone, "ihdr_leaf").
+  enum class Answer { kDefault, kRegion, kLeaf };
+  RegressorMethod(sail::engine::RegressorKind kind, uint32_t y_dim, Answer answer = Answer::kDefault)
+      : Method(y_dim), kind_(kind), answer_(answer) {
     sail::engine::RegressorOptions o;
     o.kind = kind;
     o.shape = {kDim, y_dim, 0};
@@ -251,10 +255,15 @@ class RegressorMethod final : public Method {
     params_ = o.params;
     r_ = std::move(sail::engine::OpenRegressor(o)).value();
     ApplyRegionEnv(r_.get());
-    if (leaf_only_) static_cast<sail::engine::ihdr::IhdrRegressor*>(r_.get())->set_primary_region(0, 0, 0.0);
+    ApplyBacktrackEnv(r_.get());
+    if (auto* t = dynamic_cast<sail::engine::ihdr::IhdrRegressor*>(r_.get())) {
+      if (answer_ != Answer::kDefault) t->set_backtrack(0);
+      if (answer_ == Answer::kLeaf) t->set_primary_region(0, 0, 0.0);
+    }
   }
   std::string name() const override {
-    return kind_ == sail::engine::RegressorKind::kIhdr ? (leaf_only_ ? "ihdr_leaf" : "ihdr") : "brute_force";
+    if (kind_ != sail::engine::RegressorKind::kIhdr) return "brute_force";
+    return answer_ == Answer::kLeaf ? "ihdr_leaf" : answer_ == Answer::kRegion ? "ihdr_region" : "ihdr";
   }
   void Load(const float* x, const float* y, uint8_t label) override {
     if (kind_ == sail::engine::RegressorKind::kIhdr) return Learn(x, y, label);
@@ -281,7 +290,7 @@ class RegressorMethod final : public Method {
 
  private:
   sail::engine::RegressorKind kind_;
-  bool leaf_only_ = false;
+  Answer answer_ = Answer::kDefault;
   sail::engine::IhdrParams params_;
   std::unique_ptr<sail::engine::Regressor> r_;
 };
@@ -584,7 +593,7 @@ int main(int argc, char** argv) {
   std::string json_path = "ihdr_bench.json", fsdd = "/work/shared/fsdd/recordings";
   std::vector<size_t> sizes{10000, 100000, 1000000};
   std::vector<std::string> datasets{"speech", "synthetic"};
-  std::vector<std::string> methods{"ihdr", "ihdr_leaf", "brute_force", "hnswlib", "faiss_hnswflat"};
+  std::vector<std::string> methods{"ihdr", "ihdr_region", "ihdr_leaf", "brute_force", "hnswlib", "faiss_hnswflat"};
   size_t timed = 2000;
   double bf_seconds = 20;
   size_t hnsw_max = 1000000, hnsw_max_synthetic = 100000, faiss_max = 0;
@@ -592,7 +601,7 @@ int main(int argc, char** argv) {
   app.add_option("--fsdd", fsdd, "FSDD recordings folder (dataset a)");
   app.add_option("--sizes", sizes, "prototype counts to measure at")->delimiter(',');
   app.add_option("--datasets", datasets, "speech,synthetic")->delimiter(',');
-  app.add_option("--methods", methods, "ihdr,ihdr_leaf,brute_force,hnswlib,faiss_hnswflat")->delimiter(',');
+  app.add_option("--methods", methods, "ihdr,ihdr_region,ihdr_leaf,brute_force,hnswlib,faiss_hnswflat")->delimiter(',');
   app.add_option("--timed", timed, "timed learn+retrieve queries per checkpoint");
   app.add_option("--bf-seconds", bf_seconds, "time budget of brute force per checkpoint");
   app.add_option("--hnsw-max", hnsw_max, "largest size measured for hnswlib/FAISS on speech");
@@ -619,7 +628,10 @@ int main(int argc, char** argv) {
       std::unique_ptr<Method> m;
       if (mn == "ihdr") m = std::make_unique<RegressorMethod>(sail::engine::RegressorKind::kIhdr, d.y_dim);
       else if (mn == "ihdr_leaf")
-        m = std::make_unique<RegressorMethod>(sail::engine::RegressorKind::kIhdr, d.y_dim, true);
+        m = std::make_unique<RegressorMethod>(sail::engine::RegressorKind::kIhdr, d.y_dim, RegressorMethod::Answer::kLeaf);
+      else if (mn == "ihdr_region")
+        m = std::make_unique<RegressorMethod>(sail::engine::RegressorKind::kIhdr, d.y_dim,
+                                              RegressorMethod::Answer::kRegion);
       else if (mn == "brute_force")
         m = std::make_unique<RegressorMethod>(sail::engine::RegressorKind::kNearestNeighbor, d.y_dim);
       else if (mn == "hnswlib") m = std::make_unique<HnswMethod>(n_train + n_query + 16, d.y_dim);

@@ -16,6 +16,7 @@
 #include "engine/ihdr/open_regressor.h"
 
 namespace {
+using sail::bench::ApplyBacktrackEnv;
 using sail::bench::ApplyRegionEnv;
 }  // namespace
 
@@ -33,6 +34,7 @@ int main(int argc, char** argv) {
     o.shape = {540, 10, 0};
     auto r = std::move(sail::engine::OpenRegressor(o)).value();
     ApplyRegionEnv(r.get());
+    ApplyBacktrackEnv(r.get());
     std::mt19937_64 rng(42);
     std::normal_distribution<float> g(0.0f, 1.0f);
     std::uniform_int_distribution<int> pick(0, 9);

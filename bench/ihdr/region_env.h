@@ -22,6 +22,15 @@ inline void ApplyRegionEnv(sail::engine::Regressor* r) {
   if (std::sscanf(v, "%u,%u,%lf", &levels, &budget, &margin) == 3) t->set_primary_region(levels, budget, margin);
 }
 
+// IHDR_BACKTRACK="leaves" sets IhdrRegressor::set_backtrack (session 13).
+inline void ApplyBacktrackEnv(sail::engine::Regressor* r) {
+  auto* t = dynamic_cast<sail::engine::ihdr::IhdrRegressor*>(r);
+  const char* v = std::getenv("IHDR_BACKTRACK");
+  if (t == nullptr || v == nullptr) return;
+  unsigned leaves = 0;
+  if (std::sscanf(v, "%u", &leaves) == 1) t->set_backtrack(leaves);
+}
+
 }  // namespace sail::bench
 
 #endif  // SAIL_BENCH_IHDR_REGION_ENV_H_

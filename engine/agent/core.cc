@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <cmath>
 
+#include "engine/ihdr/ihdr.h"
+
 namespace sail::engine {
 
 namespace {
@@ -55,6 +57,11 @@ StatusOr<std::unique_ptr<TwoLevelCore>> TwoLevelCore::Create(const CoreConfig& c
       return Status::FailedPrecondition("tree " + name + ": stored shape differs from this agent's (" +
                                         std::to_string(got.x_dim) + "/" + std::to_string(got.y_dim) + "/" +
                                         std::to_string(got.payload_bytes) + ")");
+    }
+    // Retrieval's backtracking is not part of a tree's stored parameters, so
+    // the agent sets its own on every tree it opens.
+    if (auto* t = dynamic_cast<ihdr::IhdrRegressor*>(r.value().get())) {
+      t->set_backtrack(static_cast<uint32_t>(p.trees.backtrack));
     }
     return std::move(r).value();
   };

@@ -49,6 +49,7 @@ Status ValidateParams(const AgentParams& p) {
   if (!(v.r_action_floor >= 0 && v.r_action_floor <= 1)) return bad("value.r_action_floor");
   if (!(v.confirm_ticks >= 0 && v.confirm_ticks <= kMaxConfirmTicks)) return bad("value.confirm_ticks");
   if (!(v.max_run_ticks >= 0 && v.max_run_ticks <= kMaxRunTicks)) return bad("value.max_run_ticks");
+  if (!(p.trees.backtrack >= 0 && p.trees.backtrack <= kMaxBacktrackLeaves)) return bad("trees.backtrack");
   if (v.internal_rtree != 0 && v.internal_rtree != 1) return bad("value.internal_rtree");
   if (v.blur_rival != 0 && v.blur_rival != 1) return bad("value.blur_rival");
   if (v.r_support != 0 && v.r_support != 1) return bad("value.r_support");
@@ -122,6 +123,7 @@ std::vector<std::pair<std::string, FieldPtr>> Fields(AgentParams& p) {
     f.emplace_back(std::string(pre) + "spawn_nspp", &t->spawn_nspp);
     f.emplace_back(std::string(pre) + "beam", &t->beam);
   }
+  f.emplace_back("trees.backtrack", &p.trees.backtrack);
   return f;
 }
 
@@ -221,6 +223,10 @@ void HashParams(const AgentParams& p, Hasher& h) {
   if (p.value.max_run_ticks != 0) {
     h.UpdateString("max_run_ticks");
     h.UpdateI64(p.value.max_run_ticks);
+  }
+  if (p.trees.backtrack != 0) {
+    h.UpdateString("backtrack");
+    h.UpdateI64(p.trees.backtrack);
   }
   if (p.attention.salience_floor != 0) {
     h.UpdateString("salience_floor");

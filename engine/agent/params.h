@@ -162,7 +162,14 @@ struct ContextParams {
 struct TreeParams {
   ihdr::IhdrParams l1;  // R-tree and P-tree of level 1 (input: the last context)
   ihdr::IhdrParams l2;  // P-tree of level 2 (input: level 1's primed sensation)
+  // Leaves of IHDR's priority backtracking (IhdrRegressor::set_backtrack) in
+  // every tree of the agent: 0..kMaxBacktrackLeaves. Retrieval only (not
+  // stored in the trees; hashed only when set). The agent keeps 0, its
+  // answer rule before session 13, whatever the regressor's own default
+  // (docs/agent.md, "Session 13").
+  int backtrack = 0;
 };
+inline constexpr int kMaxBacktrackLeaves = 256;
 
 struct AgentParams {
   PuqParams puq1;

@@ -42,6 +42,9 @@ constexpr uint32_t kDriftE = 1, kDriftG = 2;
 constexpr uint32_t kRegionLevels = 1;
 constexpr uint32_t kRegionBudget = 192;
 constexpr double kRegionMargin = 0.1;
+// Retrieve's priority backtracking (session 13, docs/ihdr.md "Session 13"):
+// leaves scanned beyond the region, by the smallest summed SDNLL gap.
+constexpr uint32_t kBacktrackLeaves = 4;
 
 
 bool IsLeaf(uint32_t ref) { return (ref & kLeafBit) != 0; }
@@ -234,6 +237,7 @@ IhdrRegressor::IhdrRegressor(const ModelConfig& config, std::unique_ptr<Prototyp
   region_levels_ = kRegionLevels;
   region_budget_ = kRegionBudget;
   region_margin_ = kRegionMargin;
+  backtrack_leaves_ = kBacktrackLeaves;
   InitScratch();
 }
 
@@ -956,6 +960,7 @@ Retrieval IhdrRegressor::Retrieve(std::span<const float> x) {
         }
       }
     }
+    if (backtrack_leaves_ > 0 && s.primary >= 0) Backtrack(x.data(), s, id, d2);
   }
   if (id == kNoPrototype) return r;
   r.prototype = id;
@@ -964,6 +969,71 @@ Retrieval IhdrRegressor::Retrieve(std::span<const float> x) {
   r.y_mean = YMean(id);
   r.payload = store_->payload(id);
   return r;
+}
+
+void IhdrRegressor::Backtrack(const float* x, const SearchResult& s, uint32_t& id, float& d2) {
+  const uint32_t X = config_.shape.x_dim;
+  const uint32_t primary_leaf = entries_[s.primary].ref;
+  // The region's margin rule: a prototype found here answers only when it is
+  // clearly nearer than the primary leaf's nearest (or than the region's
+  // answer, which already passed that rule).
+  float bound = std::numeric_limits<float>::infinity();
+  if (s.primary_best != kNoPrototype) bound = static_cast<float>((1.0 - region_margin_) * s.primary_d2);
+  if (id != kNoPrototype && id != s.primary_best) bound = std::min(bound, d2);
+  auto after = [](const std::pair<double, uint32_t>& a, const std::pair<double, uint32_t>& b) { return a > b; };
+  bt_heap_.clear();
+  double sc[kMaxQ], xq[kMaxQ];
+  // The alternatives along the primary path, keyed by their SDNLL gap to the
+  // child the path took (the projections are the search's own).
+  for (int32_t e = s.primary; entries_[e].parent >= 0; e = entries_[e].parent) {
+    const uint32_t pe = static_cast<uint32_t>(entries_[e].parent);
+    const uint32_t node = Index(entries_[pe].ref);
+    Scores(node, xp_.data() + size_t{pe} * kMaxQ, sc);
+    const std::byte* nr = CNODE(node);
+    const uint32_t* ch = U32(nr + L.child);
+    const uint32_t taken = entries_[e].slot;
+    for (uint32_t c = 0; c < NodeNc(nr); ++c)
+      if (c != taken) bt_heap_.push_back({sc[c] - sc[taken], ch[c]});
+  }
+  std::make_heap(bt_heap_.begin(), bt_heap_.end(), after);
+  uint32_t scanned = 0;
+  while (!bt_heap_.empty() && scanned < backtrack_leaves_) {
+    std::pop_heap(bt_heap_.begin(), bt_heap_.end(), after);
+    const auto [pri, ref] = bt_heap_.back();
+    bt_heap_.pop_back();
+    if (!IsLeaf(ref)) {
+      const uint32_t node = Index(ref);
+      Project(node, x, xq);
+      Scores(node, xq, sc);
+      const std::byte* nr = CNODE(node);
+      const uint32_t* ch = U32(nr + L.child);
+      const uint32_t nc = NodeNc(nr);
+      uint32_t bi = 0;
+      for (uint32_t c = 1; c < nc; ++c)
+        if (sc[c] < sc[bi]) bi = c;
+      for (uint32_t c = 0; c < nc; ++c) {
+        bt_heap_.push_back({pri + (sc[c] - sc[bi]), ch[c]});
+        std::push_heap(bt_heap_.begin(), bt_heap_.end(), after);
+      }
+      continue;
+    }
+    if (ref == primary_leaf) continue;
+    const std::byte* lr = leaves_->record(Index(ref));
+    const uint32_t m = LeafCount(lr);
+    if (m == 0) continue;
+    ++scanned;
+    const uint32_t* ids = LeafIds(lr);
+    for (uint32_t j = 0; j < m; ++j) {
+      const std::byte* px = reinterpret_cast<const std::byte*>(store_->x(ids[j]));
+      for (uint32_t o = 0; o < 256; o += 64) __builtin_prefetch(px + o);
+    }
+    for (uint32_t j = 0; j < m; ++j) {
+      const float dj = SquaredDistanceBounded(store_->x(ids[j]), x, X, bound);
+      if (!(dj < bound)) continue;
+      bound = dj;
+      id = ids[j], d2 = dj;
+    }
+  }
 }
 
 // ---- Learning -------------------------------------------------------------

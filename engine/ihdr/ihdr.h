@@ -150,6 +150,16 @@ class IhdrRegressor final : public Regressor {
     region_budget_ = budget;
     region_margin_ = margin;
   }
+  // Priority backtracking of Retrieve's discriminant answer (docs/ihdr.md,
+  // Shortfalls, session 13): after the primary region, up to `leaves` further
+  // leaves are scanned, taken from a priority queue of the children not chosen
+  // along the primary path, keyed by the sum of their SDNLL gaps to the chosen
+  // child (FLANN-style). The same margin rule as the region decides whether a
+  // prototype found there replaces the answer. 0: off. The default is
+  // kBacktrackLeaves (ihdr.cc, 4). Not persisted (it changes no state, only
+  // what Retrieve answers); the agent sets its own (trees.backtrack).
+  void set_backtrack(uint32_t leaves) noexcept { backtrack_leaves_ = leaves; }
+  uint32_t backtrack() const noexcept { return backtrack_leaves_; }
   // Checks structural invariants (every prototype in exactly one leaf, leaf
   // back-pointers, child refs in range). For tests; O(size).
   Status CheckInvariants() const;
@@ -186,6 +196,10 @@ class IhdrRegressor final : public Regressor {
   // Search, or the last search's result when x equals its input and the tree
   // has not changed since (every Learn clears the cache).
   void CachedSearch(const float* x, SearchResult& out);
+  // Retrieve's priority backtracking (set_backtrack): may replace id/d2 (the
+  // answer so far) by a nearer prototype. REQUIRES: s is the last Search's
+  // result (entries_ and xp_ are its), s.primary >= 0.
+  void Backtrack(const float* x, const SearchResult& s, uint32_t& id, float& d2);
   // Prefetches what Search reads of a node or leaf record (ref as in Entry).
   void PrefetchRef(uint32_t ref) const;
   // Prefetches what Learn's descent along path_ will update (a hint only).
@@ -268,6 +282,8 @@ class IhdrRegressor final : public Regressor {
   uint32_t region_levels_, region_budget_;
   double region_margin_;
   std::vector<uint32_t> region_stack_;  // Retrieve's region walk (node refs)
+  uint32_t backtrack_leaves_;
+  std::vector<std::pair<double, uint32_t>> bt_heap_;  // (priority, node ref), min-heap
   // Incremental re-homing (persisted in the tree metadata, docs/ihdr.md).
   uint32_t active_ = 0xffffffffu;   // node whose re-homing is in progress, or none
   uint32_t shadow_ = 0xffffffffu;   // internal record holding active_'s previous routing

@@ -9,6 +9,7 @@
 
 #include "audio/context.h"
 #include "engine/agent/attention.h"
+#include "engine/ihdr/ihdr.h"
 #include "tests/agent/harness.h"
 
 namespace sail::engine::testing {
@@ -373,16 +374,38 @@ TEST(CoreTest, AblationsShapeTheTrees) {
 // value.confirm_ticks and value.max_run_ticks are off by default, bounded by
 // ValidateParams, and enter the parameter hash only when set (so every hash of
 // the default agent is what it was before they existed).
-TEST(ParamsTest, ActionTimingRulesAreBoundedAndHashedOnlyWhenSet) {
+// trees.backtrack is not stored in the trees: the core must set it on every
+// IHDR tree it opens, 0 (the agent's default) included, whatever IHDR's own
+// default is.
+TEST(CoreTest, EveryTreeTakesTheAgentsBacktrack) {
+  for (int leaves : {0, 7}) {
+    Options o;
+    o.params.trees.backtrack = leaves;
+    Harness h(o);
+    int trees = 0;
+    for (auto& [name, tree] : h.core().Trees()) {
+      auto* t = dynamic_cast<ihdr::IhdrRegressor*>(tree);
+      ASSERT_NE(t, nullptr) << name;
+      EXPECT_EQ(t->backtrack(), static_cast<uint32_t>(leaves)) << name;
+      ++trees;
+    }
+    EXPECT_EQ(trees, 3);
+  }
+}
+
+TEST(ParamsTest, OptionalRulesAreBoundedAndHashedOnlyWhenSet) {
   const AgentParams d = DefaultAgentParams();
   EXPECT_EQ(d.value.confirm_ticks, 0);
   EXPECT_EQ(d.value.max_run_ticks, 0);
+  EXPECT_EQ(d.trees.backtrack, 0);
   Hasher h0;
   HashParams(d, h0);
   const struct {
     const char* name;
     int max;
-  } rules[] = {{"value.confirm_ticks", kMaxConfirmTicks}, {"value.max_run_ticks", kMaxRunTicks}};
+  } rules[] = {{"value.confirm_ticks", kMaxConfirmTicks},
+               {"value.max_run_ticks", kMaxRunTicks},
+               {"trees.backtrack", kMaxBacktrackLeaves}};
   for (const auto& r : rules) {
     SCOPED_TRACE(r.name);
     for (const int bad : {-1, r.max + 1}) {

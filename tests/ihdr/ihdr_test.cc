@@ -405,6 +405,7 @@ TEST(IhdrTest, PrimaryRegionAnswerIsNeverFartherAndChangesNoState) {
   for (size_t i = 0; i < 4000; ++i) ASSERT_TRUE(r->Learn(s.x[i], s.y[i]).ok());
   ASSERT_GE(r->Stats().depth, 3u);
   auto* t = dynamic_cast<IhdrRegressor*>(r.get());
+  t->set_backtrack(0);  // the region alone (BacktrackingAnswer... covers both)
   const uint64_t before = HashOf(*r);
   int nearer = 0, farther = 0, margin_differs = 0, empty = 0;
   for (size_t i = 4000; i < s.x.size(); ++i) {
@@ -430,6 +431,50 @@ TEST(IhdrTest, PrimaryRegionAnswerIsNeverFartherAndChangesNoState) {
   EXPECT_EQ(margin_differs, 0) << "margin 1 must keep the primary leaf's answer";
   EXPECT_EQ(farther, 0) << "the region's answer must never be farther than the primary leaf's";
   EXPECT_GT(nearer, 0) << "the region scan found nothing nearer: it is not searched";
+  EXPECT_EQ(HashOf(*r), before) << "retrieval changed the state";
+}
+// Priority backtracking (session 13) scans further leaves after the region,
+// by their summed SDNLL gap: its answer is never farther than the region's,
+// margin 1 keeps the region's answer, it finds nearer answers (else it does
+// not search), more leaves are never farther, and it changes no state.
+TEST(IhdrTest, BacktrackingAnswerIsNeverFartherAndChangesNoState) {
+  const Stream s = Clustered(37, 4500, 64, 4, 150, 0.6f);
+  IhdrParams p;
+  p.delta_x = 0.0f;
+  auto r = Make(RegressorKind::kIhdr, {64, 4, 0}, p);
+  for (size_t i = 0; i < 4000; ++i) ASSERT_TRUE(r->Learn(s.x[i], s.y[i]).ok());
+  ASSERT_GE(r->Stats().depth, 3u);
+  auto* t = dynamic_cast<IhdrRegressor*>(r.get());
+  const uint64_t before = HashOf(*r);
+  int nearer = 0, farther = 0, more_farther = 0, margin_differs = 0;
+  for (size_t i = 4000; i < s.x.size(); ++i) {
+    // With an empty primary leaf there is no answer for the margin to keep:
+    // the region's (and then backtracking's) nearest answers.
+    t->set_primary_region(0, 0, 0.0);
+    t->set_backtrack(0);
+    if (!r->Retrieve(s.x[i]).found()) continue;
+    t->set_primary_region(1, 192, 0.0);
+    const Retrieval region = r->Retrieve(s.x[i]);
+    t->set_backtrack(4);
+    const Retrieval bt4 = r->Retrieve(s.x[i]);
+    t->set_backtrack(32);
+    const Retrieval bt32 = r->Retrieve(s.x[i]);
+    t->set_primary_region(1, 192, 1.0);
+    t->set_backtrack(0);
+    const Retrieval region_never = r->Retrieve(s.x[i]);
+    t->set_backtrack(32);
+    const Retrieval bt_never = r->Retrieve(s.x[i]);
+    ASSERT_TRUE(region.found() && bt4.found() && bt32.found() && bt_never.found());
+    if (bt_never.prototype != region_never.prototype) ++margin_differs;
+    if (bt4.distance > region.distance) ++farther;
+    if (bt32.distance > bt4.distance) ++more_farther;
+    if (bt4.distance < region.distance) ++nearer;
+  }
+  std::printf("backtracking (4 leaves): nearer for %d of 500 queries\n", nearer);
+  EXPECT_EQ(margin_differs, 0) << "margin 1 must keep the region's answer";
+  EXPECT_EQ(farther, 0) << "backtracking must never answer farther than the region";
+  EXPECT_EQ(more_farther, 0) << "32 leaves must never answer farther than 4 (the same queue, further)";
+  EXPECT_GT(nearer, 0) << "backtracking found nothing nearer: it is not searched";
   EXPECT_EQ(HashOf(*r), before) << "retrieval changed the state";
 }
 // Incremental re-homing: a migration in progress is part of the persisted

@@ -110,6 +110,61 @@ TEST_F(SailIhdrCliTest, TrainPredictStreamRoundTrip) {
   }
 }
 
+// --backtrack (predict, stream) sets IHDR's retrieval backtracking for the
+// run: with many leaves, held-out queries get the exact nearest neighbour's y
+// more often than with none (it fails if the option is not applied); out of
+// range is a usage error, and an nn model refuses it.
+TEST_F(SailIhdrCliTest, BacktrackOption) {
+  std::mt19937_64 rng(5);
+  std::normal_distribution<float> g(0.0f, 1.0f);
+  const size_t n = 4000, m = 400, d = 8;
+  std::vector<float> x(n * d), y(n * 2), q(m * d);
+  for (float& f : x) f = g(rng);
+  for (float& f : y) f = g(rng);
+  for (float& f : q) f = g(rng);
+  WriteF32(tmp_.sub("bx.npy"), n, d, x);
+  WriteF32(tmp_.sub("by.npy"), n, 2, y);
+  WriteF32(tmp_.sub("bq.npy"), m, d, q);
+  const std::string model = tmp_.sub("model_bt");
+  ASSERT_EQ(Exec(tmp_, "train --x " + tmp_.sub("bx.npy") + " --y " + tmp_.sub("by.npy") + " --model " + model +
+                           " --delta-x 0")
+                .code,
+            0);
+  // The exact nearest training row of every query.
+  std::vector<size_t> nn(m);
+  for (size_t i = 0; i < m; ++i) {
+    double best = 1e300;
+    for (size_t j = 0; j < n; ++j) {
+      double s = 0;
+      for (size_t k = 0; k < d; ++k) s += (q[i * d + k] - x[j * d + k]) * (q[i * d + k] - x[j * d + k]);
+      if (s < best) best = s, nn[i] = j;
+    }
+  }
+  auto exact = [&](const std::string& flag) {
+    CliRun p = Exec(tmp_, "predict --model " + model + " --x " + tmp_.sub("bq.npy") + " --out " +
+                              tmp_.sub("bp.npy") + " " + flag);
+    EXPECT_EQ(p.code, 0) << p.err;
+    const std::vector<float> got = ReadF32(tmp_.sub("bp.npy"), m * 2);
+    int hits = 0;
+    for (size_t i = 0; i < m; ++i) hits += got[i * 2] == y[nn[i] * 2] && got[i * 2 + 1] == y[nn[i] * 2 + 1];
+    return hits;
+  };
+  const int off = exact("--backtrack 0"), many = exact("--backtrack 256");
+  std::printf("exact nearest neighbour for %d (backtrack 0) and %d (256) of %zu queries\n", off, many, m);
+  EXPECT_GT(many, off);
+  CliRun bad = Exec(tmp_, "predict --model " + model + " --x " + tmp_.sub("bq.npy") + " --out " +
+                              tmp_.sub("bp.npy") + " --backtrack -1");
+  EXPECT_EQ(bad.code, 2) << bad.err;
+  const std::string nn_model = tmp_.sub("model_bt_nn");
+  ASSERT_EQ(Exec(tmp_, "train --x " + tmp_.sub("x.npy") + " --y " + tmp_.sub("y.npy") + " --model " + nn_model +
+                           " --regressor nn")
+                .code,
+            0);
+  ExpectOneLineError(Exec(tmp_, "predict --model " + nn_model + " --x " + tmp_.sub("x.npy") + " --out " +
+                                    tmp_.sub("bp.npy") + " --backtrack 4"),
+                     "--backtrack applies to ihdr models only");
+}
+
 TEST_F(SailIhdrCliTest, WrongDtype) {
   std::vector<double> d(rows_ * 8, 0.5);
   WriteNpyRaw(tmp_.sub("x64.npy"), "<f8", "(300, 8)", std::string(reinterpret_cast<const char*>(d.data()), d.size() * 8));
