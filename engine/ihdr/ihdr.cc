@@ -45,6 +45,9 @@ constexpr double kRegionMargin = 0.1;
 // Retrieve's priority backtracking (session 13, docs/ihdr.md "Session 13"):
 // leaves scanned beyond the region, by the smallest summed SDNLL gap.
 constexpr uint32_t kBacktrackLeaves = 4;
+// At most this many heap pops per backtracking leaf (empty leaves and the
+// internal nodes on the way to a leaf are pops too).
+constexpr uint64_t kMaxBacktrackPopsPerLeaf = 64;
 
 
 bool IsLeaf(uint32_t ref) { return (ref & kLeafBit) != 0; }
@@ -996,8 +999,13 @@ void IhdrRegressor::Backtrack(const float* x, const SearchResult& s, uint32_t& i
       if (c != taken) bt_heap_.push_back({sc[c] - sc[taken], ch[c]});
   }
   std::make_heap(bt_heap_.begin(), bt_heap_.end(), after);
+  // Empty leaves do not count against the budget, so the pops are capped as
+  // well: the work of one call stays bounded (a descent to a leaf is at most
+  // a path's length of pops).
+  const uint64_t max_pops = uint64_t{backtrack_leaves_} * kMaxBacktrackPopsPerLeaf;
   uint32_t scanned = 0;
-  while (!bt_heap_.empty() && scanned < backtrack_leaves_) {
+  uint64_t pops = 0;
+  while (!bt_heap_.empty() && scanned < backtrack_leaves_ && pops++ < max_pops) {
     std::pop_heap(bt_heap_.begin(), bt_heap_.end(), after);
     const auto [pri, ref] = bt_heap_.back();
     bt_heap_.pop_back();
