@@ -397,13 +397,21 @@ TEST(IhdrTest, BeamPruningNeverMissesAMatchWithinDeltaX) {
 // margin) × the primary leaf's nearest, else by the primary leaf's. So the
 // region's answer is never farther than the primary leaf's, margin 1 gives
 // back the primary leaf's answer exactly, and retrieval changes no state.
+// The answer-rule tests' tree: the first 4,000 samples of a 64-d clustered
+// stream at δx = 0 (every sample a prototype, so no answer is ever "seen
+// before"); the rest of the stream are the queries.
+void TrainForAnswerTests(const Stream& s, std::unique_ptr<Regressor>* r) {
+  IhdrParams p;
+  p.delta_x = 0.0f;
+  *r = Make(RegressorKind::kIhdr, {64, 4, 0}, p);
+  for (size_t i = 0; i < 4000; ++i) ASSERT_TRUE((*r)->Learn(s.x[i], s.y[i]).ok());
+  ASSERT_GE((*r)->Stats().depth, 3u);
+}
+
 TEST(IhdrTest, PrimaryRegionAnswerIsNeverFartherAndChangesNoState) {
   const Stream s = Clustered(31, 4500, 64, 4, 150, 0.6f);
-  IhdrParams p;
-  p.delta_x = 0.0f;  // every sample a prototype: the answers are never "seen before"
-  auto r = Make(RegressorKind::kIhdr, {64, 4, 0}, p);
-  for (size_t i = 0; i < 4000; ++i) ASSERT_TRUE(r->Learn(s.x[i], s.y[i]).ok());
-  ASSERT_GE(r->Stats().depth, 3u);
+  std::unique_ptr<Regressor> r;
+  ASSERT_NO_FATAL_FAILURE(TrainForAnswerTests(s, &r));
   auto* t = dynamic_cast<IhdrRegressor*>(r.get());
   t->set_backtrack(0);  // the region alone (BacktrackingAnswer... covers both)
   const uint64_t before = HashOf(*r);
@@ -439,11 +447,8 @@ TEST(IhdrTest, PrimaryRegionAnswerIsNeverFartherAndChangesNoState) {
 // not search), more leaves are never farther, and it changes no state.
 TEST(IhdrTest, BacktrackingAnswerIsNeverFartherAndChangesNoState) {
   const Stream s = Clustered(37, 4500, 64, 4, 150, 0.6f);
-  IhdrParams p;
-  p.delta_x = 0.0f;
-  auto r = Make(RegressorKind::kIhdr, {64, 4, 0}, p);
-  for (size_t i = 0; i < 4000; ++i) ASSERT_TRUE(r->Learn(s.x[i], s.y[i]).ok());
-  ASSERT_GE(r->Stats().depth, 3u);
+  std::unique_ptr<Regressor> r;
+  ASSERT_NO_FATAL_FAILURE(TrainForAnswerTests(s, &r));
   auto* t = dynamic_cast<IhdrRegressor*>(r.get());
   const uint64_t before = HashOf(*r);
   int nearer = 0, farther = 0, more_farther = 0, margin_differs = 0;
