@@ -56,15 +56,15 @@ StatusOr<std::unique_ptr<Regressor>> Open(const Args& a, uint32_t x_dim, uint32_
     return Status::InvalidArgument("X has " + std::to_string(x_dim) + " columns but the model's x_dim is " +
                                    std::to_string((*r)->shape().x_dim));
   }
+  if (y_dim != 0 && (*r)->shape().y_dim != y_dim) {
+    return Status::InvalidArgument("Y has " + std::to_string(y_dim) + " columns but the model's y_dim is " +
+                                   std::to_string((*r)->shape().y_dim));
+  }
   if (a.backtrack >= 0) {
     // Retrieval only, not stored in the model: it applies to this run.
     auto* t = dynamic_cast<sail::engine::ihdr::IhdrRegressor*>(r->get());
     if (t == nullptr) return Status::InvalidArgument("--backtrack applies to ihdr models only, this one is nn");
     t->set_backtrack(static_cast<uint32_t>(a.backtrack));
-  }
-  if (y_dim != 0 && (*r)->shape().y_dim != y_dim) {
-    return Status::InvalidArgument("Y has " + std::to_string(y_dim) + " columns but the model's y_dim is " +
-                                   std::to_string((*r)->shape().y_dim));
   }
   return r;
 }

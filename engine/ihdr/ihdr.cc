@@ -924,7 +924,6 @@ Retrieval IhdrRegressor::Retrieve(std::span<const float> x) {
     int32_t top = s.primary;
     for (uint32_t l = 0; top >= 0 && l < region_levels_ && entries_[top].parent >= 0; ++l) top = entries_[top].parent;
     if (top != s.primary && region_budget_ > 0) {
-      const uint32_t X = config_.shape.x_dim;
       const uint32_t primary_leaf = entries_[s.primary].ref;
       // With an empty primary leaf (and beam) the region's nearest is the answer.
       float bound = id == kNoPrototype ? std::numeric_limits<float>::infinity()
@@ -951,16 +950,7 @@ Retrieval IhdrRegressor::Retrieve(std::span<const float> x) {
         const uint32_t* ids = LeafIds(lr);
         read += m;
         work_.region_reads += m;
-        for (uint32_t j = 0; j < m; ++j) {
-          const std::byte* px = reinterpret_cast<const std::byte*>(store_->x(ids[j]));
-          for (uint32_t o = 0; o < 256; o += 64) __builtin_prefetch(px + o);
-        }
-        for (uint32_t j = 0; j < m; ++j) {
-          const float dj = SquaredDistanceBounded(store_->x(ids[j]), x.data(), X, bound);
-          if (!(dj < bound)) continue;
-          bound = dj;
-          id = ids[j], d2 = dj;
-        }
+        ScanForNearer(ids, m, x.data(), bound, id, d2);
       }
     }
     if (backtrack_leaves_ > 0 && s.primary >= 0) Backtrack(x.data(), s, id, d2);
@@ -975,7 +965,6 @@ Retrieval IhdrRegressor::Retrieve(std::span<const float> x) {
 }
 
 void IhdrRegressor::Backtrack(const float* x, const SearchResult& s, uint32_t& id, float& d2) {
-  const uint32_t X = config_.shape.x_dim;
   const uint32_t primary_leaf = entries_[s.primary].ref;
   // The region's margin rule: a prototype found here answers only when it is
   // clearly nearer than the primary leaf's nearest (or than the region's
@@ -1030,17 +1019,24 @@ void IhdrRegressor::Backtrack(const float* x, const SearchResult& s, uint32_t& i
     const uint32_t m = LeafCount(lr);
     if (m == 0) continue;
     ++scanned;
-    const uint32_t* ids = LeafIds(lr);
-    for (uint32_t j = 0; j < m; ++j) {
-      const std::byte* px = reinterpret_cast<const std::byte*>(store_->x(ids[j]));
-      for (uint32_t o = 0; o < 256; o += 64) __builtin_prefetch(px + o);
-    }
-    for (uint32_t j = 0; j < m; ++j) {
-      const float dj = SquaredDistanceBounded(store_->x(ids[j]), x, X, bound);
-      if (!(dj < bound)) continue;
-      bound = dj;
-      id = ids[j], d2 = dj;
-    }
+    ScanForNearer(LeafIds(lr), m, x, bound, id, d2);
+  }
+}
+
+void IhdrRegressor::ScanForNearer(const uint32_t* ids, uint32_t m, const float* x, float& bound, uint32_t& id,
+                                  float& d2) const {
+  const uint32_t X = config_.shape.x_dim;
+  // The first block of every row at once (most distances are abandoned after
+  // it), for the same reason as PrefetchRef.
+  for (uint32_t j = 0; j < m; ++j) {
+    const std::byte* px = reinterpret_cast<const std::byte*>(store_->x(ids[j]));
+    for (uint32_t o = 0; o < 256; o += 64) __builtin_prefetch(px + o);
+  }
+  for (uint32_t j = 0; j < m; ++j) {
+    const float dj = SquaredDistanceBounded(store_->x(ids[j]), x, X, bound);
+    if (!(dj < bound)) continue;
+    bound = dj;
+    id = ids[j], d2 = dj;
   }
 }
 

@@ -151,7 +151,7 @@ class IhdrRegressor final : public Regressor {
     region_margin_ = margin;
   }
   // Priority backtracking of Retrieve's discriminant answer (docs/ihdr.md,
-  // Shortfalls, session 13): after the primary region, up to `leaves` further
+  // Retrieval step 7 and "What changed in session 13"): after the primary region, up to `leaves` further
   // leaves are scanned, taken from a priority queue of the children not chosen
   // along the primary path, keyed by the sum of their SDNLL gaps to the chosen
   // child (FLANN-style). The same margin rule as the region decides whether a
@@ -200,6 +200,10 @@ class IhdrRegressor final : public Regressor {
   // answer so far) by a nearer prototype. REQUIRES: s is the last Search's
   // result (entries_ and xp_ are its), s.primary >= 0.
   void Backtrack(const float* x, const SearchResult& s, uint32_t& id, float& d2);
+  // Scans the rows of prototypes ids[0..m) for one strictly nearer than
+  // bound (squared); each one found becomes the answer (id, d2) and the new
+  // bound. Shared by the region and backtracking.
+  void ScanForNearer(const uint32_t* ids, uint32_t m, const float* x, float& bound, uint32_t& id, float& d2) const;
   // Prefetches what Search reads of a node or leaf record (ref as in Entry).
   void PrefetchRef(uint32_t ref) const;
   // Prefetches what Learn's descent along path_ will update (a hint only).

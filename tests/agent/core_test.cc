@@ -371,9 +371,6 @@ TEST(CoreTest, AblationsShapeTheTrees) {
   EXPECT_EQ(small.value()->Trees()[0].second->kind(), "nn");
 }
 
-// value.confirm_ticks and value.max_run_ticks are off by default, bounded by
-// ValidateParams, and enter the parameter hash only when set (so every hash of
-// the default agent is what it was before they existed).
 // trees.backtrack is not stored in the trees: the core must set it on every
 // IHDR tree it opens, 0 (the agent's default) included, whatever IHDR's own
 // default is.
@@ -393,6 +390,9 @@ TEST(CoreTest, EveryTreeTakesTheAgentsBacktrack) {
   }
 }
 
+// value.confirm_ticks, value.max_run_ticks and trees.backtrack are off by
+// default, bounded by ValidateParams, and enter the parameter hash only when
+// set (so every hash of the default agent is what it was before they existed).
 TEST(ParamsTest, OptionalRulesAreBoundedAndHashedOnlyWhenSet) {
   const AgentParams d = DefaultAgentParams();
   EXPECT_EQ(d.value.confirm_ticks, 0);

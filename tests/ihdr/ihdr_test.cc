@@ -392,11 +392,7 @@ TEST(IhdrTest, BeamPruningNeverMissesAMatchWithinDeltaX) {
   }
   EXPECT_GT(unsound, 0) << "an unsound margin went unnoticed";
 }
-// Retrieve's primary region (v4): an input not seen before is answered by the
-// nearest prototype of the primary region when that is nearer than (1 −
-// margin) × the primary leaf's nearest, else by the primary leaf's. So the
-// region's answer is never farther than the primary leaf's, margin 1 gives
-// back the primary leaf's answer exactly, and retrieval changes no state.
+
 // The answer-rule tests' tree: the first 4,000 samples of a 64-d clustered
 // stream at δx = 0 (every sample a prototype, so no answer is ever "seen
 // before"); the rest of the stream are the queries.
@@ -408,12 +404,17 @@ void TrainForAnswerTests(const Stream& s, std::unique_ptr<Regressor>* r) {
   ASSERT_GE((*r)->Stats().depth, 3u);
 }
 
+// Retrieve's primary region (v4): an input not seen before is answered by the
+// nearest prototype of the primary region when that is nearer than (1 −
+// margin) × the primary leaf's nearest, else by the primary leaf's. So the
+// region's answer is never farther than the primary leaf's, margin 1 gives
+// back the primary leaf's answer exactly, and retrieval changes no state.
 TEST(IhdrTest, PrimaryRegionAnswerIsNeverFartherAndChangesNoState) {
   const Stream s = Clustered(31, 4500, 64, 4, 150, 0.6f);
   std::unique_ptr<Regressor> r;
   ASSERT_NO_FATAL_FAILURE(TrainForAnswerTests(s, &r));
   auto* t = dynamic_cast<IhdrRegressor*>(r.get());
-  t->set_backtrack(0);  // the region alone (BacktrackingAnswer... covers both)
+  t->set_backtrack(0);  // the region alone; the backtracking test below covers the two together
   const uint64_t before = HashOf(*r);
   int nearer = 0, farther = 0, margin_differs = 0, empty = 0;
   for (size_t i = 4000; i < s.x.size(); ++i) {
