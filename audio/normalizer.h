@@ -72,6 +72,14 @@ class MfccNormalizer {
   // Normalises f in place and updates the level. REQUIRES: f is finite.
   void Apply(MfccFrame& f) noexcept;
 
+  // The raw frame `raw` (as MfccExtractor gave it) expressed relative to the
+  // current level, without changing the level: silence (the fixed frame) if it
+  // is digital silence or more than `range` below the level, otherwise c0' and
+  // the faded c1..c12 of the formula above, at today's level. For a frame heard
+  // earlier this re-gates it: low noise before a word becomes silence once the
+  // word has raised the level (the agent's context.window_normalize).
+  // REQUIRES: raw is finite.
+  void Render(const MfccFrame& raw, MfccFrame* out) const noexcept;
   // The lowest level, FloorC0() + silence_margin, also the initial one.
   double MinLevel() const noexcept;
 

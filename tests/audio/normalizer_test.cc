@@ -48,6 +48,41 @@ TEST(NormalizerTest, SilenceMapsToOneFixedVector) {
   }
 }
 
+TEST(NormalizerTest, RenderRegatesAnEarlierFrameAtTodaysLevel) {
+  // Low noise after a long silence sets the level, so Apply passes it as
+  // sound; once a word 56 units louder has raised the level, Render gives the
+  // same raw noise frame back as silence. A frame at the level Render leaves
+  // as Apply gave it, and Render changes no state.
+  MfccNormalizer n;
+  for (int t = 0; t < 300; ++t) {
+    MfccFrame s = Silence();
+    n.Apply(s);
+  }
+  MfccFrame noise{};
+  noise[0] = -78.0f;
+  for (int i = 1; i < 13; ++i) noise[i] = static_cast<float>(i % 3) - 1.0f;
+  MfccFrame heard = noise;
+  n.Apply(heard);
+  EXPECT_GT(heard[0], -static_cast<float>(NormalizerParams{}.range));
+  MfccFrame again{};
+  n.Render(noise, &again);
+  for (int i = 0; i < 13; ++i) EXPECT_EQ(again[i], heard[i]) << "c" << i;
+
+  MfccFrame word = noise;
+  word[0] = -22.0f;
+  MfccFrame word_heard = word;
+  n.Apply(word_heard);
+  const double level = n.level();
+  MfccFrame regated{};
+  n.Render(noise, &regated);
+  EXPECT_FLOAT_EQ(regated[0], -static_cast<float>(NormalizerParams{}.range));
+  for (int i = 1; i < 13; ++i) EXPECT_EQ(regated[i], 0.0f) << "c" << i;
+  MfccFrame word_again{};
+  n.Render(word, &word_again);
+  for (int i = 0; i < 13; ++i) EXPECT_EQ(word_again[i], word_heard[i]) << "c" << i;
+  EXPECT_EQ(n.level(), level);
+}
+
 TEST(NormalizerTest, GainShiftsAreRemovedExactly) {
   // The same frames with c0 shifted by a gain (-24 dB = -39.9 c0 units):
   // after silence, outputs agree from the first frame on.
