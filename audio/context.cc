@@ -59,6 +59,11 @@ std::span<const float> ContextWindow::newest() const noexcept {
   return {buf_.data() + buf_.size() - fd, fd};
 }
 
+void ContextWindow::SetMfcc(int frame, const MfccFrame& mfcc) noexcept {
+  std::copy(mfcc.begin(), mfcc.end(),
+            buf_.begin() + static_cast<std::ptrdiff_t>(frame) * layout_.frame_dim() + ContextLayout::mfcc_offset());
+}
+
 void ContextWindow::Reset() noexcept {
   std::fill(buf_.begin(), buf_.end(), 0.0f);
   pushed_ = 0;

@@ -76,6 +76,10 @@ class ContextWindow {
   // The newest frame (frame_dim() floats); zeros before the first Push.
   std::span<const float> newest() const noexcept;
 
+  // Overwrites the 13 MFCC components of frame `frame` (0 = oldest) and
+  // nothing else. REQUIRES: 0 <= frame < kFrames.
+  void SetMfcc(int frame, const MfccFrame& mfcc) noexcept;
+
   // All zeros again.
   void Reset() noexcept;
 

@@ -57,15 +57,15 @@ void MfccNormalizer::Apply(MfccFrame& f) noexcept {
   }
 }
 
-void MfccNormalizer::Render(const MfccFrame& raw, MfccFrame* out) const noexcept {
+void MfccNormalizer::Render(const MfccFrame& raw, double level, MfccFrame* out) const noexcept {
   const double c0 = raw[0];
   const double range = params_.range;
-  if (c0 <= FloorC0() + params_.silence_margin || c0 <= level_ - range) {
+  if (c0 <= FloorC0() + params_.silence_margin || c0 <= level - range) {
     (*out)[0] = static_cast<float>(-params_.scale * range);
     for (int i = 1; i < MfccExtractor::kCoeffs; ++i) (*out)[i] = 0.0f;
     return;
   }
-  const double rel = c0 - level_;
+  const double rel = c0 - level;
   const double gate = std::clamp((rel + range) / params_.fade, 0.0, 1.0);
   (*out)[0] = static_cast<float>(params_.scale * std::max(rel, -range));
   for (int i = 1; i < MfccExtractor::kCoeffs; ++i) {

@@ -73,13 +73,15 @@ class MfccNormalizer {
   void Apply(MfccFrame& f) noexcept;
 
   // The raw frame `raw` (as MfccExtractor gave it) expressed relative to the
-  // current level, without changing the level: silence (the fixed frame) if it
-  // is digital silence or more than `range` below the level, otherwise c0' and
-  // the faded c1..c12 of the formula above, at today's level. For a frame heard
-  // earlier this re-gates it: low noise before a word becomes silence once the
-  // word has raised the level (the agent's context.window_normalize).
+  // level `level` (level() for today's), without changing any state: silence
+  // (the fixed frame) if it is digital silence or more than `range` below
+  // `level`, otherwise c0' and the faded c1..c12 of the formula above. Apply
+  // gives Render(f, level()) for the level it leaves, except when f itself was
+  // gated as silence. For a frame heard earlier this re-gates it: low noise
+  // heard after a long pause sets the level, so Apply passes it as sound; once
+  // a word has raised the level, Render gives it back as silence.
   // REQUIRES: raw is finite.
-  void Render(const MfccFrame& raw, MfccFrame* out) const noexcept;
+  void Render(const MfccFrame& raw, double level, MfccFrame* out) const noexcept;
   // The lowest level, FloorC0() + silence_margin, also the initial one.
   double MinLevel() const noexcept;
 

@@ -13,16 +13,22 @@
 //
 // Two variants of the features, for experiments:
 //   --c0-weight W         multiplies c0' (loudness relative to the level) by W;
-//   --window-normalize    renders all 30 frames at the normaliser's current
-//                         level (MfccNormalizer::Render) instead of each at the
-//                         level of its own tick, so low noise heard before a
-//                         word is re-gated as silence once the word has come.
+//   --window MODE         how the 29 older frames of the window are rendered:
+//                         heard (default: each as the normaliser gave it at its
+//                         own tick); now (MfccNormalizer::Render at today's
+//                         level); max (Render at the higher of today's level and
+//                         the level the frame was heard at); regate (as heard,
+//                         but silence while it is more than `range` below that
+//                         higher level: the agent's context.window_regate).
+//                         All but heard re-gate low noise heard before a word
+//                         as silence once the word has come.
 //
 //   context_nn [--corpus DIR] [--labels 1,2] [--train-reps 5,6,7] [--test-reps 0,1]
-//              [--speakers george,...] [--c0-weight W] [--window-normalize]
+//              [--speakers george,...] [--c0-weight W] [--window heard|now|max|regate]
 // Exit 1 with one stderr line if a recording cannot be read.
 #include <algorithm>
 #include <cstdio>
+#include <map>
 #include <string>
 #include <vector>
 
@@ -52,9 +58,11 @@ struct Utterance {
   int onset = -1, end = -1;                  // first and last non-silent tick
 };
 
+enum class Window { kHeard, kNow, kMax, kRegate };
+
 struct Features {
   double c0_weight = 1.0;
-  bool window_normalize = false;
+  Window window = Window::kHeard;
 };
 
 // The contexts of one recording, played between stretches of digital silence.
@@ -66,9 +74,11 @@ Utterance Play(const std::vector<float>& word, const Features& feat) {
   MfccExtractor mfcc;
   MfccNormalizer norm;
   std::vector<MfccFrame> raw, normalized, out;
+  std::vector<double> heard_level;
   Utterance u;
   MfccFrame silence{};
-  norm.Render(sail::audio::ComputeMfcc(std::vector<float>(MfccExtractor::kFrameSize, 0.0f)).at(0), &silence);
+  norm.Render(sail::audio::ComputeMfcc(std::vector<float>(MfccExtractor::kFrameSize, 0.0f)).at(0), norm.level(),
+              &silence);
   for (size_t i = 0; i + MfccExtractor::kHop <= s.size(); i += MfccExtractor::kHop) {
     out.clear();
     mfcc.Push(std::span<const float>(s.data() + i, MfccExtractor::kHop), &out);
@@ -76,6 +86,7 @@ Utterance Play(const std::vector<float>& word, const Features& feat) {
       raw.push_back(f);
       norm.Apply(f);
       normalized.push_back(f);
+      heard_level.push_back(norm.level());
     }
     const int t = static_cast<int>(u.contexts.size());
     std::vector<float> ctx(static_cast<size_t>(kFrames * kMfcc), 0.0f);
@@ -84,10 +95,18 @@ Utterance Play(const std::vector<float>& word, const Features& feat) {
       const int j = n - kFrames + k;
       MfccFrame f = silence;
       if (j >= 0) {
-        if (feat.window_normalize && j + 1 < n) {
-          norm.Render(raw[static_cast<size_t>(j)], &f);
-        } else {
-          f = normalized[static_cast<size_t>(j)];
+        const auto ju = static_cast<size_t>(j);
+        const double higher = std::max(norm.level(), heard_level[ju]);
+        f = normalized[ju];
+        if (j + 1 < n) {
+          switch (feat.window) {
+            case Window::kHeard: break;
+            case Window::kNow: norm.Render(raw[ju], norm.level(), &f); break;
+            case Window::kMax: norm.Render(raw[ju], higher, &f); break;
+            case Window::kRegate:
+              if (raw[ju][0] <= higher - norm.params().range) f = silence;
+              break;
+          }
         }
       }
       for (int c = 0; c < kMfcc; ++c) {
@@ -127,7 +146,9 @@ int main(int argc, char** argv) {
   app.add_option("--test-reps", test_reps)->delimiter(',');
   app.add_option("--speakers", speakers)->delimiter(',');
   app.add_option("--c0-weight", feat.c0_weight, "weight of c0' in the distance")->check(CLI::Range(0.0, 1.0));
-  app.add_flag("--window-normalize", feat.window_normalize, "render the whole window at the current level");
+  const std::map<std::string, Window> modes{
+      {"heard", Window::kHeard}, {"now", Window::kNow}, {"max", Window::kMax}, {"regate", Window::kRegate}};
+  app.add_option("--window", feat.window, "heard|now|max|regate")->transform(CLI::CheckedTransformer(modes));
   CLI11_PARSE(app, argc, argv);
 
   std::vector<Utterance> train, test;

@@ -1,12 +1,15 @@
 // The audio-facing Agent: MFCC front end + loudness normaliser + TwoLevelCore.
 #include "engine/agent/agent.h"
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
+#include <limits>
 
 #include "audio/mfcc.h"
 #include "audio/normalizer.h"
 #include "engine/agent/core.h"
+#include "engine/agent/regate.h"
 #include "engine/ihdr/open_regressor.h"
 #include "util/hash.h"
 #include "util/state_codec.h"
@@ -87,6 +90,7 @@ class AgentImpl final : public Agent {
     n.Apply(f);
     last_frame_ = f;
     silence_ = f;
+    heard_.assign(static_cast<size_t>(audio::ContextLayout::kFrames), HeardFrame{});
   }
 
   Status Tick(const TickInput& in, TickTelemetry* out) override {
@@ -132,6 +136,10 @@ class AgentImpl final : public Agent {
     }
     CoreInput ci;
     ci.audio = scaled;
+    if (config_.params.context.regate_depth != 0) {
+      RegateWindow(frames_.empty() ? nullptr : &frames_.back(), scaled);
+      ci.audio_window = audio_window_;
+    }
     ci.effectors = in.effector_sensors;
     ci.imposed_action = in.imposed_action;
     ci.reward = in.reward;
@@ -178,6 +186,13 @@ class AgentImpl final : public Agent {
     mfcc_.HashState(h);
     norm_.HashState(h);
     h.UpdateF32(last_frame_);
+    if (config_.params.context.regate_depth != 0) {
+      for (const HeardFrame& f : heard_) {
+        h.UpdateF32(f.scaled);
+        h.UpdateF64(f.c0);
+        h.UpdateF64(f.level);
+      }
+    }
     return h.Digest();
   }
   uint64_t LearnedStateHash() const override { return core_->LearnedHash(); }
@@ -253,14 +268,39 @@ class AgentImpl final : public Agent {
     mfcc_.SaveState(body);
     norm_.SaveState(body);
     body.PutF32s(last_frame_);
+    // Only with context.regate_depth (docs/storage.md §9a): the window's
+    // frames as heard, oldest first.
+    if (config_.params.context.regate_depth != 0) {
+      for (const HeardFrame& f : heard_) {
+        body.PutF32s(f.scaled);
+        body.PutF64(f.c0);
+        body.PutF64(f.level);
+      }
+    }
   }
   Status LoadBody(std::string_view body) {
     StateReader r(body);
-    if (!core_->LoadState(r) || !mfcc_.LoadState(r) || !norm_.LoadState(r) || !r.GetF32s(last_frame_) ||
-        !r.ok() || r.remaining() != 0) {
+    bool ok = core_->LoadState(r) && mfcc_.LoadState(r) && norm_.LoadState(r) && r.GetF32s(last_frame_);
+    if (ok && config_.params.context.regate_depth != 0) {
+      for (HeardFrame& f : heard_) ok = ok && r.GetF32s(f.scaled) && r.GetF64(&f.c0) && r.GetF64(&f.level);
+    }
+    if (!ok || !r.ok() || r.remaining() != 0) {
       return Status::Corruption("agent state: the body is damaged or of another layout");
     }
     return Status::Ok();
+  }
+
+  // context.regate_depth: records this tick's frame as heard (raw: the
+  // extractor's frame, or null on a tick without one, which re-hears the last
+  // one as the core does), then renders the window into audio_window_.
+  void RegateWindow(const audio::MfccFrame* raw, std::span<const float> scaled) {
+    std::rotate(heard_.begin(), heard_.begin() + 1, heard_.end());
+    HeardFrame& now = heard_.back();
+    std::copy(scaled.begin(), scaled.end(), now.scaled.begin());
+    now.c0 = raw != nullptr ? (*raw)[0] : std::numeric_limits<double>::infinity();
+    now.level = norm_.level();
+    audio_window_.resize(heard_.size() * now.scaled.size());
+    RenderRegated(heard_, norm_.level(), config_.params.context.regate_depth, audio_window_);
   }
 
   AgentConfig config_;
@@ -270,6 +310,10 @@ class AgentImpl final : public Agent {
   audio::MfccNormalizer norm_;
   audio::MfccFrame last_frame_{};
   std::vector<audio::MfccFrame> frames_;
+  // context.regate_depth: the window's frames as heard, oldest first, and
+  // the window the core is given.
+  std::vector<HeardFrame> heard_;
+  std::vector<float> audio_window_;
 };
 
 }  // namespace

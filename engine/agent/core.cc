@@ -157,6 +157,13 @@ Status TwoLevelCore::Tick(const CoreInput& in, CoreTelemetry* out) {
     return Status::InvalidArgument("audio frame must have 13 features, got " + std::to_string(in.audio.size()));
   }
   if (!AllFinite(in.audio)) return Status::InvalidArgument("audio frame is not finite");
+  if (!in.audio_window.empty()) {
+    if (in.audio_window.size() != static_cast<size_t>(audio::ContextLayout::kFrames * audio::ContextLayout::kMfcc)) {
+      return Status::InvalidArgument("audio window must have 30 x 13 features, got " +
+                                     std::to_string(in.audio_window.size()));
+    }
+    if (!AllFinite(in.audio_window)) return Status::InvalidArgument("audio window is not finite");
+  }
   if (!in.effectors.empty()) {
     if (in.effectors.size() != static_cast<size_t>(k_)) {
       return Status::InvalidArgument("effector sensors must have K = " + std::to_string(k_) + " values");
@@ -185,6 +192,15 @@ Status TwoLevelCore::Tick(const CoreInput& in, CoreTelemetry* out) {
   // 2. The last context, the losing channel replaced by zeros.
   window_.Push(mf, static_cast<float>(in.reward * cp.reward_gain), frame_effectors_,
                static_cast<float>(last_attention_ * cp.attention_gain));
+  if (!in.audio_window.empty()) {
+    for (int f = 0; f < audio::ContextLayout::kFrames; ++f) {
+      audio::MfccFrame wf{};
+      for (size_t i = 0; i < wf.size(); ++i) {
+        wf[i] = static_cast<float>(in.audio_window[static_cast<size_t>(f) * wf.size() + i] * cp.audio_gain);
+      }
+      window_.SetMfcc(f, wf);
+    }
+  }
   const std::span<const float> ctx = window_.vector();
   std::copy(ctx.begin(), ctx.end(), x1_.begin());
   const int attended = ablate_.attention ? 0 : static_cast<int>(winner);

@@ -59,6 +59,13 @@ struct CoreConfig {
 // the core's own last executed action.
 struct CoreInput {
   std::span<const float> audio;
+  // Optional: the 13 features of all kFrames frames of the window, oldest
+  // first, scaled as `audio` is (the agent's context.regate_depth). When
+  // given, it replaces the audio components of the whole window after this
+  // tick's frame is pushed; attention still hears `audio`. Empty: every frame
+  // keeps the features it was pushed with.
+  // REQUIRES: empty or kFrames * 13 finite values.
+  std::span<const float> audio_window;
   std::span<const float> effectors;
   int imposed_action = 0;  // 0 or 1..K
   int reward = 0;          // −1, 0, +1

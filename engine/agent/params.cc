@@ -56,6 +56,10 @@ Status ValidateParams(const AgentParams& p) {
   if (v.inherit < 0 || v.inherit > 2) return bad("value.inherit");
   if (p.context.attention_in_action != 0 && p.context.attention_in_action != 1) return bad("context.attention_in_action");
   if (p.context.action_history != 0 && p.context.action_history != 1) return bad("context.action_history");
+  if (!(p.context.regate_depth == 0 ||
+        (p.context.regate_depth >= kMinRegateDepth && p.context.regate_depth <= kMaxRegateDepth))) {
+    return bad("context.regate_depth");
+  }
   if (!(p.attention.beta > 0 && p.attention.beta <= 1)) return bad("attention.beta");
   if (!(p.attention.beta_mean > 0 && p.attention.beta_mean <= 1)) return bad("attention.beta_mean");
   if (!(p.attention.audio_scale > 0)) return bad("attention.audio_scale");
@@ -115,6 +119,7 @@ std::vector<std::pair<std::string, FieldPtr>> Fields(AgentParams& p) {
   f.emplace_back("context.attention_in_action", &p.context.attention_in_action);
   f.emplace_back("context.action_history", &p.context.action_history);
   f.emplace_back("context.mfcc_scale", &p.context.mfcc_scale);
+  f.emplace_back("context.regate_depth", &p.context.regate_depth);
   for (auto [pre, t] : {std::pair{"trees.l1.", &p.trees.l1}, std::pair{"trees.l2.", &p.trees.l2}}) {
     f.emplace_back(std::string(pre) + "delta_x", &t->delta_x);
     f.emplace_back(std::string(pre) + "delta_y", &t->delta_y);
@@ -231,6 +236,10 @@ void HashParams(const AgentParams& p, Hasher& h) {
   if (p.attention.salience_floor != 0) {
     h.UpdateString("salience_floor");
     h.UpdateF64(p.attention.salience_floor);
+  }
+  if (p.context.regate_depth != 0) {
+    h.UpdateString("regate_depth");
+    h.UpdateF64(p.context.regate_depth);
   }
   h.UpdateI64(p.primed.capacity);
   h.UpdateI64(p.primed.sensation_blocks);

@@ -156,6 +156,16 @@ struct ContextParams {
   // The agent (audio-facing wrapper) multiplies normalised MFCC by this before
   // the core sees them (normalised c0 spans ~[-40, 5]).
   double mfcc_scale = 0.1;
+  // > 0: every tick, a frame of the window older than the newest is shown as
+  // silence while its raw c0 lies more than regate_depth c0-units below the
+  // higher of the normaliser's level today and the level it was heard at;
+  // otherwise it is shown as heard. Low noise heard after a pause sets the
+  // level and is heard as sound; once the word after it has raised the level,
+  // the window shows it as the silence it was. 0: every frame as heard (the
+  // default). REQUIRES: 0, or at least the normaliser's range (40), so that a
+  // frame is never regated at the level it was heard at (docs/agent.md
+  // "Session 14": 52 in the session-14 set).
+  double regate_depth = 0;
 };
 
 // The regressors of the three trees.
@@ -170,6 +180,11 @@ struct TreeParams {
   int backtrack = 0;
 };
 inline constexpr int kMaxBacktrackLeaves = 256;
+// Bounds of context.regate_depth when on: the normaliser's range (the agent's
+// normaliser has the default parameters) and the full span of c0 above
+// digital silence.
+inline constexpr double kMinRegateDepth = 40.0;
+inline constexpr double kMaxRegateDepth = 200.0;
 
 struct AgentParams {
   PuqParams puq1;

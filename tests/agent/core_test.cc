@@ -9,6 +9,7 @@
 
 #include "audio/context.h"
 #include "engine/agent/attention.h"
+#include "engine/agent/regate.h"
 #include "engine/ihdr/ihdr.h"
 #include "tests/agent/harness.h"
 
@@ -335,11 +336,100 @@ TEST(CoreTest, RejectsMalformedInputWithoutChangingState) {
   in.reward = 2;
   EXPECT_EQ(h.core().Tick(in, &t).code(), StatusCode::kInvalidArgument);
   in.reward = 0;
+  std::vector<float> window(static_cast<size_t>(audio::ContextLayout::kFrames * 13) - 1, 0.0f);
+  in.audio_window = window;
+  EXPECT_EQ(h.core().Tick(in, &t).code(), StatusCode::kInvalidArgument);
+  window.push_back(std::numeric_limits<float>::infinity());
+  in.audio_window = window;
+  EXPECT_EQ(h.core().Tick(in, &t).code(), StatusCode::kInvalidArgument);
+  in.audio_window = {};
   audio[3] = std::numeric_limits<float>::quiet_NaN();
   EXPECT_EQ(h.core().Tick(in, &t).code(), StatusCode::kInvalidArgument);
   Hasher after;
   h.core().HashState(after);
   EXPECT_EQ(before.Digest(), after.Digest());
+}
+
+// CoreInput::audio_window (the agent's context.regate_depth): it replaces the
+// 13 audio features of every frame of the window the trees see, and nothing
+// else; attention still hears CoreInput::audio.
+TEST(CoreTest, AudioWindowReplacesTheWindowsAudioOnly) {
+  Options o;
+  o.ablate.ihdr = true;
+  Harness a(o), b(o);
+  ASSERT_TRUE(a.ok() && b.ok());
+  for (Harness* h : {&a, &b}) {
+    h->Silence(40);
+    h->Play(Pattern::Make(1));
+  }
+  constexpr int kF = audio::ContextLayout::kFrames;
+  std::array<float, 13> frame{};
+  for (int i = 0; i < 13; ++i) frame[static_cast<size_t>(i)] = 0.5f + 0.01f * static_cast<float>(i);
+  std::vector<float> window(static_cast<size_t>(kF * 13));
+  for (size_t i = 0; i < window.size(); ++i) window[i] = 0.001f * static_cast<float>(i % 97);
+  CoreTelemetry ta, tb;
+  CoreInput in;
+  in.audio = frame;
+  ASSERT_TRUE(a.core().Tick(in, &ta).ok());
+  in.audio_window = window;
+  ASSERT_TRUE(b.core().Tick(in, &tb).ok());
+  ASSERT_EQ(ta.attention, 0);
+  ASSERT_EQ(tb.attention, 0);
+  EXPECT_EQ(ta.eligibility_audio, tb.eligibility_audio);
+  const audio::ContextLayout layout = a.core().layout();
+  const auto ca = a.core().last_context(), cb = b.core().last_context();
+  int audio_components = 0;
+  for (int i = 0; i < layout.dim(); ++i) {
+    const auto u = static_cast<size_t>(i);
+    if (layout.IsAudioComponent(i)) {
+      const auto f = static_cast<size_t>(i / layout.frame_dim()), c = static_cast<size_t>(i % layout.frame_dim());
+      EXPECT_EQ(cb[u], window[f * 13 + c]) << "component " << i;
+      ++audio_components;
+    } else {
+      EXPECT_EQ(cb[u], ca[u]) << "component " << i;
+    }
+  }
+  EXPECT_EQ(audio_components, kF * 13);
+}
+
+// RenderRegated (context.regate_depth): low noise heard before a word becomes
+// silence while the word's level lasts; the newest frame, a frame without a
+// frame of its own (c0 = +inf) and everything within depth stay as heard.
+TEST(RegateTest, NoiseBeforeAWordIsSilencedWhileTheWordsLevelLasts) {
+  constexpr size_t kF = audio::ContextLayout::kFrames;
+  std::vector<HeardFrame> heard(kF);
+  for (size_t f = 0; f < kF; ++f) {
+    HeardFrame& h = heard[f];
+    const bool noise = f < 12;
+    h.c0 = f == 0 ? std::numeric_limits<double>::infinity() : noise ? -78.0 : -22.0;
+    h.level = noise ? -78.0 : -22.0;
+    for (size_t i = 0; i < h.scaled.size(); ++i) h.scaled[i] = 1.0f + static_cast<float>(f) + 0.1f * static_cast<float>(i);
+  }
+  heard.back().c0 = -100.0;  // the newest is never re-gated
+  std::vector<float> out(kF * 13);
+  auto shown = [&](size_t f) { return out[f * 13 + 5] == heard[f].scaled[5]; };
+  auto silent = [&](size_t f) {
+    for (size_t i = 0; i < 13; ++i) {
+      if (out[f * 13 + i] != 0.0f) return false;
+    }
+    return true;
+  };
+  RenderRegated(heard, -22.0, 52.0, out);
+  EXPECT_TRUE(shown(0));
+  for (size_t f = 1; f < 12; ++f) EXPECT_TRUE(silent(f)) << "frame " << f;
+  for (size_t f = 12; f < kF; ++f) EXPECT_TRUE(shown(f)) << "frame " << f;
+  // Deeper than the noise lies below the word: shown as heard.
+  RenderRegated(heard, -22.0, 60.0, out);
+  for (size_t f = 0; f < kF; ++f) EXPECT_TRUE(shown(f)) << "frame " << f;
+  // Once the level has fallen (-30: -78 is no longer 52 below), the noise is
+  // shown again: the rule follows today's level, it does not remember.
+  RenderRegated(heard, -30.0, 52.0, out);
+  for (size_t f = 0; f < kF; ++f) EXPECT_TRUE(shown(f)) << "frame " << f;
+  // A frame is judged against its own level too, never a lower one.
+  heard[20].c0 = -80.0;
+  RenderRegated(heard, -60.0, 52.0, out);
+  EXPECT_TRUE(silent(20));
+  EXPECT_TRUE(shown(5));
 }
 
 TEST(CoreTest, RejectsBadConfiguration) {
@@ -422,6 +512,21 @@ TEST(ParamsTest, OptionalRulesAreBoundedAndHashedOnlyWhenSet) {
     HashParams(one, h1);
     EXPECT_EQ(hz.Digest(), h0.Digest());
     EXPECT_NE(h1.Digest(), h0.Digest());
+  }
+  // context.regate_depth: 0 (off, not hashed) or [kMinRegateDepth, kMaxRegateDepth].
+  EXPECT_EQ(d.context.regate_depth, 0.0);
+  for (const double bad : {-1.0, 10.0, kMinRegateDepth - 0.5, kMaxRegateDepth + 1}) {
+    AgentParams p = d;
+    p.context.regate_depth = bad;
+    EXPECT_FALSE(ValidateParams(p).ok()) << bad;
+  }
+  for (const double good : {kMinRegateDepth, 52.0, kMaxRegateDepth}) {
+    AgentParams p = d;
+    ASSERT_TRUE(SetParam(&p, "context.regate_depth", std::to_string(good)).ok());
+    EXPECT_TRUE(ValidateParams(p).ok()) << good;
+    Hasher h;
+    HashParams(p, h);
+    EXPECT_NE(h.Digest(), h0.Digest()) << good;
   }
 }
 

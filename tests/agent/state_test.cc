@@ -185,6 +185,52 @@ TEST(AgentStateTest, PendingAndStoppedActionsSurviveSaveAndLoad) {
   fs::remove_all(db);
 }
 
+// context.regate_depth: the window's frames as heard (their features, raw c0
+// and level) are part of the state. Saves are taken a few ticks after tone
+// onsets, when the faint noise before the tone is in the window and re-gated,
+// so a restore that forgot the frames would show the core another window.
+TEST(AgentStateTest, RegatedWindowSurvivesSaveAndLoad) {
+  const fs::path da = Fresh("sail_agent_state_ra"), db = Fresh("sail_agent_state_rb");
+  AgentConfig ca = Config(da);
+  ca.params.context.regate_depth = 52;
+  auto a = Agent::Open(ca);
+  ASSERT_TRUE(a.ok()) << a.status().ToString();
+  Agent& A = *a.value();
+  // Tones begin at phase 0 of every 120 ticks (RunScript); save 3 and 17
+  // ticks into two of them, one of them frozen.
+  for (const uint64_t n : {243u, 257u, 363u, 1083u}) {
+    SCOPED_TRACE("save at tick " + std::to_string(n));
+    RunScript(A, A.tick(), n, nullptr);
+    ASSERT_TRUE(A.Flush().ok());
+    const std::string blob = A.SaveState();
+    fs::remove_all(db);
+    fs::copy(da, db, fs::copy_options::recursive);
+    AgentConfig cb = Config(db);
+    cb.params = ca.params;
+    auto b = Agent::Open(cb);
+    ASSERT_TRUE(b.ok()) << b.status().ToString();
+    Agent& B = *b.value();
+    const Status ls = B.LoadState(blob);
+    ASSERT_TRUE(ls.ok()) << ls.ToString();
+    EXPECT_EQ(B.StateHash(), A.StateHash());
+    EXPECT_EQ(B.SaveState(), blob);
+    std::vector<TickTelemetry> la, lb;
+    RunScript(A, n, n + 150, &la);
+    RunScript(B, n, n + 150, &lb);
+    EXPECT_EQ(B.StateHash(), A.StateHash());
+    ExpectSameTelemetry(la, lb);
+  }
+  // The same script without re-gating ends in another state: the rule acted.
+  const fs::path dc = Fresh("sail_agent_state_rc");
+  auto c = Agent::Open(Config(dc));
+  ASSERT_TRUE(c.ok()) << c.status().ToString();
+  RunScript(*c.value(), 0, A.tick(), nullptr);
+  EXPECT_NE(c.value()->LearnedStateHash(), A.LearnedStateHash());
+  fs::remove_all(da);
+  fs::remove_all(db);
+  fs::remove_all(dc);
+}
+
 // A blob loaded over other trees is refused, and nothing changes.
 TEST(AgentStateTest, OtherTreesAreRefusedAndNothingChanges) {
   AgentConfig c;

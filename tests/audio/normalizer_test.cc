@@ -65,7 +65,7 @@ TEST(NormalizerTest, RenderRegatesAnEarlierFrameAtTodaysLevel) {
   n.Apply(heard);
   EXPECT_GT(heard[0], -static_cast<float>(NormalizerParams{}.range));
   MfccFrame again{};
-  n.Render(noise, &again);
+  n.Render(noise, n.level(), &again);
   for (int i = 0; i < 13; ++i) EXPECT_EQ(again[i], heard[i]) << "c" << i;
 
   MfccFrame word = noise;
@@ -74,11 +74,11 @@ TEST(NormalizerTest, RenderRegatesAnEarlierFrameAtTodaysLevel) {
   n.Apply(word_heard);
   const double level = n.level();
   MfccFrame regated{};
-  n.Render(noise, &regated);
+  n.Render(noise, n.level(), &regated);
   EXPECT_FLOAT_EQ(regated[0], -static_cast<float>(NormalizerParams{}.range));
   for (int i = 1; i < 13; ++i) EXPECT_EQ(regated[i], 0.0f) << "c" << i;
   MfccFrame word_again{};
-  n.Render(word, &word_again);
+  n.Render(word, n.level(), &word_again);
   for (int i = 0; i < 13; ++i) EXPECT_EQ(word_again[i], word_heard[i]) << "c" << i;
   EXPECT_EQ(n.level(), level);
 }
