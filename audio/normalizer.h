@@ -80,8 +80,9 @@ class MfccNormalizer {
   // gated as silence. For a frame heard earlier this re-gates it: low noise
   // heard after a long pause sets the level, so Apply passes it as sound; once
   // a word has raised the level, Render gives it back as silence.
-  // REQUIRES: raw is finite.
+  // REQUIRES: raw is finite; out != nullptr (it may alias nothing else).
   void Render(const MfccFrame& raw, double level, MfccFrame* out) const noexcept;
+
   // The lowest level, FloorC0() + silence_margin, also the initial one.
   double MinLevel() const noexcept;
 

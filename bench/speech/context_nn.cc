@@ -3,8 +3,11 @@
 // Each recording LABEL_SPEAKER_REP.wav of the chosen labels, speakers and reps
 // is played as the teacher plays it (0.5 s of digital silence, the word, 0.7 s
 // of silence) through a fresh MFCC extractor and loudness normaliser. Every
-// tick from the word's first non-silent frame to 12 ticks after its last one
-// gives the audio part of a context (30 frames x 13 normalised MFCC). Each test
+// tick from the recording's first frame the normaliser passes as sound (which
+// can be background noise before the word, as in 2_george_1) to 12 ticks after
+// its last one gives the audio part of a context (30 frames x 13 normalised
+// MFCC, relative to digital silence). The ticks are chosen as heard, so they
+// are the same in every mode below. Each test
 // context is labelled by its Euclidean nearest training context (exact 1-NN
 // over all training contexts), and the tool prints, per test recording, one
 // character per tick ('.' right, else the wrong label) and the count of wrong
@@ -12,20 +15,24 @@
 // with these features (docs/agent.md "Session 14").
 //
 // Two variants of the features, for experiments:
-//   --c0-weight W         multiplies c0' (loudness relative to the level) by W;
+//   --c0-weight W         multiplies c0' (loudness relative to the level) by W
+//                         (0..1);
 //   --window MODE         how the 29 older frames of the window are rendered:
 //                         heard (default: each as the normaliser gave it at its
 //                         own tick); now (MfccNormalizer::Render at today's
 //                         level); max (Render at the higher of today's level and
 //                         the level the frame was heard at); regate (as heard,
-//                         but silence while it is more than `range` below that
-//                         higher level: the agent's context.window_regate).
-//                         All but heard re-gate low noise heard before a word
-//                         as silence once the word has come.
+//                         but silence while its raw c0 <= that higher level -
+//                         --depth D, default the normaliser's range: the
+//                         agent's context.regate_depth). All but heard re-gate
+//                         low noise heard before a word as silence once the
+//                         word has come.
 //
 //   context_nn [--corpus DIR] [--labels 1,2] [--train-reps 5,6,7] [--test-reps 0,1]
 //              [--speakers george,...] [--c0-weight W] [--window heard|now|max|regate]
-// Exit 1 with one stderr line if a recording cannot be read.
+//              [--depth D]
+// Exit 1 with one stderr line if a recording cannot be read or holds no
+// frame the normaliser passes as sound.
 #include <algorithm>
 #include <cstdio>
 #include <map>
@@ -63,6 +70,7 @@ enum class Window { kHeard, kNow, kMax, kRegate };
 struct Features {
   double c0_weight = 1.0;
   Window window = Window::kHeard;
+  double depth = 0;  // regate: 0 = the normaliser's range
 };
 
 // The contexts of one recording, played between stretches of digital silence.
@@ -104,7 +112,7 @@ Utterance Play(const std::vector<float>& word, const Features& feat) {
             case Window::kNow: norm.Render(raw[ju], norm.level(), &f); break;
             case Window::kMax: norm.Render(raw[ju], higher, &f); break;
             case Window::kRegate:
-              if (raw[ju][0] <= higher - norm.params().range) f = silence;
+              if (raw[ju][0] <= higher - (feat.depth > 0 ? feat.depth : norm.params().range)) f = silence;
               break;
           }
         }
@@ -149,6 +157,8 @@ int main(int argc, char** argv) {
   const std::map<std::string, Window> modes{
       {"heard", Window::kHeard}, {"now", Window::kNow}, {"max", Window::kMax}, {"regate", Window::kRegate}};
   app.add_option("--window", feat.window, "heard|now|max|regate")->transform(CLI::CheckedTransformer(modes));
+  app.add_option("--depth", feat.depth, "regate depth in c0 units (0: the normaliser's range)")
+      ->check(CLI::Range(0.0, 200.0));
   CLI11_PARSE(app, argc, argv);
 
   std::vector<Utterance> train, test;
@@ -163,6 +173,10 @@ int main(int argc, char** argv) {
             return 1;
           }
           Utterance u = Play(audio->samples, feat);
+          if (u.onset < 0) {
+            std::fprintf(stderr, "context_nn: %s: no frame above silence\n", path.c_str());
+            return 1;
+          }
           u.label = label;
           u.speaker = sp;
           u.rep = rep;

@@ -7,7 +7,8 @@
 # --param trees.l1.delta_x=5.
 #   bash bench/speech/fsdd_basic.sh OUT [speech_probe args...]
 # Env: SAIL_BIN (default build/release), FSDD (default ../shared/fsdd/recordings),
-#      SEEDS (10), PAR (2 runs at once).
+#      SEEDS (10), PAR (2 runs at once). Relative paths (OUT, SAIL_BIN, FSDD)
+#      are taken from the repository's root, as in probe20.sh.
 # Writes OUT/T<seed>.txt and prints each seed's accuracy line, then
 # "words N of 160".
 set -euo pipefail
@@ -25,5 +26,6 @@ flags=(--param puq1.lookahead=1 --param puq2.lookahead=1 --param puq1.n_cap=3000
 export bin fsdd out
 seq 1 "$n" | xargs -P "$par" -I{} sh -c '"$bin/bench/speech/speech_probe" --corpus "$fsdd" --basic 1=1,2=2 \
   --train-reps 5,6,7 --test-reps 0,1 --silence-test 10 --seed {} "$@" > "$out/T{}.txt"' sh "${flags[@]}" "$@"
+# Each line reads "accuracy A (C/T), ..."; the sum is over C and T.
 for t in $(seq 1 "$n"); do grep '^accuracy' "$out/T$t.txt"; done |
-  awk -v n="$n" '{a += $2 * 16; print} END {printf "words %d of %d\n", a + 0.5, 16 * n}'
+  awk '{print; split($3, f, "[(/)]"); c += f[2]; w += f[3]} END {printf "words %d of %d\n", c, w}'

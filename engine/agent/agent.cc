@@ -45,7 +45,9 @@ constexpr std::string_view kStateMagic = "SAILAGS1";
 // v4: after the core's tick, four fields of value.confirm_ticks and
 // value.max_run_ticks (the action awaiting confirmation and its run, the
 // executed action's run length, the action stopped for that length); older
-// blobs are refused by version, as before.
+// blobs are refused by version, as before. Still v4 (session 14): with
+// context.regate_depth > 0 the body ends with the window's frames as heard;
+// without it the body is the v4 body of before.
 constexpr uint32_t kStateVersion = 4;
 constexpr size_t kStateHeaderBytes = 8 + 4 + 4 + 1 + 8 + 8;
 
@@ -282,7 +284,13 @@ class AgentImpl final : public Agent {
     StateReader r(body);
     bool ok = core_->LoadState(r) && mfcc_.LoadState(r) && norm_.LoadState(r) && r.GetF32s(last_frame_);
     if (ok && config_.params.context.regate_depth != 0) {
-      for (HeardFrame& f : heard_) ok = ok && r.GetF32s(f.scaled) && r.GetF64(&f.c0) && r.GetF64(&f.level);
+      for (HeardFrame& f : heard_) {
+        ok = ok && r.GetF32s(f.scaled) && r.GetF64(&f.c0) && r.GetF64(&f.level);
+        // +inf marks a tick without a frame; anything else not finite would
+        // make the core refuse every later tick after the front end advanced.
+        ok = ok && std::all_of(f.scaled.begin(), f.scaled.end(), [](float v) { return std::isfinite(v); }) &&
+             !std::isnan(f.c0) && f.c0 != -std::numeric_limits<double>::infinity() && std::isfinite(f.level);
+      }
     }
     if (!ok || !r.ok() || r.remaining() != 0) {
       return Status::Corruption("agent state: the body is damaged or of another layout");

@@ -129,7 +129,8 @@ class Agent {
   // tick, frozen, both PUQs and the deferred primed writes, attention, the
   // context window, last action and attention, the action-timing state of
   // value.confirm_ticks and value.max_run_ticks, the MFCC extractor's
-  // streaming state, the normaliser and the last MFCC frame; plus the
+  // streaming state, the normaliser and the last MFCC frame, and with
+  // context.regate_depth > 0 the window's frames as heard; plus the
   // StateHash() at the time of saving. Together with a copy of the trees'
   // files taken at the same moment (after Flush()), it is the whole state.
   virtual std::string SaveState() const = 0;
@@ -137,9 +138,12 @@ class Agent {
   // the ones it was saved with (same files' content): afterwards StateHash()
   // equals the saved StateHash() and the agent behaves bit-identically.
   // Failure (and then the state is unchanged, bit for bit): kCorruption for
-  // damaged/truncated bytes, kInvalidArgument for a blob of another version
-  // or agent shape (effectors, ablations), kFailedPrecondition when the
-  // resulting StateHash() differs from the saved one (other trees).
+  // damaged/truncated bytes (also for a blob saved with the other setting of
+  // context.regate_depth on or off, whose body has another length, and for
+  // heard frames that are not finite), kInvalidArgument for a blob of another
+  // version or agent shape (effectors, ablations), kFailedPrecondition when
+  // the resulting StateHash() differs from the saved one (other trees or
+  // other parameters).
   virtual Status LoadState(std::string_view blob) = 0;
 };
 

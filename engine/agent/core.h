@@ -62,9 +62,10 @@ struct CoreInput {
   // Optional: the 13 features of all kFrames frames of the window, oldest
   // first, scaled as `audio` is (the agent's context.regate_depth). When
   // given, it replaces the audio components of the whole window after this
-  // tick's frame is pushed; attention still hears `audio`. Empty: every frame
-  // keeps the features it was pushed with.
-  // REQUIRES: empty or kFrames * 13 finite values.
+  // tick's frame is pushed; attention still hears `audio`. Empty: the
+  // window's audio is left as it is (this tick's frame as pushed, older
+  // frames as last set). Tick returns kInvalidArgument, state unchanged,
+  // unless it is empty or kFrames * 13 finite values.
   std::span<const float> audio_window;
   std::span<const float> effectors;
   int imposed_action = 0;  // 0 or 1..K

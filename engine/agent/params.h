@@ -157,14 +157,15 @@ struct ContextParams {
   // the core sees them (normalised c0 spans ~[-40, 5]).
   double mfcc_scale = 0.1;
   // > 0: every tick, a frame of the window older than the newest is shown as
-  // silence while its raw c0 lies more than regate_depth c0-units below the
-  // higher of the normaliser's level today and the level it was heard at;
-  // otherwise it is shown as heard. Low noise heard after a pause sets the
-  // level and is heard as sound; once the word after it has raised the level,
-  // the window shows it as the silence it was. 0: every frame as heard (the
-  // default). REQUIRES: 0, or at least the normaliser's range (40), so that a
-  // frame is never regated at the level it was heard at (docs/agent.md
-  // "Session 14": 52 in the session-14 set).
+  // silence while its raw c0 <= max(the normaliser's level today, the level
+  // it was heard at) - regate_depth (c0 units); otherwise it is shown as
+  // heard. Low noise heard after a pause sets the level and is heard as sound;
+  // once the word after it has raised the level, the window shows it as the
+  // silence it was. 0: every frame as heard (the default). REQUIRES: 0 or in
+  // [kMinRegateDepth, kMaxRegateDepth]; the lower bound is the normaliser's
+  // range, so that no frame is re-gated at the level it was heard at. In no
+  // transfer set: it gained nothing through the daemon (docs/agent.md
+  // "Session 14", where 40-55 were measured).
   double regate_depth = 0;
 };
 

@@ -17,27 +17,30 @@ namespace {
 
 namespace fs = std::filesystem;
 
-// One hop of a seeded tone (freq > 0) or of faint noise (freq == 0).
-std::vector<float> Hop(double freq, uint64_t t, std::mt19937_64& g) {
+// One hop of a seeded tone (freq > 0) or of faint noise (freq == 0), with
+// noise of standard deviation `noise` in both.
+std::vector<float> Hop(double freq, uint64_t t, std::mt19937_64& g, double noise) {
   std::normal_distribution<double> n(0.0, 1.0);
   std::vector<float> h(kHopSamples);
   for (int i = 0; i < kHopSamples; ++i) {
     const double s = static_cast<double>(t * kHopSamples + static_cast<uint64_t>(i)) / kSampleRate;
     const double v = freq > 0 ? 0.3 * std::sin(2 * M_PI * freq * s) : 0.0;
-    h[static_cast<size_t>(i)] = static_cast<float>(v + 0.002 * n(g));
+    h[static_cast<size_t>(i)] = static_cast<float>(v + noise * n(g));
   }
   return h;
 }
 
 // A scripted teaching session from tick `from` to `to`: tones, imposed
 // actions, rewards, and a frozen stretch, all a function of the tick index.
-void RunScript(Agent& a, uint64_t from, uint64_t to, std::vector<TickTelemetry>* log) {
+// The noise between the tones lies about 35 c0 units below them at 0.002, and
+// about 68 below at 0.0001 (below context.regate_depth's 52).
+void RunScript(Agent& a, uint64_t from, uint64_t to, std::vector<TickTelemetry>* log, double noise = 0.002) {
   for (uint64_t t = from; t < to; ++t) {
     std::mt19937_64 g(1000 + t);
     const uint64_t phase = t % 120;
     const double freq = phase < 25 ? ((t / 120) % 2 == 0 ? 440.0 : 900.0) : 0.0;
     TickInput in;
-    std::vector<float> hop = Hop(freq, t, g);
+    std::vector<float> hop = Hop(freq, t, g, noise);
     in.audio = hop;
     in.imposed_action = (phase >= 25 && phase < 40 && (t / 120) % 3 != 2) ? static_cast<int>(1 + (t / 120) % 2) : 0;
     in.reward = phase == 50 ? 1 : (phase == 90 && (t / 120) % 4 == 3 ? -1 : 0);
@@ -187,8 +190,9 @@ TEST(AgentStateTest, PendingAndStoppedActionsSurviveSaveAndLoad) {
 
 // context.regate_depth: the window's frames as heard (their features, raw c0
 // and level) are part of the state. Saves are taken a few ticks after tone
-// onsets, when the faint noise before the tone is in the window and re-gated,
-// so a restore that forgot the frames would show the core another window.
+// onsets (phase 0 of every 120 ticks in RunScript), when the faint noise
+// before the tone is in the window and re-gated, one of them frozen; a
+// restore that forgot the frames would show the core another window.
 TEST(AgentStateTest, RegatedWindowSurvivesSaveAndLoad) {
   const fs::path da = Fresh("sail_agent_state_ra"), db = Fresh("sail_agent_state_rb");
   AgentConfig ca = Config(da);
@@ -196,11 +200,18 @@ TEST(AgentStateTest, RegatedWindowSurvivesSaveAndLoad) {
   auto a = Agent::Open(ca);
   ASSERT_TRUE(a.ok()) << a.status().ToString();
   Agent& A = *a.value();
-  // Tones begin at phase 0 of every 120 ticks (RunScript); save 3 and 17
-  // ticks into two of them, one of them frozen.
-  for (const uint64_t n : {243u, 257u, 363u, 1083u}) {
+  constexpr double kFaint = 0.0001;  // ~68 c0 units below the tones: re-gated
+  std::vector<TickTelemetry> with;  // A's whole run, for the comparison below
+  // 243 = 2·120 + 3, 497 = 4·120 + 17, 843 = 7·120 + 3 (frozen: 300..420
+  // mod 500), 1083 = 9·120 + 3; each continuation (150 ticks) ends before
+  // the next save point.
+  for (const uint64_t n : {243u, 497u, 843u, 1083u}) {
     SCOPED_TRACE("save at tick " + std::to_string(n));
-    RunScript(A, A.tick(), n, nullptr);
+    RunScript(A, A.tick(), n, &with, kFaint);
+    ASSERT_EQ(A.tick(), n);
+    if (n == 843) {
+      ASSERT_TRUE(A.frozen());
+    }
     ASSERT_TRUE(A.Flush().ok());
     const std::string blob = A.SaveState();
     fs::remove_all(db);
@@ -215,20 +226,53 @@ TEST(AgentStateTest, RegatedWindowSurvivesSaveAndLoad) {
     EXPECT_EQ(B.StateHash(), A.StateHash());
     EXPECT_EQ(B.SaveState(), blob);
     std::vector<TickTelemetry> la, lb;
-    RunScript(A, n, n + 150, &la);
-    RunScript(B, n, n + 150, &lb);
+    RunScript(A, n, n + 150, &la, kFaint);
+    RunScript(B, n, n + 150, &lb, kFaint);
     EXPECT_EQ(B.StateHash(), A.StateHash());
     ExpectSameTelemetry(la, lb);
+    with.insert(with.end(), la.begin(), la.end());
   }
-  // The same script without re-gating ends in another state: the rule acted.
+  // The rule acted: without it the same script is recalled differently.
   const fs::path dc = Fresh("sail_agent_state_rc");
   auto c = Agent::Open(Config(dc));
   ASSERT_TRUE(c.ok()) << c.status().ToString();
-  RunScript(*c.value(), 0, A.tick(), nullptr);
-  EXPECT_NE(c.value()->LearnedStateHash(), A.LearnedStateHash());
+  std::vector<TickTelemetry> without;
+  RunScript(*c.value(), 0, A.tick(), &without, kFaint);
+  ASSERT_EQ(without.size(), with.size());
+  int differ = 0;
+  for (size_t i = 0; i < with.size(); ++i) {
+    if (with[i].r_confidence != without[i].r_confidence || with[i].l1_prototype != without[i].l1_prototype) ++differ;
+  }
+  std::printf("[ info ] %d of %zu ticks recalled differently without re-gating\n", differ, with.size());
+  EXPECT_GT(differ, 0);
   fs::remove_all(da);
   fs::remove_all(db);
   fs::remove_all(dc);
+}
+
+// The agent's frames as heard stay in step with the core's window: with a
+// depth no sound reaches (200: nothing is ever re-gated), the window the
+// agent gives the core every tick is the one the core would have built
+// itself, so behaviour is that of the agent without the option, tick for
+// tick. A ring pushed twice, missed on the first tick or kept newest first
+// would change it.
+TEST(AgentStateTest, RegateThatNeverFiresChangesNoBehaviour) {
+  const fs::path da = Fresh("sail_agent_state_na"), db = Fresh("sail_agent_state_nb");
+  AgentConfig ca = Config(da);
+  ca.params.context.regate_depth = kMaxRegateDepth;
+  auto a = Agent::Open(ca);
+  auto b = Agent::Open(Config(db));
+  ASSERT_TRUE(a.ok() && b.ok());
+  std::vector<TickTelemetry> la, lb;
+  RunScript(*a.value(), 0, 1200, &la);
+  RunScript(*b.value(), 0, 1200, &lb);
+  ExpectSameTelemetry(la, lb);
+  for (size_t i = 0; i < la.size(); ++i) {
+    ASSERT_EQ(la[i].l1_prototype, lb[i].l1_prototype) << "tick " << i;
+    ASSERT_EQ(la[i].proposed_action, lb[i].proposed_action) << "tick " << i;
+  }
+  fs::remove_all(da);
+  fs::remove_all(db);
 }
 
 // A blob loaded over other trees is refused, and nothing changes.
@@ -263,7 +307,7 @@ TEST(AgentStateTest, RewindWhileFrozen) {
   std::vector<TickTelemetry> first, second;
   for (uint64_t t = 240; t < 300; ++t) {
     std::mt19937_64 g(t);
-    std::vector<float> hop = Hop(440, t, g);
+    std::vector<float> hop = Hop(440, t, g, 0.002);
     TickInput in;
     in.audio = hop;
     TickTelemetry tel;
@@ -276,7 +320,7 @@ TEST(AgentStateTest, RewindWhileFrozen) {
   EXPECT_EQ(A.tick(), 240u);
   for (uint64_t t = 240; t < 300; ++t) {
     std::mt19937_64 g(t);
-    std::vector<float> hop = Hop(440, t, g);
+    std::vector<float> hop = Hop(440, t, g, 0.002);
     TickInput in;
     in.audio = hop;
     TickTelemetry tel;

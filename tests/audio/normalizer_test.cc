@@ -51,8 +51,8 @@ TEST(NormalizerTest, SilenceMapsToOneFixedVector) {
 TEST(NormalizerTest, RenderRegatesAnEarlierFrameAtTodaysLevel) {
   // Low noise after a long silence sets the level, so Apply passes it as
   // sound; once a word 56 units louder has raised the level, Render gives the
-  // same raw noise frame back as silence. A frame at the level Render leaves
-  // as Apply gave it, and Render changes no state.
+  // same raw noise frame back as silence. Render at the level Apply leaves
+  // gives a frame Apply passed as Apply gave it, and Render changes no state.
   MfccNormalizer n;
   for (int t = 0; t < 300; ++t) {
     MfccFrame s = Silence();
