@@ -21,15 +21,17 @@
 //                         heard (default: each as the normaliser gave it at its
 //                         own tick); now (MfccNormalizer::Render at today's
 //                         level); max (Render at the higher of today's level and
-//                         the level the frame was heard at); regate (as heard,
+//                         the level the frame was heard at); today (as heard,
 //                         but silence while its raw c0 <= that higher level -
-//                         --depth D, default the normaliser's range: the
-//                         agent's context.regate_depth). All but heard re-gate
-//                         low noise heard before a word as silence once the
-//                         word has come.
+//                         --depth D, default the normaliser's range); regate
+//                         (as today, but against the highest level since the
+//                         frame was heard, so a frame once silenced stays so:
+//                         the agent's context.regate_depth). All but heard
+//                         re-gate low noise heard before a word as silence once
+//                         the word has come.
 //
 //   context_nn [--corpus DIR] [--labels 1,2] [--train-reps 5,6,7] [--test-reps 0,1]
-//              [--speakers george,...] [--c0-weight W] [--window heard|now|max|regate]
+//              [--speakers george,...] [--c0-weight W] [--window heard|now|max|today|regate]
 //              [--depth D]
 // Exit 1 with one stderr line if a recording cannot be read or holds no
 // frame the normaliser passes as sound.
@@ -65,7 +67,7 @@ struct Utterance {
   int onset = -1, end = -1;                  // first and last non-silent tick
 };
 
-enum class Window { kHeard, kNow, kMax, kRegate };
+enum class Window { kHeard, kNow, kMax, kToday, kRegate };
 
 struct Features {
   double c0_weight = 1.0;
@@ -82,7 +84,7 @@ Utterance Play(const std::vector<float>& word, const Features& feat) {
   MfccExtractor mfcc;
   MfccNormalizer norm;
   std::vector<MfccFrame> raw, normalized, out;
-  std::vector<double> heard_level;
+  std::vector<double> heard_level, highest;
   Utterance u;
   MfccFrame silence{};
   norm.Render(sail::audio::ComputeMfcc(std::vector<float>(MfccExtractor::kFrameSize, 0.0f)).at(0), norm.level(),
@@ -95,10 +97,15 @@ Utterance Play(const std::vector<float>& word, const Features& feat) {
       norm.Apply(f);
       normalized.push_back(f);
       heard_level.push_back(norm.level());
+      highest.push_back(norm.level());
     }
     const int t = static_cast<int>(u.contexts.size());
     std::vector<float> ctx(static_cast<size_t>(kFrames * kMfcc), 0.0f);
     const int n = static_cast<int>(raw.size());
+    for (int j = std::max(0, n - kFrames); j < n; ++j) {
+      highest[static_cast<size_t>(j)] = std::max(highest[static_cast<size_t>(j)], norm.level());
+    }
+    const double depth = feat.depth > 0 ? feat.depth : norm.params().range;
     for (int k = 0; k < kFrames; ++k) {
       const int j = n - kFrames + k;
       MfccFrame f = silence;
@@ -111,8 +118,11 @@ Utterance Play(const std::vector<float>& word, const Features& feat) {
             case Window::kHeard: break;
             case Window::kNow: norm.Render(raw[ju], norm.level(), &f); break;
             case Window::kMax: norm.Render(raw[ju], higher, &f); break;
+            case Window::kToday:
+              if (raw[ju][0] <= higher - depth) f = silence;
+              break;
             case Window::kRegate:
-              if (raw[ju][0] <= higher - (feat.depth > 0 ? feat.depth : norm.params().range)) f = silence;
+              if (raw[ju][0] <= highest[ju] - depth) f = silence;
               break;
           }
         }
@@ -155,8 +165,8 @@ int main(int argc, char** argv) {
   app.add_option("--speakers", speakers)->delimiter(',');
   app.add_option("--c0-weight", feat.c0_weight, "weight of c0' in the distance")->check(CLI::Range(0.0, 1.0));
   const std::map<std::string, Window> modes{
-      {"heard", Window::kHeard}, {"now", Window::kNow}, {"max", Window::kMax}, {"regate", Window::kRegate}};
-  app.add_option("--window", feat.window, "heard|now|max|regate")->transform(CLI::CheckedTransformer(modes));
+      {"heard", Window::kHeard}, {"now", Window::kNow}, {"max", Window::kMax}, {"today", Window::kToday}, {"regate", Window::kRegate}};
+  app.add_option("--window", feat.window, "heard|now|max|today|regate")->transform(CLI::CheckedTransformer(modes));
   app.add_option("--depth", feat.depth, "regate depth in c0 units (0: the normaliser's range)")
       ->check(CLI::Range(0.0, 200.0));
   CLI11_PARSE(app, argc, argv);

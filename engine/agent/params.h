@@ -157,15 +157,15 @@ struct ContextParams {
   // the core sees them (normalised c0 spans ~[-40, 5]).
   double mfcc_scale = 0.1;
   // > 0: every tick, a frame of the window older than the newest is shown as
-  // silence while its raw c0 <= max(the normaliser's level today, the level
-  // it was heard at) - regate_depth (c0 units); otherwise it is shown as
-  // heard. Low noise heard after a pause sets the level and is heard as sound;
+  // silence once its raw c0 <= (the highest level of the normaliser since it
+  // was heard) - regate_depth (c0 units), and stays silent while it is in the
+  // window; otherwise it is shown as heard. Low noise heard after a pause sets the level and is heard as sound;
   // once the word after it has raised the level, the window shows it as the
   // silence it was. 0: every frame as heard (the default). REQUIRES: 0 or in
   // [kMinRegateDepth, kMaxRegateDepth]; the lower bound is the normaliser's
   // range, so that no frame is re-gated at the level it was heard at. In no
-  // transfer set: it gained nothing through the daemon (docs/agent.md
-  // "Session 14", where 40-55 were measured).
+  // transfer set: through the daemon it cost the chain more than it gave FSDD
+  // (docs/agent.md "Session 14", where 40-56 were measured).
   double regate_depth = 0;
 };
 

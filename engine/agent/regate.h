@@ -22,16 +22,19 @@ struct HeardFrame {
   // The extractor's raw c0; +inf for a tick without a frame of its own,
   // which is never re-gated.
   double c0 = std::numeric_limits<double>::infinity();
-  // The normaliser's level right after this frame.
+  // The highest level of the normaliser since this frame was heard (its own
+  // level, right after it, included).
   double level = 0;
 };
 
-// Writes the window the core sees into `out` (heard.size() * 13 floats, oldest
-// first): the newest frame as heard; every older frame as heard, or as
-// silence (zeros) while its c0 <= max(level_now, its own level) - depth.
+// One tick of the re-gating: raises every frame's `level` to level_now, then
+// writes the window the core sees into `out` (heard.size() * 13 floats,
+// oldest first): the newest frame as heard; every older frame as heard, or as
+// silence (zeros) if its c0 <= its level - depth. Once silenced, a frame stays
+// silent while it is in the window.
 // REQUIRES: out.size() == heard.size() * 13; depth >= the normaliser's range,
 // so that no frame is re-gated at the level it was heard at.
-void RenderRegated(std::span<const HeardFrame> heard, double level_now, double depth, std::span<float> out);
+void RenderRegated(std::span<HeardFrame> heard, double level_now, double depth, std::span<float> out);
 
 }  // namespace sail::engine
 

@@ -393,9 +393,11 @@ TEST(CoreTest, AudioWindowReplacesTheWindowsAudioOnly) {
 }
 
 // RenderRegated (context.regate_depth): low noise heard before a word becomes
-// silence while the word's level lasts; the newest frame, a frame without a
-// frame of its own (c0 = +inf) and everything within depth stay as heard.
-TEST(RegateTest, NoiseBeforeAWordIsSilencedWhileTheWordsLevelLasts) {
+// silence once the word's level is depth above it, and stays silent while it
+// is in the window, though the level falls again; the newest frame, a tick
+// without a frame of its own (c0 = +inf), a frame within depth and a frame
+// heard after the peak stay as heard.
+TEST(RegateTest, NoiseBeforeAWordIsSilencedOnceTheWordIsLoudEnough) {
   constexpr size_t kF = audio::ContextLayout::kFrames;
   std::vector<HeardFrame> heard(kF);
   for (size_t f = 0; f < kF; ++f) {
@@ -414,22 +416,25 @@ TEST(RegateTest, NoiseBeforeAWordIsSilencedWhileTheWordsLevelLasts) {
     }
     return true;
   };
+  // Deeper than the noise lies below the word: shown as heard.
+  std::vector<HeardFrame> deep = heard;
+  RenderRegated(deep, -22.0, 60.0, out);
+  for (size_t f = 0; f < kF; ++f) EXPECT_TRUE(shown(f)) << "frame " << f;
+  // A level still below -78 + 52 = -26 silences nothing, but is remembered.
+  RenderRegated(heard, -30.0, 52.0, out);
+  for (size_t f = 0; f < kF; ++f) EXPECT_TRUE(shown(f)) << "frame " << f;
+  EXPECT_EQ(heard[3].level, -30.0);
+  EXPECT_EQ(heard[20].level, -22.0);  // never lowered
   RenderRegated(heard, -22.0, 52.0, out);
   EXPECT_TRUE(shown(0));
   for (size_t f = 1; f < 12; ++f) EXPECT_TRUE(silent(f)) << "frame " << f;
   for (size_t f = 12; f < kF; ++f) EXPECT_TRUE(shown(f)) << "frame " << f;
-  // Deeper than the noise lies below the word: shown as heard.
-  RenderRegated(heard, -22.0, 60.0, out);
-  for (size_t f = 0; f < kF; ++f) EXPECT_TRUE(shown(f)) << "frame " << f;
-  // Once the level has fallen (-30: -78 is no longer 52 below), the noise is
-  // shown again: the rule follows today's level, it does not remember.
-  RenderRegated(heard, -30.0, 52.0, out);
-  for (size_t f = 0; f < kF; ++f) EXPECT_TRUE(shown(f)) << "frame " << f;
-  // A frame is judged against its own level too, never a lower one.
-  heard[20].c0 = -80.0;
+  // The level falls again (the word's quieter part): the noise stays silent,
+  // and the word's own frames, judged against their own level, stay shown.
   RenderRegated(heard, -60.0, 52.0, out);
-  EXPECT_TRUE(silent(20));
-  EXPECT_TRUE(shown(5));
+  for (size_t f = 1; f < 12; ++f) EXPECT_TRUE(silent(f)) << "frame " << f;
+  for (size_t f = 12; f < kF; ++f) EXPECT_TRUE(shown(f)) << "frame " << f;
+  EXPECT_EQ(heard[5].level, -22.0);
 }
 
 TEST(CoreTest, RejectsBadConfiguration) {
