@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <memory>
 #include <random>
 #include <string>
 #include <vector>
@@ -64,6 +65,27 @@ fs::path Fresh(const std::string& name) {
   const fs::path d = fs::path(::testing::TempDir()) / name;
   fs::remove_all(d);
   return d;
+}
+
+// Saves A (after Flush) and restores the blob into a fresh agent over a copy
+// of A's tree files in `twin_dir`, opened with A's parameters; fails the test
+// if any step fails, and checks that the restored state hash is A's.
+std::unique_ptr<Agent> SaveAndRestoreTwin(Agent& A, const AgentConfig& a_config, const fs::path& twin_dir) {
+  EXPECT_TRUE(A.Flush().ok());
+  const std::string blob = A.SaveState();
+  fs::remove_all(twin_dir);
+  fs::copy(a_config.memory_dir, twin_dir, fs::copy_options::recursive);
+  AgentConfig cb = Config(twin_dir);
+  cb.params = a_config.params;
+  auto b = Agent::Open(cb);
+  EXPECT_TRUE(b.ok()) << b.status().ToString();
+  if (!b.ok()) return nullptr;
+  const Status ls = b.value()->LoadState(blob);
+  EXPECT_TRUE(ls.ok()) << ls.ToString();
+  if (!ls.ok()) return nullptr;
+  EXPECT_EQ(b.value()->StateHash(), A.StateHash());
+  EXPECT_EQ(b.value()->SaveState(), blob);
+  return std::move(b).value();
 }
 
 void ExpectSameTelemetry(const std::vector<TickTelemetry>& a, const std::vector<TickTelemetry>& b) {
@@ -160,18 +182,9 @@ TEST(AgentStateTest, PendingAndStoppedActionsSurviveSaveAndLoad) {
     if (A.frozen() || !(stopped ? stopped_saves < 2 : pending && pending_saves < 2)) continue;
     ++(stopped ? stopped_saves : pending_saves);
     SCOPED_TRACE("save at tick " + std::to_string(A.tick()) + (stopped ? " (stopped)" : " (pending)"));
-    ASSERT_TRUE(A.Flush().ok());
-    const std::string blob = A.SaveState();
-    fs::remove_all(db);
-    fs::copy(da, db, fs::copy_options::recursive);
-    AgentConfig cb = Config(db);
-    cb.params = ca.params;
-    auto b = Agent::Open(cb);
-    ASSERT_TRUE(b.ok()) << b.status().ToString();
-    Agent& B = *b.value();
-    const Status ls = B.LoadState(blob);
-    ASSERT_TRUE(ls.ok()) << ls.ToString();
-    EXPECT_EQ(B.StateHash(), A.StateHash());
+    const std::unique_ptr<Agent> b = SaveAndRestoreTwin(A, ca, db);
+    ASSERT_NE(b, nullptr);
+    Agent& B = *b;
     const uint64_t n = A.tick(), m = n + 200;
     std::vector<TickTelemetry> la, lb;
     RunScript(A, n, m, &la);
@@ -212,19 +225,9 @@ TEST(AgentStateTest, RegatedWindowSurvivesSaveAndLoad) {
     if (n == 843) {
       ASSERT_TRUE(A.frozen());
     }
-    ASSERT_TRUE(A.Flush().ok());
-    const std::string blob = A.SaveState();
-    fs::remove_all(db);
-    fs::copy(da, db, fs::copy_options::recursive);
-    AgentConfig cb = Config(db);
-    cb.params = ca.params;
-    auto b = Agent::Open(cb);
-    ASSERT_TRUE(b.ok()) << b.status().ToString();
-    Agent& B = *b.value();
-    const Status ls = B.LoadState(blob);
-    ASSERT_TRUE(ls.ok()) << ls.ToString();
-    EXPECT_EQ(B.StateHash(), A.StateHash());
-    EXPECT_EQ(B.SaveState(), blob);
+    const std::unique_ptr<Agent> b = SaveAndRestoreTwin(A, ca, db);
+    ASSERT_NE(b, nullptr);
+    Agent& B = *b;
     std::vector<TickTelemetry> la, lb;
     RunScript(A, n, n + 150, &la, kFaint);
     RunScript(B, n, n + 150, &lb, kFaint);
