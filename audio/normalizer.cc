@@ -49,12 +49,11 @@ void MfccNormalizer::Apply(MfccFrame& f) noexcept {
     for (int i = 1; i < MfccExtractor::kCoeffs; ++i) f[i] = 0.0f;
     return;
   }
-  const double rel = c0 - level_;
-  const double gate = std::clamp((rel + range) / params_.fade, 0.0, 1.0);
-  f[0] = static_cast<float>(params_.scale * std::max(rel, -range));
-  for (int i = 1; i < MfccExtractor::kCoeffs; ++i) {
-    f[i] = static_cast<float>(params_.scale * gate * f[i]);
-  }
+  // A frame passed as sound lies above the new level's gate too (the level
+  // moves toward c0, never past it, for attack <= 1), so Render gives it
+  // exactly the formula's output.
+  const MfccFrame raw = f;
+  Render(raw, level_, &f);
 }
 
 void MfccNormalizer::Render(const MfccFrame& raw, double level, MfccFrame* out) const noexcept {

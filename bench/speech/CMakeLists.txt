@@ -7,5 +7,5 @@ sail_warnings(speech_probe)
 # context_nn: exact 1-NN separability of two words' audio contexts, without the
 # agent (docs/agent.md "Session 14").
 add_executable(context_nn context_nn.cc)
-target_link_libraries(context_nn PRIVATE sail_audio CLI11::CLI11)
+target_link_libraries(context_nn PRIVATE sail_agent sail_audio CLI11::CLI11)
 sail_warnings(context_nn)

@@ -26,7 +26,8 @@
 //                         --depth D, default the normaliser's range); regate
 //                         (as today, but against the highest level since the
 //                         frame was heard, so a frame once silenced stays so:
-//                         the agent's context.regate_depth). All but heard
+//                         the agent's context.regate_depth, through its own
+//                         engine::RenderRegated). All but heard
 //                         re-gate low noise heard before a word as silence once
 //                         the word has come.
 //
@@ -47,6 +48,7 @@
 #include "audio/context.h"
 #include "audio/mfcc.h"
 #include "audio/normalizer.h"
+#include "engine/agent/regate.h"
 
 namespace {
 
@@ -84,7 +86,10 @@ Utterance Play(const std::vector<float>& word, const Features& feat) {
   MfccExtractor mfcc;
   MfccNormalizer norm;
   std::vector<MfccFrame> raw, normalized, out;
-  std::vector<double> heard_level, highest;
+  std::vector<double> heard_level;
+  // regate: the window's frames as the agent keeps them (one per frame here).
+  std::vector<sail::engine::HeardFrame> ring(static_cast<size_t>(kFrames));
+  std::vector<float> regated(static_cast<size_t>(kFrames * kMfcc));
   Utterance u;
   MfccFrame silence{};
   norm.Render(sail::audio::ComputeMfcc(std::vector<float>(MfccExtractor::kFrameSize, 0.0f)).at(0), norm.level(),
@@ -97,16 +102,24 @@ Utterance Play(const std::vector<float>& word, const Features& feat) {
       norm.Apply(f);
       normalized.push_back(f);
       heard_level.push_back(norm.level());
-      highest.push_back(norm.level());
+      std::rotate(ring.begin(), ring.begin() + 1, ring.end());
+      sail::engine::HeardFrame& h = ring.back();
+      h.c0 = raw.back()[0];
+      h.level = norm.level();
+      for (int c = 0; c < kMfcc; ++c) {
+        const auto cu = static_cast<size_t>(c);
+        h.scaled[cu] = static_cast<float>((f[cu] - silence[cu]) * (c == 0 ? feat.c0_weight : 1.0));
+      }
     }
     const int t = static_cast<int>(u.contexts.size());
     std::vector<float> ctx(static_cast<size_t>(kFrames * kMfcc), 0.0f);
     const int n = static_cast<int>(raw.size());
-    for (int j = std::max(0, n - kFrames); j < n; ++j) {
-      highest[static_cast<size_t>(j)] = std::max(highest[static_cast<size_t>(j)], norm.level());
-    }
     const double depth = feat.depth > 0 ? feat.depth : norm.params().range;
-    for (int k = 0; k < kFrames; ++k) {
+    if (feat.window == Window::kRegate) {
+      sail::engine::RenderRegated(ring, norm.level(), depth, regated);
+      ctx = regated;
+    }
+    for (int k = 0; feat.window != Window::kRegate && k < kFrames; ++k) {
       const int j = n - kFrames + k;
       MfccFrame f = silence;
       if (j >= 0) {
@@ -121,9 +134,7 @@ Utterance Play(const std::vector<float>& word, const Features& feat) {
             case Window::kToday:
               if (raw[ju][0] <= higher - depth) f = silence;
               break;
-            case Window::kRegate:
-              if (raw[ju][0] <= highest[ju] - depth) f = silence;
-              break;
+            case Window::kRegate: break;  // above
           }
         }
       }
@@ -170,6 +181,10 @@ int main(int argc, char** argv) {
   app.add_option("--depth", feat.depth, "regate depth in c0 units (0: the normaliser's range)")
       ->check(CLI::Range(0.0, 200.0));
   CLI11_PARSE(app, argc, argv);
+  if (feat.window == Window::kRegate && feat.depth > 0 && feat.depth < MfccNormalizer().params().range) {
+    std::fprintf(stderr, "context_nn: --depth for regate must be at least the normaliser's range (40)\n");
+    return 2;
+  }
 
   std::vector<Utterance> train, test;
   for (int label : labels) {

@@ -93,6 +93,7 @@ class AgentImpl final : public Agent {
     last_frame_ = f;
     silence_ = f;
     heard_.assign(static_cast<size_t>(audio::ContextLayout::kFrames), HeardFrame{});
+    audio_window_.assign(heard_.size() * audio::ContextLayout::kMfcc, 0.0f);
   }
 
   Status Tick(const TickInput& in, TickTelemetry* out) override {
@@ -307,7 +308,6 @@ class AgentImpl final : public Agent {
     std::copy(scaled.begin(), scaled.end(), now.scaled.begin());
     now.c0 = raw != nullptr ? (*raw)[0] : std::numeric_limits<double>::infinity();
     now.level = norm_.level();
-    audio_window_.resize(heard_.size() * now.scaled.size());
     RenderRegated(heard_, norm_.level(), config_.params.context.regate_depth, audio_window_);
   }
 
