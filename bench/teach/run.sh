@@ -4,9 +4,9 @@
 #   bash bench/teach/run.sh basic|transfer20|chain20|table1-synth|table1-fsdd|unseen|ablations|extinction [OUT]
 # Env: SAIL_BIN (default build/release), SAIL_FSDD (default /work/shared/fsdd/recordings),
 #      SEEDS (transfer20, chain20: default 20; extinction, default 3), EPOCHS (table1, default 20;
-#      chain20, default 40), SET=session6|session7|session8|session10|session12 (table1-*,
-#      unseen, ablations: that transfer set below instead of the defaults; chain20 always uses
-#      one, session12 unless SET names another), TEACH_ARGS / SAILD_ARGS (extra flags, split on
+#      chain20, default 40), SET=session6|session7|session8|session10|session12|session15
+#      (table1-*, unseen, ablations: that transfer set below instead of the defaults; chain20
+#      always uses one, session15 unless SET names another), TEACH_ARGS / SAILD_ARGS (extra flags, split on
 #      spaces, appended to every run's sailctl teach / saild flags, e.g. TEACH_ARGS="--seed 2";
 #      a single-value flag the experiment already passes is refused as repeated: --seed works
 #      only for chain20, table1-* and unseen).
@@ -77,6 +77,15 @@ s10_teach=("${s8_teach[@]}" --punish-skip)
 # (value.max_run_ticks=40). The same teacher flags.
 s12_saild=("${s10_saild[@]}" --param value.confirm_ticks=1 --param value.max_run_ticks=40)
 s12_teach=("${s10_teach[@]}")
+# The session-15 set (docs/agent.md "Session 15"): the session-12 set with a
+# clearer winning entry (value.action_share=0.7), the window re-gated 52 c0
+# units below the highest level since a frame was heard
+# (context.regate_depth=52), and a run carried on while nothing is proposed
+# until it has lasted one hold, 20 ticks, unless punished
+# (value.min_run_ticks=20). The same teacher flags.
+s15_saild=("${s12_saild[@]}" --param value.action_share=0.7 --param context.regate_depth=52
+  --param value.min_run_ticks=20)
+s15_teach=("${s12_teach[@]}")
 set_saild=(); set_teach=()
 case "${SET:-}" in
   "") ;;
@@ -85,10 +94,11 @@ case "${SET:-}" in
   session8) set_saild=("${s8_saild[@]}"); set_teach=("${s8_teach[@]}") ;;
   session10) set_saild=("${s10_saild[@]}"); set_teach=("${s10_teach[@]}") ;;
   session12) set_saild=("${s12_saild[@]}"); set_teach=("${s12_teach[@]}") ;;
-  *) echo "run.sh: unknown SET '${SET}' (known: session6, session7, session8, session10, session12)" >&2; exit 2 ;;
+  session15) set_saild=("${s15_saild[@]}"); set_teach=("${s15_teach[@]}") ;;
+  *) echo "run.sh: unknown SET '${SET}' (known: session6, session7, session8, session10, session12, session15)" >&2; exit 2 ;;
 esac
-# chain20 uses a transfer set always: the one named, else session 12's.
-chain_saild=("${s12_saild[@]}"); chain_teach=("${s12_teach[@]}")
+# chain20 uses a transfer set always: the one named, else session 15's.
+chain_saild=("${s15_saild[@]}"); chain_teach=("${s15_teach[@]}")
 if [ -n "${SET:-}" ]; then chain_saild=("${set_saild[@]}"); chain_teach=("${set_teach[@]}"); fi
 
 words=one,two,three,four,start

@@ -47,7 +47,8 @@ constexpr std::string_view kStateMagic = "SAILAGS1";
 // executed action's run length, the action stopped for that length); older
 // blobs are refused by version, as before. Still v4 (session 14): with
 // context.regate_depth > 0 the body ends with the window's frames as heard;
-// without it the body is the v4 body of before.
+// (session 15) with value.min_run_ticks > 0 the core's fields are followed by
+// its punished-run flag; without them the body is the v4 body of before.
 constexpr uint32_t kStateVersion = 4;
 constexpr size_t kStateHeaderBytes = 8 + 4 + 4 + 1 + 8 + 8;
 

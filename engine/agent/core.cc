@@ -246,6 +246,16 @@ Status TwoLevelCore::Tick(const CoreInput& in, CoreTelemetry* out) {
     if (own != 0 && own == last_executed_ && run_ticks_ >= params_.value.max_run_ticks) blocked_action_ = own;
     if (own == blocked_action_) own = 0;
   }
+  if (params_.value.min_run_ticks > 0) {
+    // A proposal that lapses for a tick or two within an action (the word
+    // still sounding takes attention from the arm) would break the run into
+    // pieces whose contexts training never had (docs/agent.md "Session 15").
+    if (in.reward < 0 && last_executed_ != 0) run_punished_ = true;
+    if (rec1_.action == 0 && last_executed_ != 0 && last_executed_ != blocked_action_ && !run_punished_ &&
+        run_ticks_ < params_.value.min_run_ticks) {
+      own = last_executed_;
+    }
+  }
   if (params_.value.confirm_ticks > 0) {
     // One tick's proposal at a word onset is often a guess the next tick
     // withdraws (docs/agent.md "Session 12").
@@ -262,6 +272,7 @@ Status TwoLevelCore::Tick(const CoreInput& in, CoreTelemetry* out) {
   }
   const int executed = in.imposed_action > 0 ? in.imposed_action : own;
   run_ticks_ = executed == 0 ? 0 : (executed == last_executed_ ? std::min(run_ticks_ + 1, kRunTicksCap) : 1);
+  if (executed != last_executed_) run_punished_ = false;
   const bool action_start = executed != 0 && executed != last_executed_;
 
   // 6. Learning.
@@ -351,6 +362,9 @@ void TwoLevelCore::SaveState(StateWriter& w) const {
   w.PutI64(pending_run_);
   w.PutI64(run_ticks_);
   w.PutI64(blocked_action_);
+  // Only with value.min_run_ticks, so that other agents' blobs are the v4
+  // body of before (docs/storage.md §9a).
+  if (params_.value.min_run_ticks != 0) w.PutBool(run_punished_);
   l1_->SaveState(w);
   w.PutBool(l2_ != nullptr);
   if (l2_) l2_->SaveState(w);
@@ -373,6 +387,8 @@ bool TwoLevelCore::LoadState(StateReader& r) {
     return r.Fail();
   }
   if (run_ticks < 0 || run_ticks > kRunTicksCap || blocked_action < 0 || blocked_action > k_) return r.Fail();
+  bool run_punished = false;
+  if (params_.value.min_run_ticks != 0 && !r.GetBool(&run_punished)) return false;
   if (!l1_->LoadState(r) || !r.GetBool(&has_l2)) return false;
   if (has_l2 != (l2_ != nullptr)) return r.Fail();
   if (l2_ && !l2_->LoadState(r)) return false;
@@ -382,6 +398,7 @@ bool TwoLevelCore::LoadState(StateReader& r) {
   pending_run_ = static_cast<int>(pending_run);
   run_ticks_ = static_cast<int>(run_ticks);
   blocked_action_ = static_cast<int>(blocked_action);
+  run_punished_ = run_punished;
   frozen_ = frozen;
   tick_ = tick;
   return true;
@@ -404,6 +421,10 @@ void TwoLevelCore::HashState(Hasher& h) const {
   if (params_.value.max_run_ticks != 0) {
     h.UpdateI64(run_ticks_);
     h.UpdateI64(blocked_action_);
+  }
+  if (params_.value.min_run_ticks != 0) {
+    h.UpdateI64(run_ticks_);
+    h.UpdateU64(run_punished_ ? 1 : 0);
   }
 }
 

@@ -156,6 +156,9 @@ class TwoLevelCore {
   // the action stopped for its length until level 1 stops proposing it.
   int run_ticks_ = 0;
   int blocked_action_ = 0;
+  // value.min_run_ticks: a punishment came during the current run, which then
+  // ends as soon as it is no longer proposed.
+  bool run_punished_ = false;
   // Scratch.
   std::vector<float> x1_, compact1_, onehot_, proposal_, frame_effectors_, l2_in_;
   LbeRecall rec1_, rec2_;

@@ -117,6 +117,14 @@ struct ValueParams {
   // imposed action is always executed, but imposing the stopped action does not
   // release it.
   int max_run_ticks = 0;  // 0..kMaxRunTicks
+  // An action the agent runs (own or imposed) goes on while level 1 proposes
+  // no action at all, until its run has lasted min_run_ticks, unless a
+  // punishment (reward < 0) came during the run; a proposal of another action
+  // still replaces it, and a proposal of the same action that level 2 gates
+  // still stops it (0: off, the paper's rule: an action runs while it is
+  // proposed). In the session-15 transfer set (20, the teacher's hold;
+  // docs/agent.md "Session 15").
+  int min_run_ticks = 0;  // 0..kMaxRunTicks
 };
 
 // Intermodal attention (§III-D): eligibility = amnesic (upper semi-)deviation

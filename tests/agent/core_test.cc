@@ -492,6 +492,7 @@ TEST(ParamsTest, OptionalRulesAreBoundedAndHashedOnlyWhenSet) {
   const AgentParams d = DefaultAgentParams();
   EXPECT_EQ(d.value.confirm_ticks, 0);
   EXPECT_EQ(d.value.max_run_ticks, 0);
+  EXPECT_EQ(d.value.min_run_ticks, 0);
   EXPECT_EQ(d.trees.backtrack, 0);
   Hasher h0;
   HashParams(d, h0);
@@ -500,6 +501,7 @@ TEST(ParamsTest, OptionalRulesAreBoundedAndHashedOnlyWhenSet) {
     int max;
   } rules[] = {{"value.confirm_ticks", kMaxConfirmTicks},
                {"value.max_run_ticks", kMaxRunTicks},
+               {"value.min_run_ticks", kMaxRunTicks},
                {"trees.backtrack", kMaxBacktrackLeaves}};
   for (const auto& r : rules) {
     SCOPED_TRACE(r.name);

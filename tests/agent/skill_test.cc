@@ -281,6 +281,77 @@ TEST_P(SkillTest, OwnActionStopsAfterMaxRunTicksUntilNoLongerProposed) {
   EXPECT_GE(t.hits * 100, 95 * t.trials);
 }
 
+// value.min_run_ticks = N: a run goes on while level 1 proposes no action at
+// all until it has lasted N ticks, and a punishment during a run ends it as
+// soon as its proposal lapses. The synthetic skills' own runs last about 20
+// ticks while proposed, so N = 28 lengthens them: without the rule the first
+// check fails, and without the punishment clause the last one does.
+TEST_P(SkillTest, OwnRunLastsMinRunTicksUnlessPunished) {
+  constexpr int kMin = 28;
+  Options o;
+  o.ablate.ihdr = GetParam();
+  o.params.value.min_run_ticks = kMin;
+  const FrozenSkillRun frozen = TrainAndTestThreeSkills(o);
+  ASSERT_TRUE(frozen.h->ok()) << frozen.h->status().ToString();
+  Harness& h = *frozen.h;
+  const Trial& t = frozen.trial;
+  // A run that ended into no action while nothing was proposed, before kMin.
+  auto short_lapses = [&](size_t from, size_t to, int* runs, int* carried) {
+    int bad = 0, run = 0;
+    for (size_t i = from; i < to; ++i) {
+      const CoreTelemetry& e = h.log()[i];
+      const int prev = i > from ? h.log()[i - 1].executed_action : 0;
+      if (e.executed_action != 0 && e.executed_action != prev) ++*runs;
+      if (e.executed_action != 0 && e.proposed_action == 0) ++*carried;
+      if (prev != 0 && e.executed_action == 0 && e.proposed_action == 0 && run < kMin) ++bad;
+      run = e.executed_action == 0 ? 0 : (e.executed_action == prev ? run + 1 : 1);
+    }
+    return bad;
+  };
+  int runs = 0, carried = 0;
+  const int bad = short_lapses(frozen.test_start, h.now(), &runs, &carried);
+  std::printf("[%s] min_run_ticks %d: %d/%d hits, %d wrong, %d silence fires; %d own runs, %d ticks carried on "
+              "unproposed, %d ended early\n",
+              GetParam() ? "nn" : "ihdr", kMin, t.hits, t.trials, t.wrong, t.silence_fires, runs, carried, bad);
+  EXPECT_GE(runs, t.trials / 2);
+  EXPECT_GE(carried, runs);  // the rule acted on (nearly) every run
+  EXPECT_EQ(bad, 0);
+  EXPECT_GE(t.hits * 100, 95 * t.trials);
+  // Punished on the second tick of every run: no tick of it is carried on
+  // after the press.
+  const std::vector<std::pair<Pattern, int>> skills = {{Pattern::Make(1), 1}, {Pattern::Make(2), 2},
+                                                       {Pattern::Make(3), 3}};
+  std::mt19937_64 g(11);
+  int punished = 0, carried_after = 0;
+  const size_t from = h.now();
+  for (int r = 0; r < 3; ++r) {
+    for (const auto& [p, a] : skills) {
+      for (int k = 0; k < kPatternTicks + kGapTicks; ++k) {
+        const size_t n = h.log().size();
+        const int last = n > 0 ? h.log()[n - 1].executed_action : 0;
+        const bool second = last != 0 && n >= 2 && h.log()[n - 2].executed_action != last;
+        const std::array<float, 13> f = k < p.ticks ? p.Frame(k, o.pattern_noise, g) : h.SilenceFrame();
+        h.Step(f, 0, second ? -1 : 0);
+        punished += second ? 1 : 0;
+      }
+    }
+  }
+  // Ticks after a press that executed the punished run's action unproposed.
+  int pressed_action = 0;
+  for (size_t i = from + 1; i < h.now(); ++i) {
+    const int a = h.log()[i].executed_action, prev = h.log()[i - 1].executed_action;
+    if (a != prev) pressed_action = 0;
+    const bool pressed = prev != 0 && i >= 2 && h.log()[i - 2].executed_action != prev;
+    if (pressed) pressed_action = prev;
+    if (a != 0 && a == pressed_action && h.log()[i].proposed_action == 0) ++carried_after;
+  }
+  std::printf("[%s] min_run_ticks %d, punished runs: %d presses, %d ticks carried on after a press\n",
+              GetParam() ? "nn" : "ihdr", kMin, punished, carried_after);
+  ASSERT_TRUE(h.status().ok()) << h.status().ToString();
+  EXPECT_GE(punished, 3);
+  EXPECT_EQ(carried_after, 0);
+}
+
 INSTANTIATE_TEST_SUITE_P(Regressors, SkillTest, ::testing::Values(false, true),
                          [](const ::testing::TestParamInfo<bool>& i) { return i.param ? "nn" : "ihdr"; });
 

@@ -35,7 +35,8 @@ std::vector<float> Hop(double freq, uint64_t t, std::mt19937_64& g, double noise
 // actions, rewards, and a frozen stretch, all a function of the tick index.
 // The noise between the tones lies about 35 c0 units below them at 0.002, and
 // about 68 below at 0.0001 (below context.regate_depth's 52).
-void RunScript(Agent& a, uint64_t from, uint64_t to, std::vector<TickTelemetry>* log, double noise = 0.002) {
+void RunScript(Agent& a, uint64_t from, uint64_t to, std::vector<TickTelemetry>* log, double noise = 0.002,
+               uint64_t press_phase = 90) {
   for (uint64_t t = from; t < to; ++t) {
     std::mt19937_64 g(1000 + t);
     const uint64_t phase = t % 120;
@@ -44,7 +45,7 @@ void RunScript(Agent& a, uint64_t from, uint64_t to, std::vector<TickTelemetry>*
     std::vector<float> hop = Hop(freq, t, g, noise);
     in.audio = hop;
     in.imposed_action = (phase >= 25 && phase < 40 && (t / 120) % 3 != 2) ? static_cast<int>(1 + (t / 120) % 2) : 0;
-    in.reward = phase == 50 ? 1 : (phase == 90 && (t / 120) % 4 == 3 ? -1 : 0);
+    in.reward = phase == 50 ? 1 : (phase == press_phase && (t / 120) % 4 == 3 ? -1 : 0);
     if (t % 500 == 300) a.SetFrozen(true);
     if (t % 500 == 420) a.SetFrozen(false);
     TickTelemetry tel;
@@ -197,6 +198,60 @@ TEST(AgentStateTest, PendingAndStoppedActionsSurviveSaveAndLoad) {
               pending_saves, stopped_saves, static_cast<unsigned long long>(A.tick()));
   EXPECT_EQ(pending_saves, 2);
   EXPECT_EQ(stopped_saves, 2);
+  fs::remove_all(da);
+  fs::remove_all(db);
+}
+
+// value.min_run_ticks: whether the running action was punished is part of the
+// state. With N = 100 the runs the script imposes (phases 25-39) go on
+// unproposed after the hold, unless they were punished; here the press comes
+// at phase 30 of every fourth cycle, during the hold. Saves are taken between
+// the press and the hold's end, so a restore that forgot the press would carry
+// the run on at its first unproposed tick, where the uninterrupted agent stops.
+TEST(AgentStateTest, PunishedRunSurvivesSaveAndLoad) {
+  constexpr uint64_t kPress = 30;
+  const fs::path da = Fresh("sail_agent_state_ma"), db = Fresh("sail_agent_state_mb");
+  AgentConfig ca = Config(da);
+  ca.params.value.min_run_ticks = 100;
+  auto a = Agent::Open(ca);
+  ASSERT_TRUE(a.ok()) << a.status().ToString();
+  Agent& A = *a.value();
+  int saves = 0, carried = 0, stopped = 0;
+  std::vector<TickTelemetry> step;
+  while (saves < 2 && A.tick() < 20000) {
+    step.clear();
+    RunScript(A, A.tick(), A.tick() + 1, &step, 0.002, kPress);
+    const TickTelemetry t = step.back();
+    carried += t.executed_action != 0 && t.proposed_action == 0 ? 1 : 0;
+    const uint64_t next = A.tick(), cycle = next / 120;
+    const bool held = next % 120 > kPress && next % 120 < 40 && cycle % 3 != 2;
+    if (A.frozen() || !held || cycle % 4 != 3 || t.executed_action == 0) continue;
+    ++saves;
+    SCOPED_TRACE("save at tick " + std::to_string(next));
+    const std::unique_ptr<Agent> b = SaveAndRestoreTwin(A, ca, db);
+    ASSERT_NE(b, nullptr);
+    Agent& B = *b;
+    const uint64_t m = next + 200;
+    std::vector<TickTelemetry> la, lb;
+    RunScript(A, next, m, &la, 0.002, kPress);
+    RunScript(B, next, m, &lb, 0.002, kPress);
+    EXPECT_EQ(B.StateHash(), A.StateHash());
+    ExpectSameTelemetry(la, lb);
+    // The punished run ends on its first tick without a proposal (without
+    // the press it would be carried on there).
+    const int run = t.executed_action;
+    for (size_t q = 1; q < la.size() && la[q - 1].executed_action == run; ++q) {
+      if (la[q].proposed_action != 0) continue;
+      stopped += la[q].executed_action == 0 ? 1 : 0;
+      break;
+    }
+  }
+  std::printf("[ info ] %d saves during a punished hold (%d of them stopped where unproposed), %d ticks carried on "
+              "unproposed, last at tick %llu\n",
+              saves, stopped, carried, static_cast<unsigned long long>(A.tick()));
+  EXPECT_EQ(saves, 2);
+  EXPECT_GE(stopped, 1);
+  EXPECT_GT(carried, 0);
   fs::remove_all(da);
   fs::remove_all(db);
 }
