@@ -10,6 +10,9 @@
 #   SAIL_STRESS_CPU=1       the CPU the realtime saild is pinned to (taskset;
 #                           "" = not pinned); the clients are not pinned
 #   SAIL_SAILD_FLAGS=""     extra saild flags for both runs, e.g. "--param trees.l1.delta_x=4"
+#   SAIL_TEACH_FLAGS=""     extra sailctl teach flags for step 1, e.g. "--punish-basic -1"
+#                           (a transfer set's teacher flag: the session-15 set
+#                           needs it, docs/agent.md "Session 15")
 #
 # Steps:
 #  1. basic skills one..four -> 1..4 (one espeak-ng speaker, 3 reps, stepped);
@@ -43,12 +46,13 @@ wait_socket() { for _ in $(seq 200); do [ -S "$sock" ] && return 0; sleep 0.1; d
 echo "== 1. basic skills (stepped)"
 "$sailctl" corpus synth --out "$out/corpus" --speakers 1 --reps 5 --words one,two,three,four --seed 1 >/dev/null
 read -r -a extra <<< "${SAIL_SAILD_FLAGS:-}"
+read -r -a teach_extra <<< "${SAIL_TEACH_FLAGS:-}"
 "$saild" --memory "$mem" --clock stepped "${extra[@]}" 2>"$out/saild-stepped.log" &
 pid=$!
 trap 'kill -TERM $pid 2>/dev/null || true' EXIT
 wait_socket
 "$sailctl" --socket "$sock" teach --corpus "$out/corpus" --basic one=1,two=2,three=3,four=4 \
-  --train-reps 0,1,2 --test-reps 3,4 --basic-epochs 1 --seed 1 --no-progress --json >"$out/basic.json"
+  --train-reps 0,1,2 --test-reps 3,4 --basic-epochs 1 --seed 1 --no-progress "${teach_extra[@]}" --json >"$out/basic.json"
 kill -TERM $pid; wait $pid || true
 jq -c '{basic_accuracy: .basic.accuracy, silence_fires: .basic.silence_fires}' "$out/basic.json"
 

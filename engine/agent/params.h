@@ -123,7 +123,9 @@ struct ValueParams {
   // still replaces it, and a proposal of the same action that level 2 gates
   // still stops it (0: off, the paper's rule: an action runs while it is
   // proposed). In the session-15 transfer set (20, the teacher's hold;
-  // docs/agent.md "Session 15").
+  // docs/agent.md "Session 15"), whose teacher punishes wrong actions: without
+  // such a teacher the carried runs of wrong guesses are learned and basic
+  // skills fail.
   int min_run_ticks = 0;  // 0..kMaxRunTicks
 };
 
