@@ -23,6 +23,7 @@ out=${1:?usage: fsdd_basic.sh OUT [speech_probe args...]}; shift
 bin=${SAIL_BIN:-build/release}
 fsdd=${FSDD:-../shared/fsdd/recordings}
 n=${SEEDS:-100}; par=${PAR:-2}; epochs=${EPOCHS:-0}
+case "$epochs" in ''|*[!0-9]*) echo "fsdd_basic.sh: EPOCHS must be a number, got '$epochs'" >&2; exit 2 ;; esac
 mkdir -p "$out"
 flags=(--param puq1.lookahead=1 --param puq2.lookahead=1 --param puq1.n_cap=3000 --param puq2.n_cap=3000
   --param puq1.mu=0 --param puq2.mu=0 --param context.attention_in_action=1 --param value.blur_rival=1
@@ -41,11 +42,14 @@ seq 1 "$n" | xargs -P "$par" -I{} sh -c '"$bin/bench/speech/speech_probe" --corp
 # Each "accuracy A (C/T), ..." line is summed over C and T; each "transfer
 # epoch E: ... C.R. c1 c2 c3 c4" line gives C.R.2 = c2.
 for t in $(seq 1 "$n"); do grep '^accuracy' "$out/T$t.txt"; done |
-  awk '{print; split($3, f, "[(/)]"); c += f[2]; w += f[3]} END {printf "words %d of %d (%.3f)\n", c, w, c / w}'
+  awk '{print; split($3, f, "[(/)]"); c += f[2]; w += f[3]}
+    END {if (w == 0) {print "fsdd_basic.sh: no accuracy line in " ENVIRON["out"] > "/dev/stderr"; exit 1}
+      printf "words %d of %d (%.3f)\n", c, w, c / w}'
 if [ "$epochs" -gt 0 ]; then
   for t in $(seq 1 "$n"); do grep '^transfer epoch' "$out/T$t.txt"; done |
     awk -v last="$epochs" '{cr2 = $(NF - 2); s += cr2; e++; if (cr2 >= 0.93) g++;
       if ($3 + 0 == last) {l += cr2; r++; if (cr2 >= 0.93) lg++}}
-      END {printf "C.R.2 mean %.3f, >= 0.93 in %d of %d epochs; epoch %d: mean %.3f, >= 0.93 in %d of %d runs\n",
+      END {if (e == 0 || r == 0) {print "fsdd_basic.sh: no transfer epoch " last " in the runs" > "/dev/stderr"; exit 1}
+        printf "C.R.2 mean %.3f, >= 0.93 in %d of %d epochs; epoch %d: mean %.3f, >= 0.93 in %d of %d runs\n",
         s / e, g, e, last, l / r, lg, r}'
 fi

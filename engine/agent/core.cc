@@ -251,10 +251,11 @@ Status TwoLevelCore::Tick(const CoreInput& in, CoreTelemetry* out) {
     // still sounding takes attention from the arm) would break the run into
     // pieces whose contexts training never had (docs/agent.md "Session 15").
     if (in.reward < 0 && last_executed_ != 0) run_punished_ = true;
-    if (rec1_.action == 0 && last_executed_ != 0 && last_executed_ != blocked_action_ && !run_punished_ &&
-        run_ticks_ < params_.value.min_run_ticks) {
-      own = last_executed_;
-    }
+    // Never past value.max_run_ticks: that rule's cap holds for a carried run too.
+    const int cap = params_.value.max_run_ticks > 0
+                        ? std::min(params_.value.min_run_ticks, params_.value.max_run_ticks)
+                        : params_.value.min_run_ticks;
+    if (rec1_.action == 0 && last_executed_ != 0 && !run_punished_ && run_ticks_ < cap) own = last_executed_;
   }
   if (params_.value.confirm_ticks > 0) {
     // One tick's proposal at a word onset is often a guess the next tick

@@ -118,11 +118,12 @@ struct ValueParams {
   // release it.
   int max_run_ticks = 0;  // 0..kMaxRunTicks
   // An action the agent runs (own or imposed) goes on while level 1 proposes
-  // no action at all, until its run has lasted min_run_ticks, unless a
-  // punishment (reward < 0) came during the run; a proposal of another action
-  // still replaces it, and a proposal of the same action that level 2 gates
-  // still stops it (0: off, the paper's rule: an action runs while it is
-  // proposed). In the session-15 transfer set (20, the teacher's hold;
+  // no action at all, until its run has lasted min_run_ticks (and never past
+  // max_run_ticks when that is on), unless a punishment (reward < 0) came on
+  // its second tick or later. Any proposal ends the carrying: one that level
+  // 2 gates stops the run, and one of another action ends it and starts that
+  // action (with confirm_ticks, once confirmed) (0: off, the paper's rule: an
+  // action runs while it is proposed). In the session-15 transfer set (20, the teacher's hold;
   // docs/agent.md "Session 15"), whose teacher punishes wrong actions: without
   // such a teacher the carried runs of wrong guesses are learned and basic
   // skills fail.

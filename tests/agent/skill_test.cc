@@ -314,7 +314,7 @@ TEST_P(SkillTest, OwnRunLastsMinRunTicksUnlessPunished) {
               "unproposed, %d ended early\n",
               GetParam() ? "nn" : "ihdr", kMin, t.hits, t.trials, t.wrong, t.silence_fires, runs, carried, bad);
   EXPECT_GE(runs, t.trials / 2);
-  EXPECT_GE(carried, runs);  // the rule acted on (nearly) every run
+  EXPECT_GE(carried, runs);  // carried ticks: at least one per run on average
   EXPECT_EQ(bad, 0);
   EXPECT_GE(t.hits * 100, 95 * t.trials);
   // Punished on the second tick of every run: no tick of it is carried on
@@ -345,11 +345,51 @@ TEST_P(SkillTest, OwnRunLastsMinRunTicksUnlessPunished) {
     if (pressed) pressed_action = prev;
     if (a != 0 && a == pressed_action && h.log()[i].proposed_action == 0) ++carried_after;
   }
-  std::printf("[%s] min_run_ticks %d, punished runs: %d presses, %d ticks carried on after a press\n",
-              GetParam() ? "nn" : "ihdr", kMin, punished, carried_after);
+  // Unpunished again: a press belongs to its run only, so runs are carried on
+  // again (a flag that never reset would carry none).
+  const size_t again = h.now();
+  for (int r = 0; r < 3; ++r) {
+    for (const auto& [p, a] : skills) {
+      h.Play(p);
+      h.Silence(kGapTicks);
+    }
+  }
+  int runs_again = 0, carried_again = 0;
+  (void)short_lapses(again, h.now(), &runs_again, &carried_again);
+  std::printf("[%s] min_run_ticks %d, punished runs: %d presses, %d ticks carried on after a press; then %d "
+              "unpunished runs, %d ticks carried on\n",
+              GetParam() ? "nn" : "ihdr", kMin, punished, carried_after, runs_again, carried_again);
   ASSERT_TRUE(h.status().ok()) << h.status().ToString();
   EXPECT_GE(punished, 3);
   EXPECT_EQ(carried_after, 0);
+  EXPECT_GE(runs_again, 3);
+  EXPECT_GE(carried_again, runs_again);
+}
+
+// value.min_run_ticks never carries a run past value.max_run_ticks: with
+// N = 28 and a cap of 10, an action imposed for 4 ticks in silence (where
+// nothing is proposed) is carried on to exactly 10 ticks, not 28.
+TEST_P(SkillTest, CarriedRunStopsAtMaxRunTicks) {
+  Options o;
+  o.ablate.ihdr = GetParam();
+  o.params.value.min_run_ticks = 28;
+  o.params.value.max_run_ticks = 10;
+  const FrozenSkillRun frozen = TrainAndTestThreeSkills(o);
+  ASSERT_TRUE(frozen.h->ok()) << frozen.h->status().ToString();
+  Harness& h = *frozen.h;
+  std::vector<int> lengths;
+  for (int a = 1; a <= 3; ++a) {
+    const size_t s = h.now();
+    for (int k = 0; k < 4; ++k) h.Step(h.SilenceFrame(), a);
+    h.Silence(60);
+    int len = 0;
+    while (s + static_cast<size_t>(len) < h.now() && h.log()[s + static_cast<size_t>(len)].executed_action == a) ++len;
+    lengths.push_back(len);
+  }
+  ASSERT_TRUE(h.status().ok()) << h.status().ToString();
+  std::printf("[%s] min_run_ticks 28, max_run_ticks 10: runs imposed for 4 ticks last %d, %d, %d ticks\n",
+              GetParam() ? "nn" : "ihdr", lengths[0], lengths[1], lengths[2]);
+  for (int len : lengths) EXPECT_EQ(len, 10);
 }
 
 INSTANTIATE_TEST_SUITE_P(Regressors, SkillTest, ::testing::Values(false, true),
