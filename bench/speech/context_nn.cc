@@ -89,7 +89,6 @@ Utterance Play(const std::vector<float>& word, const Features& feat) {
   std::vector<double> heard_level;
   // regate: the window's frames as the agent keeps them (one per frame here).
   std::vector<sail::engine::HeardFrame> ring(static_cast<size_t>(kFrames));
-  std::vector<float> regated(static_cast<size_t>(kFrames * kMfcc));
   Utterance u;
   MfccFrame silence{};
   norm.Render(sail::audio::ComputeMfcc(std::vector<float>(MfccExtractor::kFrameSize, 0.0f)).at(0), norm.level(),
@@ -115,10 +114,7 @@ Utterance Play(const std::vector<float>& word, const Features& feat) {
     std::vector<float> ctx(static_cast<size_t>(kFrames * kMfcc), 0.0f);
     const int n = static_cast<int>(raw.size());
     const double depth = feat.depth > 0 ? feat.depth : norm.params().range;
-    if (feat.window == Window::kRegate) {
-      sail::engine::RenderRegated(ring, norm.level(), depth, regated);
-      ctx = regated;
-    }
+    if (feat.window == Window::kRegate) sail::engine::RenderRegated(ring, norm.level(), depth, ctx);
     for (int k = 0; feat.window != Window::kRegate && k < kFrames; ++k) {
       const int j = n - kFrames + k;
       MfccFrame f = silence;

@@ -26,12 +26,12 @@ mkdir -p "$out/corpus"
 flags=(--param puq1.lookahead=1 --param puq2.lookahead=1 --param puq1.n_cap=3000 --param puq2.n_cap=3000
   --param puq1.mu=0 --param puq2.mu=0 --param context.attention_in_action=1 --param value.blur_rival=1
   --param trees.l1.delta_x=4 --hint-pause 0.2 --punish-wrong -1 --punish-basic -1 --assist)
+s12=(--param value.theta=0.10 --hint-wait 6 --param attention.salience_floor=0.3 --punish-skip
+  --param value.confirm_ticks=1 --param value.max_run_ticks=40)
 case "${SET:-session15}" in
-  session15) flags+=(--param value.theta=0.10 --hint-wait 6 --param attention.salience_floor=0.3 --punish-skip
-    --param value.confirm_ticks=1 --param value.max_run_ticks=40
-    --param value.action_share=0.7 --param context.regate_depth=52 --param value.min_run_ticks=20) ;;
-  session12) flags+=(--param value.theta=0.10 --hint-wait 6 --param attention.salience_floor=0.3 --punish-skip
-    --param value.confirm_ticks=1 --param value.max_run_ticks=40) ;;
+  session15) flags+=("${s12[@]}" --param value.action_share=0.7 --param context.regate_depth=52
+    --param value.min_run_ticks=20) ;;
+  session12) flags+=("${s12[@]}") ;;
   session10) flags+=(--param value.theta=0.10 --hint-wait 6 --param attention.salience_floor=0.3 --punish-skip) ;;
   session8) flags+=(--param value.theta=0.10 --hint-wait 6) ;;
   session7) flags+=(--param value.theta=0.10 --hint-wait 3) ;;

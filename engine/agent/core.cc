@@ -419,14 +419,9 @@ void TwoLevelCore::HashState(Hasher& h) const {
     h.UpdateI64(pending_action_);
     h.UpdateI64(pending_run_);
   }
-  if (params_.value.max_run_ticks != 0) {
-    h.UpdateI64(run_ticks_);
-    h.UpdateI64(blocked_action_);
-  }
-  if (params_.value.min_run_ticks != 0) {
-    h.UpdateI64(run_ticks_);
-    h.UpdateU64(run_punished_ ? 1 : 0);
-  }
+  if (params_.value.max_run_ticks != 0 || params_.value.min_run_ticks != 0) h.UpdateI64(run_ticks_);
+  if (params_.value.max_run_ticks != 0) h.UpdateI64(blocked_action_);
+  if (params_.value.min_run_ticks != 0) h.UpdateU64(run_punished_ ? 1 : 0);
 }
 
 std::vector<std::pair<std::string, Regressor*>> TwoLevelCore::Trees() {

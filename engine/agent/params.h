@@ -123,10 +123,10 @@ struct ValueParams {
   // its second tick or later. Any proposal ends the carrying: one that level
   // 2 gates stops the run, and one of another action ends it and starts that
   // action (with confirm_ticks, once confirmed) (0: off, the paper's rule: an
-  // action runs while it is proposed). In the session-15 transfer set (20, the teacher's hold;
-  // docs/agent.md "Session 15"), whose teacher punishes wrong actions: without
-  // such a teacher the carried runs of wrong guesses are learned and basic
-  // skills fail.
+  // action runs while it is proposed). In the session-15 transfer set (20,
+  // the teacher's hold; docs/agent.md "Session 15"), whose teacher punishes
+  // wrong actions: without such a teacher the carried runs of wrong guesses
+  // are learned and basic skills fail.
   int min_run_ticks = 0;  // 0..kMaxRunTicks
 };
 
@@ -170,13 +170,14 @@ struct ContextParams {
   // > 0: every tick, a frame of the window older than the newest is shown as
   // silence once its raw c0 <= (the highest level of the normaliser since it
   // was heard) - regate_depth (c0 units), and stays silent while it is in the
-  // window; otherwise it is shown as heard. Low noise heard after a pause sets the level and is heard as sound;
-  // once the word after it has raised the level, the window shows it as the
-  // silence it was. 0: every frame as heard (the default). REQUIRES: 0 or in
+  // window; otherwise it is shown as heard. Low noise heard after a pause sets
+  // the level and is heard as sound; once the word after it has raised the
+  // level, the window shows it as the silence it was. 0: every frame as heard (the default). REQUIRES: 0 or in
   // [kMinRegateDepth, kMaxRegateDepth]; the lower bound is the normaliser's
-  // range, so that no frame is re-gated at the level it was heard at. In no
-  // transfer set: through the daemon it cost the chain more than it gave FSDD
-  // (docs/agent.md "Session 14", where 40-56 were measured).
+  // range, so that no frame is re-gated at the level it was heard at. Alone
+  // it cost the chain through the daemon more than it gave FSDD (docs/agent.md
+  // "Session 14", where 40-56 were measured); the session-15 transfer set uses
+  // 52 with value.action_share 0.7 and value.min_run_ticks 20 ("Session 15").
   double regate_depth = 0;
 };
 

@@ -322,8 +322,7 @@ TEST_P(SkillTest, OwnRunLastsMinRunTicksUnlessPunished) {
   const std::vector<std::pair<Pattern, int>> skills = {{Pattern::Make(1), 1}, {Pattern::Make(2), 2},
                                                        {Pattern::Make(3), 3}};
   std::mt19937_64 g(11);
-  int punished = 0, carried_after = 0;
-  const size_t from = h.now();
+  std::vector<size_t> presses;  // the ticks pressed on
   for (int r = 0; r < 3; ++r) {
     for (const auto& [p, a] : skills) {
       for (int k = 0; k < kPatternTicks + kGapTicks; ++k) {
@@ -331,19 +330,17 @@ TEST_P(SkillTest, OwnRunLastsMinRunTicksUnlessPunished) {
         const int last = n > 0 ? h.log()[n - 1].executed_action : 0;
         const bool second = last != 0 && n >= 2 && h.log()[n - 2].executed_action != last;
         const std::array<float, 13> f = k < p.ticks ? p.Frame(k, o.pattern_noise, g) : h.SilenceFrame();
+        if (second) presses.push_back(n);
         h.Step(f, 0, second ? -1 : 0);
-        punished += second ? 1 : 0;
       }
     }
   }
-  // Ticks after a press that executed the punished run's action unproposed.
-  int pressed_action = 0;
-  for (size_t i = from + 1; i < h.now(); ++i) {
-    const int a = h.log()[i].executed_action, prev = h.log()[i - 1].executed_action;
-    if (a != prev) pressed_action = 0;
-    const bool pressed = prev != 0 && i >= 2 && h.log()[i - 2].executed_action != prev;
-    if (pressed) pressed_action = prev;
-    if (a != 0 && a == pressed_action && h.log()[i].proposed_action == 0) ++carried_after;
+  const int punished = static_cast<int>(presses.size());
+  // Ticks from a press on that executed the punished run's action unproposed.
+  int carried_after = 0;
+  for (size_t i : presses) {
+    const int run = h.log()[i - 1].executed_action;
+    for (; i < h.now() && h.log()[i].executed_action == run; ++i) carried_after += h.log()[i].proposed_action == 0;
   }
   // Unpunished again: a press belongs to its run only, so runs are carried on
   // again (a flag that never reset would carry none).
