@@ -216,6 +216,9 @@ class Method {
   virtual bool Retrieve(const float* x, float* yhat, uint8_t* label) = 0;
   virtual void Learn(const float* x, const float* y, uint8_t label) = 0;
   virtual nlohmann::json Extra() const { return nlohmann::json::object(); }
+  // Cumulative work counters (IHDR only; empty elsewhere). RunMethod reports
+  // their growth over the timed phase, per query.
+  virtual std::vector<std::pair<std::string, uint64_t>> Work() const { return {}; }
 
  protected:
   void Label(uint32_t id, uint8_t label) {
@@ -280,6 +283,14 @@ class RegressorMethod final : public Method {
   void Learn(const float* x, const float* y, uint8_t label) override {
     const auto res = r_->Learn({x, kDim}, {y, y_dim_});
     if (res.ok() && res->created) Label(res->prototype, label);
+  }
+  std::vector<std::pair<std::string, uint64_t>> Work() const override {
+    const auto* t = dynamic_cast<const sail::engine::ihdr::IhdrRegressor*>(r_.get());
+    if (t == nullptr) return {};
+    const auto& w = t->work();
+    return {{"nodes_scored", w.nodes_scored}, {"leaves_scanned", w.leaves_scanned}, {"leaf_reads", w.leaf_reads},
+            {"region_nodes", w.region_nodes}, {"region_reads", w.region_reads}, {"backtracks", w.backtracks},
+            {"bt_nodes", w.bt_nodes},         {"bt_leaves", w.bt_leaves},         {"bt_reads", w.bt_reads}};
   }
   nlohmann::json Extra() const override {
     if (kind_ != sail::engine::RegressorKind::kIhdr) return nlohmann::json::object();
@@ -422,6 +433,7 @@ nlohmann::json RunMethod(Method& m, const Dataset& d, const std::vector<size_t>&
     std::vector<double> step_us, retrieve_us, sq_err;
     std::vector<int> correct;
     std::vector<float> yhat(d.y_dim);
+    const auto work0 = m.Work();
     const auto t0 = Clock::now();
     for (size_t i = 0; i < timed && qat < d.n_query(); ++i, ++qat) {
       const float* x = d.query.data() + qat * kDim;
@@ -472,6 +484,15 @@ nlohmann::json RunMethod(Method& m, const Dataset& d, const std::vector<size_t>&
                         {"nmse", mse / YVariance(d, si * timed, timed)},
                         {"memory_bytes_per_prototype", static_cast<double>(rss - rss0) / static_cast<double>(at_size)},
                         {"build_seconds", build_seconds}};
+    const auto work1 = m.Work();
+    if (!work1.empty() && !step_us.empty()) {
+      // Learn + retrieve of the timed queries (a query's Learn reuses its
+      // Retrieve's search, so nodes_scored and leaf_reads are mostly Retrieve's).
+      nlohmann::json w = nlohmann::json::object();
+      for (size_t k = 0; k < work1.size(); ++k)
+        w[work1[k].first] = static_cast<double>(work1[k].second - work0[k].second) / static_cast<double>(step_us.size());
+      j["work_per_query"] = w;
+    }
     const nlohmann::json extra = m.Extra();
     for (auto& [k, v] : extra.items()) j[k] = v;
     std::fprintf(stderr, "%s %s N=%zu p50=%.1fus p99=%.1fus acc=%.3f nmse=%.3f (%zu) mem/proto=%.0f B build=%.1fs\n",

@@ -1,5 +1,6 @@
 #include "engine/ihdr/ihdr.h"
 
+#include <cstdlib>
 #include <Eigen/Core>
 #include <algorithm>
 #include <cmath>
@@ -988,6 +989,7 @@ void IhdrRegressor::Backtrack(const float* x, const SearchResult& s, uint32_t& i
       if (c != taken) bt_heap_.push_back({sc[c] - sc[taken], ch[c]});
   }
   std::make_heap(bt_heap_.begin(), bt_heap_.end(), after);
+  ++work_.backtracks;
   // Empty leaves do not count against the budget, so the pops are capped as
   // well: the work of one call stays bounded (a descent to a leaf is at most
   // a path's length of pops).
@@ -1000,6 +1002,7 @@ void IhdrRegressor::Backtrack(const float* x, const SearchResult& s, uint32_t& i
     bt_heap_.pop_back();
     if (!IsLeaf(ref)) {
       const uint32_t node = Index(ref);
+      ++work_.bt_nodes;
       Project(node, x, xq);
       Scores(node, xq, sc);
       const std::byte* nr = CNODE(node);
@@ -1018,7 +1021,10 @@ void IhdrRegressor::Backtrack(const float* x, const SearchResult& s, uint32_t& i
     const std::byte* lr = leaves_->record(Index(ref));
     const uint32_t m = LeafCount(lr);
     if (m == 0) continue;
+
     ++scanned;
+    ++work_.bt_leaves;
+    work_.bt_reads += m;
     ScanForNearer(LeafIds(lr), m, x, bound, id, d2);
   }
 }

@@ -112,6 +112,10 @@ class IhdrRegressor final : public Regressor {
     uint64_t region_walks = 0;    // Retrieves that walked the primary region
     uint64_t region_nodes = 0;    // records visited there (internal + leaves)
     uint64_t region_reads = 0;    // prototypes read there
+    uint64_t backtracks = 0;      // Retrieves that backtracked
+    uint64_t bt_nodes = 0;        // internal nodes projected and scored there
+    uint64_t bt_leaves = 0;       // non-empty leaves scanned there
+    uint64_t bt_reads = 0;        // prototypes read there
     uint64_t learns = 0, creates = 0, spawns = 0;
     uint64_t rehome_reads = 0;    // prototypes projected by Rehome, MigrateStep and Replace
     uint64_t subtree_walks = 0;   // records visited by SubtreeAtMost
