@@ -50,6 +50,36 @@ TEST(IhdrWorkCounters, CountSearchesLearnsAndCreations) {
   EXPECT_EQ(t->work().searches, before);
 }
 
+// Backtracking's counters: at most set_backtrack(N) non-empty leaves per
+// backtracking Retrieve, every read counted, and none at all with it off.
+TEST(IhdrWorkCounters, CountBacktracking) {
+  const RegressorShape shape{16, 2, 0};
+  for (uint32_t leaves : {0u, 3u}) {
+    SCOPED_TRACE(leaves);
+    auto r = OpenForTest(RegressorKind::kIhdr, shape, SmallParams());
+    ASSERT_NE(r, nullptr);
+    auto* t = dynamic_cast<IhdrRegressor*>(r.get());
+    ASSERT_NE(t, nullptr);
+    t->set_backtrack(leaves);
+    const auto s = Clustered(7, 3000, shape.x_dim, shape.y_dim, 40, 0.3f);
+    for (size_t i = 0; i < s.x.size(); ++i) ASSERT_TRUE(r->Learn(s.x[i], s.y[i]).ok());
+    const auto q = Clustered(8, 400, shape.x_dim, shape.y_dim, 40, 0.3f);
+    for (const auto& x : q.x) (void)r->Retrieve(x);
+    const auto& w = t->work();
+    if (leaves == 0) {
+      EXPECT_EQ(w.backtracks, 0u);
+      EXPECT_EQ(w.bt_nodes + w.bt_leaves + w.bt_reads, 0u);
+      continue;
+    }
+    EXPECT_GT(w.backtracks, 0u);
+    EXPECT_LE(w.backtracks, q.x.size());
+    EXPECT_GT(w.bt_leaves, 0u);
+    EXPECT_LE(w.bt_leaves, uint64_t{leaves} * w.backtracks);
+    EXPECT_GE(w.bt_reads, w.bt_leaves);  // a scanned leaf is never empty
+    EXPECT_LE(w.bt_reads, w.bt_leaves * SmallParams().leaf_capacity * 2);
+  }
+}
+
 TEST(IhdrWorkCounters, AreNotState) {
   const RegressorShape shape{16, 2, 0};
   auto a = OpenForTest(RegressorKind::kIhdr, shape, SmallParams());
