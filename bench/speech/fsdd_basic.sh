@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # FSDD in process (docs/agent.md "Session 12", "Session 14", "Session 15"):
 # speech_probe's basic curriculum (labels 1, 2; reps 5,6,7 train, 0,1 test; 10 s
-# of frozen silence) with a transfer set (session 15's unless SET names
-# session12), over teacher seeds 1..SEEDS, 16 test words per seed. With
+# of frozen silence) with a transfer set (session 16's unless SET names
+# session15 or session12), over teacher seeds 1..SEEDS, 16 test words per seed. With
 # EPOCHS=E > 0 the composite 9 = 1 + 2 is then taught for E transfer epochs
 # (as bench/teach/run.sh table1-fsdd does through the daemon) and C.R.2 is
 # summed too. Extra arguments go to every run; a --param given there
@@ -10,7 +10,7 @@
 # --param trees.l1.delta_x=5.
 #   bash bench/speech/fsdd_basic.sh OUT [speech_probe args...]
 # Env: SAIL_BIN (default build/release), FSDD (default ../shared/fsdd/recordings),
-#      SET (session15|session12), SEEDS (100), EPOCHS (0), PAR (2 runs at once).
+#      SET (session16|session15|session12), SEEDS (100), EPOCHS (0), PAR (2 runs at once).
 #      Relative paths (OUT, SAIL_BIN, FSDD) are taken from the repository's
 #      root, as in probe20.sh.
 # Writes OUT/T<seed>.txt and prints each seed's accuracy line, then
@@ -30,10 +30,13 @@ flags=(--param puq1.lookahead=1 --param puq2.lookahead=1 --param puq1.n_cap=3000
   --param trees.l1.delta_x=4 --hint-pause 0.2 --punish-wrong -1 --punish-basic -1 --assist
   --param value.theta=0.10 --hint-wait 6 --param attention.salience_floor=0.3 --punish-skip
   --param value.confirm_ticks=1 --param value.max_run_ticks=40)
-case "${SET:-session15}" in
-  session15) flags+=(--param value.action_share=0.7 --param context.regate_depth=52 --param value.min_run_ticks=20) ;;
+s15=(--param value.action_share=0.7 --param context.regate_depth=52 --param value.min_run_ticks=20)
+case "${SET:-session16}" in
+  session16) flags+=("${s15[@]}" --param value.evidence_decay=0.9 --param value.evidence_theta=0.35
+    --param value.theta=0.12) ;;
+  session15) flags+=("${s15[@]}") ;;
   session12) ;;
-  *) echo "fsdd_basic.sh: unknown SET '${SET}' (known: session12, session15)" >&2; exit 2 ;;
+  *) echo "fsdd_basic.sh: unknown SET '${SET}' (known: session12, session15, session16)" >&2; exit 2 ;;
 esac
 if [ "$epochs" -gt 0 ]; then flags+=(--composite 9=1+2 --transfer-epochs "$epochs"); fi
 export bin fsdd out

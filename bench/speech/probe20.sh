@@ -1,12 +1,12 @@
 #!/usr/bin/env bash
 # The in-process chain sweep of docs/agent.md (sessions 6-8): speech_probe's
 # transfer curriculum on 20 one-speaker built-in corpora (seeds 1..SEEDS), a
-# continuous sample stream, 40 transfer epochs, the session-15 transfer set
-# unless SET names another (session12, session10, session8, session7, session6). Extra arguments go to every speech_probe run (e.g.
+# continuous sample stream, 40 transfer epochs, the session-16 transfer set
+# unless SET names another (session15, session12, session10, session8, session7, session6). Extra arguments go to every speech_probe run (e.g.
 # --param value.theta=0.095, --seed 2 for another teacher seed).
 #   bash bench/speech/probe20.sh OUT [speech_probe args...]
 # Env: SAIL_BIN (default build/release), SEEDS (20), EPOCHS (40), PAR (2
-#      runs at once), SET (session15|session12|session10|session8|session7|session6).
+#      runs at once), SET (session16|session15|session12|session10|session8|session7|session6).
 # Writes OUT/seedS.txt (speech_probe's output) and prints, per corpus, the
 # basic accuracy and the last epoch's C.R.1..4, then the sums the tables use:
 # whole-chain test trials of the last epoch (and the runs with all three),
@@ -28,15 +28,17 @@ flags=(--param puq1.lookahead=1 --param puq2.lookahead=1 --param puq1.n_cap=3000
   --param trees.l1.delta_x=4 --hint-pause 0.2 --punish-wrong -1 --punish-basic -1 --assist)
 s12=(--param value.theta=0.10 --hint-wait 6 --param attention.salience_floor=0.3 --punish-skip
   --param value.confirm_ticks=1 --param value.max_run_ticks=40)
-case "${SET:-session15}" in
-  session15) flags+=("${s12[@]}" --param value.action_share=0.7 --param context.regate_depth=52
-    --param value.min_run_ticks=20) ;;
+s15=("${s12[@]}" --param value.action_share=0.7 --param context.regate_depth=52 --param value.min_run_ticks=20)
+case "${SET:-session16}" in
+  session16) flags+=("${s15[@]}" --param value.evidence_decay=0.9 --param value.evidence_theta=0.35
+    --param value.theta=0.12) ;;
+  session15) flags+=("${s15[@]}") ;;
   session12) flags+=("${s12[@]}") ;;
   session10) flags+=(--param value.theta=0.10 --hint-wait 6 --param attention.salience_floor=0.3 --punish-skip) ;;
   session8) flags+=(--param value.theta=0.10 --hint-wait 6) ;;
   session7) flags+=(--param value.theta=0.10 --hint-wait 3) ;;
   session6) flags+=(--hint-wait 3) ;;
-  *) echo "probe20.sh: unknown SET '${SET}' (known: session6, session7, session8, session10, session12, session15)" >&2; exit 2 ;;
+  *) echo "probe20.sh: unknown SET '${SET}' (known: session6, session7, session8, session10, session12, session15, session16)" >&2; exit 2 ;;
 esac
 
 # An argument given on the command line replaces the set's flag of that name

@@ -4,9 +4,9 @@
 #   bash bench/teach/run.sh basic|transfer20|chain20|table1-synth|table1-fsdd|unseen|ablations|extinction [OUT]
 # Env: SAIL_BIN (default build/release), SAIL_FSDD (default /work/shared/fsdd/recordings),
 #      SEEDS (transfer20, chain20: default 20; extinction, default 3), EPOCHS (table1, default 20;
-#      chain20, default 40), SET=session6|session7|session8|session10|session12|session15
+#      chain20, default 40), SET=session6|session7|session8|session10|session12|session15|session16
 #      (table1-*, unseen, ablations: that transfer set below instead of the defaults; chain20
-#      always uses one, session15 unless SET names another), TEACH_ARGS / SAILD_ARGS (extra flags, split on
+#      always uses one, session16 unless SET names another), TEACH_ARGS / SAILD_ARGS (extra flags, split on
 #      spaces, appended to every run's sailctl teach / saild flags, e.g. TEACH_ARGS="--seed 2";
 #      a single-value flag the experiment already passes is refused as repeated: --seed works
 #      only for chain20, table1-* and unseen).
@@ -86,6 +86,12 @@ s12_teach=("${s10_teach[@]}")
 s15_saild=("${s12_saild[@]}" --param value.action_share=0.7 --param context.regate_depth=52
   --param value.min_run_ticks=20)
 s15_teach=("${s12_teach[@]}")
+# The session-16 set (docs/agent.md "Session 16"): the session-15 set with
+# evidence accumulation from rest (value.evidence_decay=0.9,
+# value.evidence_theta=0.35) and θ at 0.12. The same teacher flags.
+s16_saild=("${s15_saild[@]}" --param value.evidence_decay=0.9 --param value.evidence_theta=0.35
+  --param value.theta=0.12)
+s16_teach=("${s15_teach[@]}")
 set_saild=(); set_teach=()
 case "${SET:-}" in
   "") ;;
@@ -95,10 +101,11 @@ case "${SET:-}" in
   session10) set_saild=("${s10_saild[@]}"); set_teach=("${s10_teach[@]}") ;;
   session12) set_saild=("${s12_saild[@]}"); set_teach=("${s12_teach[@]}") ;;
   session15) set_saild=("${s15_saild[@]}"); set_teach=("${s15_teach[@]}") ;;
-  *) echo "run.sh: unknown SET '${SET}' (known: session6, session7, session8, session10, session12, session15)" >&2; exit 2 ;;
+  session16) set_saild=("${s16_saild[@]}"); set_teach=("${s16_teach[@]}") ;;
+  *) echo "run.sh: unknown SET '${SET}' (known: session6, session7, session8, session10, session12, session15, session16)" >&2; exit 2 ;;
 esac
-# chain20 uses a transfer set always: the one named, else session 15's.
-chain_saild=("${s15_saild[@]}"); chain_teach=("${s15_teach[@]}")
+# chain20 uses a transfer set always: the one named, else session 16's.
+chain_saild=("${s16_saild[@]}"); chain_teach=("${s16_teach[@]}")
 if [ -n "${SET:-}" ]; then chain_saild=("${set_saild[@]}"); chain_teach=("${set_teach[@]}"); fi
 
 words=one,two,three,four,start
@@ -124,7 +131,7 @@ case "$exp" in
     echo "whole chain (C.R.4 = 1 in the last epoch) in $full of $n runs"
     ;;
   chain20)
-    # Issue 7 item 2 with a transfer set (session 12's unless SET names one): 20 independent runs, each on its
+    # Issue 7 item 2 with a transfer set (session 16's unless SET names one): 20 independent runs, each on its
     # own one-speaker corpus (seed S) and a fresh daemon.
     n=${SEEDS:-20}; full=0; trials=0
     printf '%-5s %-8s %-8s %s\n' seed basic assisted "C.R.1..4 in the last transfer epoch (3 test trials)"

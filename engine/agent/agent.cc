@@ -168,6 +168,7 @@ class AgentImpl final : public Agent {
       out->reward = in.reward;
       out->frozen = core_->frozen();
       out->proposed_action = ct.proposed_action;
+      out->candidate_action = ct.candidate_action;
       out->winner_tree = ct.winner_tree;
       out->r_value = ct.r_value;
       out->p_value = ct.p_value;

@@ -89,6 +89,7 @@ struct TickTelemetry {
   bool frozen = false;
   // Added by the agent engineer (extensions; the names above are unchanged):
   int proposed_action = 0;       // level 1's proposal before level 2's gate
+  int candidate_action = 0;      // the winner's action before θ and value.evidence_decay's rule
   int winner_tree = -1;          // whose primed context won: 0 = R, 1 = P, -1 none
   float r_value = 0, p_value = 0;        // the two trees' best entries' primed values
   float r_strength = 0, p_strength = 0;  // and their largest primed-action components

@@ -92,6 +92,7 @@ TwoLevelCore::TwoLevelCore(const CoreConfig& config, std::unique_ptr<Lbe> l1, st
   onehot_.resize(static_cast<size_t>(k_));
   proposal_.resize(static_cast<size_t>(k_));
   frame_effectors_.resize(static_cast<size_t>(k_));
+  if (params_.value.evidence_decay > 0) evidence_.assign(static_cast<size_t>(k_) + 1, 0.0);
 }
 
 void TwoLevelCore::Compact(std::span<const float> ctx, std::vector<float>* out) const {
@@ -224,6 +225,24 @@ Status TwoLevelCore::Tick(const CoreInput& in, CoreTelemetry* out) {
   l1_->Recall(x1_, &rec1_);
   Compact(x1_, &compact1_);
 
+  if (!evidence_.empty()) {
+    // A quiet word's contexts can all lie a little too far from training for
+    // c > θ on any one tick, yet agree on the action tick after tick
+    // (docs/agent.md "Session 16"). Only from rest: while an action runs, the
+    // next one's weak recall is the chain's business, and summing it would
+    // cut the running action short.
+    if (last_executed_ != 0) {
+      std::fill(evidence_.begin(), evidence_.end(), 0.0);
+    } else {
+      for (double& e : evidence_) e *= params_.value.evidence_decay;
+      if (rec1_.candidate != 0) {
+        double& e = evidence_[static_cast<size_t>(rec1_.candidate)];
+        e += rec1_.confidence;
+        if (rec1_.action == 0 && e > params_.value.evidence_theta) rec1_.action = rec1_.candidate;
+      }
+    }
+  }
+
   // 4. Level 2 on level 1's primed sensation.
   bool passed = rec1_.action != 0;
   double v2 = 0;
@@ -234,6 +253,9 @@ Status TwoLevelCore::Tick(const CoreInput& in, CoreTelemetry* out) {
     OneHot(rec1_.action, &proposal_);
     v2 = l2_->PValueNearest(rec2_, proposal_);
     if (rec1_.action != 0) passed = v2 > params_.value.gate;
+    // Level 2's veto counts against the evidence too: else a gated onset guess
+    // would still be summed into the next ticks' proposals.
+    if (!passed && !evidence_.empty()) evidence_[static_cast<size_t>(rec1_.action)] = 0;
   }
 
   // 5. The executed action.
@@ -309,6 +331,7 @@ Status TwoLevelCore::Tick(const CoreInput& in, CoreTelemetry* out) {
     *out = CoreTelemetry{};
     out->executed_action = executed;
     out->proposed_action = rec1_.action;
+    out->candidate_action = rec1_.candidate;
     out->r_action = rec1_.r.action;
     out->r_confidence = rec1_.r.confidence;
     out->p_action = rec1_.p.action;
@@ -366,6 +389,7 @@ void TwoLevelCore::SaveState(StateWriter& w) const {
   // Only with value.min_run_ticks, so that other agents' blobs are the v4
   // body of before (docs/storage.md §9a).
   if (params_.value.min_run_ticks != 0) w.PutBool(run_punished_);
+  for (double e : evidence_) w.PutF64(e);  // only with value.evidence_decay
   l1_->SaveState(w);
   w.PutBool(l2_ != nullptr);
   if (l2_) l2_->SaveState(w);
@@ -390,6 +414,11 @@ bool TwoLevelCore::LoadState(StateReader& r) {
   if (run_ticks < 0 || run_ticks > kRunTicksCap || blocked_action < 0 || blocked_action > k_) return r.Fail();
   bool run_punished = false;
   if (params_.value.min_run_ticks != 0 && !r.GetBool(&run_punished)) return false;
+  std::vector<double> evidence(evidence_.size());
+  for (double& e : evidence) {
+    if (!r.GetF64(&e)) return false;
+    if (!(e >= 0 && std::isfinite(e))) return r.Fail();
+  }
   if (!l1_->LoadState(r) || !r.GetBool(&has_l2)) return false;
   if (has_l2 != (l2_ != nullptr)) return r.Fail();
   if (l2_ && !l2_->LoadState(r)) return false;
@@ -400,6 +429,7 @@ bool TwoLevelCore::LoadState(StateReader& r) {
   run_ticks_ = static_cast<int>(run_ticks);
   blocked_action_ = static_cast<int>(blocked_action);
   run_punished_ = run_punished;
+  evidence_ = std::move(evidence);
   frozen_ = frozen;
   tick_ = tick;
   return true;
@@ -422,6 +452,7 @@ void TwoLevelCore::HashState(Hasher& h) const {
   if (params_.value.max_run_ticks != 0 || params_.value.min_run_ticks != 0) h.UpdateI64(run_ticks_);
   if (params_.value.max_run_ticks != 0) h.UpdateI64(blocked_action_);
   if (params_.value.min_run_ticks != 0) h.UpdateU64(run_punished_ ? 1 : 0);
+  for (double e : evidence_) h.UpdateF64(e);
 }
 
 std::vector<std::pair<std::string, Regressor*>> TwoLevelCore::Trees() {

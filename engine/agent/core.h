@@ -75,6 +75,7 @@ struct CoreInput {
 struct CoreTelemetry {
   int executed_action = 0;
   int proposed_action = 0;     // level 1's proposal before gating
+  int candidate_action = 0;    // the winner's action before θ and value.evidence_decay's rule
   int r_action = 0;
   double r_confidence = 0;
   int p_action = 0;
@@ -159,6 +160,9 @@ class TwoLevelCore {
   // value.min_run_ticks: a punishment came during the current run, which then
   // ends as soon as it is no longer proposed.
   bool run_punished_ = false;
+  // value.evidence_decay: the leaky sum of confidence per action (index 0
+  // unused); empty when the rule is off.
+  std::vector<double> evidence_;
   // Scratch.
   std::vector<float> x1_, compact1_, onehot_, proposal_, frame_effectors_, l2_in_;
   LbeRecall rec1_, rec2_;

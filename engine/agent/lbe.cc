@@ -138,6 +138,7 @@ void Lbe::Recall(std::span<const float> x, LbeRecall* out) {
     }
     if (out->confidence < (1.0 + params_.value.rival_margin) * rival) out->action = 0;
   }
+  out->candidate = out->action;
   if (!(out->confidence > params_.value.theta)) out->action = 0;
 }
 

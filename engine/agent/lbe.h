@@ -47,6 +47,7 @@ struct LbeRecall {
   int winner = -1;             // 0 = R-tree, 1 = P-tree, −1 = no entry anywhere
   double confidence = 0;       // the winner's c
   int action = 0;              // proposed action: winner's action if c > θ, else 0
+  int candidate = 0;           // the winner's action after the share and rival rules, before θ
   std::vector<float> primed_sensation;  // the winner's x_p (S floats); empty if none
 };
 

@@ -50,6 +50,8 @@ Status ValidateParams(const AgentParams& p) {
   if (!(v.confirm_ticks >= 0 && v.confirm_ticks <= kMaxConfirmTicks)) return bad("value.confirm_ticks");
   if (!(v.max_run_ticks >= 0 && v.max_run_ticks <= kMaxRunTicks)) return bad("value.max_run_ticks");
   if (!(v.min_run_ticks >= 0 && v.min_run_ticks <= kMaxRunTicks)) return bad("value.min_run_ticks");
+  if (!(v.evidence_decay >= 0 && v.evidence_decay < 1)) return bad("value.evidence_decay");
+  if (!(v.evidence_theta > 0 && std::isfinite(v.evidence_theta))) return bad("value.evidence_theta");
   if (!(p.trees.backtrack >= 0 && p.trees.backtrack <= kMaxBacktrackLeaves)) return bad("trees.backtrack");
   if (v.internal_rtree != 0 && v.internal_rtree != 1) return bad("value.internal_rtree");
   if (v.blur_rival != 0 && v.blur_rival != 1) return bad("value.blur_rival");
@@ -109,6 +111,8 @@ std::vector<std::pair<std::string, FieldPtr>> Fields(AgentParams& p) {
   f.emplace_back("value.confirm_ticks", &p.value.confirm_ticks);
   f.emplace_back("value.max_run_ticks", &p.value.max_run_ticks);
   f.emplace_back("value.min_run_ticks", &p.value.min_run_ticks);
+  f.emplace_back("value.evidence_decay", &p.value.evidence_decay);
+  f.emplace_back("value.evidence_theta", &p.value.evidence_theta);
   f.emplace_back("attention.beta", &p.attention.beta);
   f.emplace_back("attention.beta_mean", &p.attention.beta_mean);
   f.emplace_back("attention.audio_scale", &p.attention.audio_scale);
@@ -234,6 +238,11 @@ void HashParams(const AgentParams& p, Hasher& h) {
   if (p.value.min_run_ticks != 0) {
     h.UpdateString("min_run_ticks");
     h.UpdateI64(p.value.min_run_ticks);
+  }
+  if (p.value.evidence_decay != 0) {
+    h.UpdateString("evidence");
+    h.UpdateF64(p.value.evidence_decay);
+    h.UpdateF64(p.value.evidence_theta);
   }
   if (p.trees.backtrack != 0) {
     h.UpdateString("backtrack");

@@ -128,6 +128,19 @@ struct ValueParams {
   // wrong actions: without such a teacher the carried runs of wrong guesses
   // are learned and basic skills fail.
   int min_run_ticks = 0;  // 0..kMaxRunTicks
+  // Evidence accumulation (0: off, the paper's rule: an action is proposed
+  // only on a tick whose confidence exceeds θ). With 0 < evidence_decay < 1,
+  // while no action was executed the tick before, level 1 keeps per action a
+  // leaky sum of the winning confidence over the ticks whose winner would
+  // propose it but for θ (E_a ← decay·E_a + c, after action_share and the
+  // rival rule), and also proposes the winner's action on a tick where c ≤ θ
+  // once E_a > evidence_theta. Level 2 gates it as any proposal, and a gated
+  // proposal clears its action's sum; while an action runs every sum is 0. A
+  // quiet word whose contexts all lie a little too far from training for
+  // c > θ on any one tick still adds up to a decision. In the session-16 set
+  // (0.9, 0.35, with θ = 0.12; docs/agent.md "Session 16").
+  double evidence_decay = 0;  // 0, or in (0, 1)
+  double evidence_theta = 0.3;  // > 0; used only with evidence_decay > 0
 };
 
 // Intermodal attention (§III-D): eligibility = amnesic (upper semi-)deviation

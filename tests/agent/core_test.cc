@@ -535,6 +535,37 @@ TEST(ParamsTest, OptionalRulesAreBoundedAndHashedOnlyWhenSet) {
     HashParams(p, h);
     EXPECT_NE(h.Digest(), h0.Digest()) << good;
   }
+  // value.evidence_decay: 0 (off) or in (0, 1); evidence_theta > 0. Neither is
+  // hashed while the rule is off (the threshold then changes nothing).
+  EXPECT_EQ(d.value.evidence_decay, 0.0);
+  for (const char* bad : {"-0.1", "1", "1.5", "nan"}) {
+    AgentParams p = d;
+    if (SetParam(&p, "value.evidence_decay", bad).ok()) {
+      EXPECT_FALSE(ValidateParams(p).ok()) << bad;
+    }
+  }
+  for (const char* bad : {"0", "-1", "inf"}) {
+    AgentParams p = d;
+    if (SetParam(&p, "value.evidence_theta", bad).ok()) {
+      EXPECT_FALSE(ValidateParams(p).ok()) << bad;
+    }
+  }
+  AgentParams theta_only = d;
+  ASSERT_TRUE(SetParam(&theta_only, "value.evidence_theta", "0.9").ok());
+  EXPECT_TRUE(ValidateParams(theta_only).ok());
+  Hasher ht;
+  HashParams(theta_only, ht);
+  EXPECT_EQ(ht.Digest(), h0.Digest());
+  AgentParams on = d;
+  ASSERT_TRUE(SetParam(&on, "value.evidence_decay", "0.9").ok());
+  EXPECT_TRUE(ValidateParams(on).ok());
+  AgentParams on_theta = on;
+  ASSERT_TRUE(SetParam(&on_theta, "value.evidence_theta", "0.9").ok());
+  Hasher hon, hot;
+  HashParams(on, hon);
+  HashParams(on_theta, hot);
+  EXPECT_NE(hon.Digest(), h0.Digest());
+  EXPECT_NE(hot.Digest(), hon.Digest());
 }
 
 TEST(ParamsTest, SetParamByNameAndItsErrors) {

@@ -6,6 +6,7 @@
 // reward (no teacher signal at all) stops it.
 #include <cstdio>
 #include <cstdlib>
+#include <vector>
 
 #include <gtest/gtest.h>
 
@@ -18,6 +19,7 @@ struct Extinction {
   int trials_to_stop = -1;  // first trial index (1-based) from which `quiet` trials in a row had no action
   int acted = 0;            // trials in which the agent acted
   int punished = 0;
+  std::vector<CoreTelemetry> log;  // every tick
 };
 
 // reward: -1 = punish when the agent acts, 0 = never any reward.
@@ -62,6 +64,7 @@ Extinction Extinguish(const Options& o, int reward, int max_trials, int quiet = 
     }
   }
   EXPECT_TRUE(h.status().ok()) << h.status().ToString();
+  e.log = h.log();
   return e;
 }
 
@@ -103,6 +106,26 @@ TEST(ExtinctionZeroRewardTest, PersistentZeroRewardExtinguishesMoreSlowly) {
               punished.trials_to_stop, zero.trials_to_stop, zero.acted);
   ASSERT_GT(zero.trials_to_stop, 0) << "zero reward never extinguished the behaviour";
   EXPECT_GT(zero.trials_to_stop, punished.trials_to_stop);
+}
+
+// value.evidence_decay through extinction, where level 2 gates the punished
+// command: every tick's proposal is the rule's (tests/agent/harness.h,
+// CheckEvidenceRule), gated proposals clear their sums, and punishment still
+// stops the behaviour.
+TEST_P(ExtinctionTest, EvidenceRuleHoldsWhileLevelTwoGates) {
+  Options o;
+  o.ablate.ihdr = GetParam();
+  o.params.value.evidence_decay = 0.9;
+  o.params.value.evidence_theta = 0.35;
+  const Extinction e = Extinguish(o, -1, 40);
+  const EvidenceCheck ev = CheckEvidenceRule(e.log, o.params.value);
+  std::printf("[%s] evidence: stops at trial %d (%d punished); %d ticks summed, %d proposals by evidence alone, "
+              "%d gated resets, %d ticks whose proposal differs from the rule's\n",
+              GetParam() ? "nn" : "ihdr", e.trials_to_stop, e.punished, ev.summed, ev.by_evidence, ev.gated_resets,
+              ev.mismatches);
+  EXPECT_EQ(ev.mismatches, 0);
+  EXPECT_GT(ev.gated_resets, 0);
+  EXPECT_GT(e.trials_to_stop, 0) << "behaviour never stopped";
 }
 
 INSTANTIATE_TEST_SUITE_P(Regressors, ExtinctionTest, ::testing::Values(false, true),

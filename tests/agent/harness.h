@@ -193,6 +193,50 @@ class Harness {
   std::vector<float> audio_magnitude_;
 };
 
+// value.evidence_decay's rule recomputed from a harness's telemetry, tick by
+// tick from its first: level 1's proposal is the winner's action before θ
+// (candidate_action) when its confidence exceeds θ, or when, from rest (no
+// action executed the tick before), the decayed sum of its confidence on the
+// ticks it was the candidate exceeds evidence_theta. The sums are cleared
+// while an action runs, and an action's sum on a tick level 2 gates it.
+// Returns the ticks whose proposal differs; `summed` counts the ticks that
+// added to a sum and `gated_resets` the sums cleared by the gate.
+struct EvidenceCheck {
+  int mismatches = 0, summed = 0, gated_resets = 0, by_evidence = 0;
+};
+inline EvidenceCheck CheckEvidenceRule(const std::vector<CoreTelemetry>& log, const ValueParams& v) {
+  EvidenceCheck r;
+  std::vector<double> e(16, 0.0);
+  int last = 0;
+  for (const CoreTelemetry& t : log) {
+    const double c = t.winner_tree == 0 ? t.r_confidence : t.winner_tree == 1 ? t.p_confidence : 0.0;
+    int expect = c > v.theta ? t.candidate_action : 0;
+    if (v.evidence_decay > 0) {
+      if (last != 0) {
+        std::fill(e.begin(), e.end(), 0.0);
+      } else {
+        for (double& x : e) x *= v.evidence_decay;
+        if (t.candidate_action != 0) {
+          double& x = e[static_cast<size_t>(t.candidate_action)];
+          x += c;
+          ++r.summed;
+          if (expect == 0 && x > v.evidence_theta) {
+            expect = t.candidate_action;
+            ++r.by_evidence;
+          }
+        }
+      }
+    }
+    r.mismatches += t.proposed_action != expect ? 1 : 0;
+    if (t.gated && t.proposed_action != 0 && v.evidence_decay > 0) {
+      e[static_cast<size_t>(t.proposed_action)] = 0;
+      ++r.gated_resets;
+    }
+    last = t.executed_action;
+  }
+  return r;
+}
+
 }  // namespace sail::engine::testing
 
 #endif  // SAIL_TESTS_AGENT_HARNESS_H_

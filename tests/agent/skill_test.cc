@@ -1,7 +1,9 @@
 // Items 3-5 of issue 4: basic skill, task transfer, and the ablations that
 // break transfer, on synthetic sensory streams.
+#include <algorithm>
 #include <cstdio>
 #include <memory>
+#include <vector>
 
 #include <gtest/gtest.h>
 
@@ -387,6 +389,46 @@ TEST_P(SkillTest, CarriedRunStopsAtMaxRunTicks) {
   std::printf("[%s] min_run_ticks 28, max_run_ticks 10: runs imposed for 4 ticks last %d, %d, %d ticks\n",
               GetParam() ? "nn" : "ihdr", lengths[0], lengths[1], lengths[2]);
   for (int len : lengths) EXPECT_EQ(len, 10);
+}
+
+// value.evidence_decay: with θ out of any tick's reach, the agent acts only on
+// summed evidence. Without the rule it never acts; with it, every tick's
+// proposal is what the rule gives, recomputed here from the telemetry
+// (decayed sums from rest, cleared while an action runs and for an action
+// level 2 gates), and the skills still hit.
+TEST_P(SkillTest, EvidenceAddsUpWeakRecallFromRestOnly) {
+  constexpr double kDecay = 0.9, kEvidenceTheta = 0.5;
+  for (double decay : {0.0, kDecay}) {
+    Options o;
+    o.ablate.ihdr = GetParam();
+    o.params.value.theta = 1e6;
+    o.params.value.evidence_decay = decay;
+    o.params.value.evidence_theta = kEvidenceTheta;
+    const FrozenSkillRun run = TrainAndTestThreeSkills(o);
+    ASSERT_TRUE(run.h->ok()) << run.h->status().ToString();
+    ASSERT_TRUE(run.h->status().ok()) << run.h->status().ToString();
+    const Harness& h = *run.h;
+    const Trial& t = run.trial;
+    int own_starts = 0, last = 0;
+    for (size_t i = run.test_start; i < h.now(); ++i) {
+      const int a = h.log()[i].executed_action;
+      if (a != 0 && a != last) ++own_starts;
+      last = a;
+    }
+    const EvidenceCheck ev = CheckEvidenceRule(h.log(), o.params.value);
+    const int mismatches = ev.mismatches, summed = ev.summed, gated_resets = ev.gated_resets;
+    std::printf("[%s] evidence_decay %.1f: %d/%d hits, %d wrong, %d silence fires; %d own starts, %d ticks summed, "
+                "%d gated resets, %d ticks whose proposal differs from the rule's\n",
+                GetParam() ? "nn" : "ihdr", decay, t.hits, t.trials, t.wrong, t.silence_fires, own_starts, summed,
+                gated_resets, mismatches);
+    EXPECT_EQ(mismatches, 0);
+    if (decay == 0) {
+      EXPECT_EQ(own_starts, 0);
+    } else {
+      EXPECT_GE(t.hits * 100, 90 * t.trials);
+      EXPECT_EQ(t.silence_fires, 0);
+    }
+  }
 }
 
 INSTANTIATE_TEST_SUITE_P(Regressors, SkillTest, ::testing::Values(false, true),

@@ -256,6 +256,56 @@ TEST(AgentStateTest, PunishedRunSurvivesSaveAndLoad) {
   fs::remove_all(db);
 }
 
+// value.evidence_decay: the per-action sums are part of the state. With θ out
+// of any tick's reach every own action comes from them. Saves are taken after
+// three ticks that added to a sum without starting an action (from rest, the
+// winner proposing an action), so the sums are not zero; a restore that
+// forgot them would start actions later, and its hash would differ at once.
+TEST(AgentStateTest, EvidenceSumsSurviveSaveAndLoad) {
+  const fs::path da = Fresh("sail_agent_state_ea"), db = Fresh("sail_agent_state_eb");
+  AgentConfig ca = Config(da);
+  ca.params.value.theta = 1e6;
+  ca.params.value.evidence_decay = 0.9;
+  ca.params.value.evidence_theta = 0.35;
+  auto a = Agent::Open(ca);
+  ASSERT_TRUE(a.ok()) << a.status().ToString();
+  Agent& A = *a.value();
+  int saves = 0, own = 0, last = 0;
+  uint64_t next_save = 1200;
+  std::vector<TickTelemetry> step;
+  while (saves < 3 && A.tick() < 20000) {
+    step.clear();
+    RunScript(A, A.tick(), A.tick() + 1, &step);
+    const TickTelemetry t = step.back();
+    const bool summed = last == 0 && t.executed_action == 0 && t.candidate_action != 0;
+    last = t.executed_action;
+    if (A.tick() < next_save || !summed || A.frozen()) continue;
+    ++saves;
+    next_save = A.tick() + 240;
+    SCOPED_TRACE("save at tick " + std::to_string(A.tick()));
+    const std::unique_ptr<Agent> b = SaveAndRestoreTwin(A, ca, db);
+    ASSERT_NE(b, nullptr);
+    const uint64_t m = A.tick() + 120;
+    std::vector<TickTelemetry> la, lb;
+    RunScript(A, A.tick(), m, &la);
+    RunScript(*b, b->tick(), m, &lb);
+    EXPECT_EQ(b->StateHash(), A.StateHash());
+    ExpectSameTelemetry(la, lb);
+    for (size_t q = 1; q < la.size(); ++q) {
+      const uint64_t ph = la[q].tick % 120;
+      const bool imposed = ph >= 25 && ph < 40 && (la[q].tick / 120) % 3 != 2;
+      own += !imposed && la[q].executed_action != 0 && la[q - 1].executed_action == 0 ? 1 : 0;
+    }
+    last = la.back().executed_action;
+  }
+  std::printf("[ info ] %d saves after a tick that added to a sum, %d own starts after them (θ = 1e6: by evidence)\n",
+              saves, own);
+  EXPECT_EQ(saves, 3);
+  EXPECT_GT(own, 0);
+  fs::remove_all(da);
+  fs::remove_all(db);
+}
+
 // context.regate_depth: the window's frames as heard (their features, raw c0
 // and level) are part of the state. Saves are taken a few ticks after tone
 // onsets (phase 0 of every 120 ticks in RunScript), when the faint noise
