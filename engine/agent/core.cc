@@ -237,7 +237,9 @@ Status TwoLevelCore::Tick(const CoreInput& in, CoreTelemetry* out) {
       for (double& e : evidence_) e *= params_.value.evidence_decay;
       if (rec1_.candidate != 0) {
         double& e = evidence_[static_cast<size_t>(rec1_.candidate)];
-        e += rec1_.confidence;
+        // c < 0 (a punished entry, possible with value.rival_margin = 0) is
+        // evidence against, which the rival rule and level 2 already weigh.
+        e += std::max(0.0, rec1_.confidence);
         if (rec1_.action == 0 && e > params_.value.evidence_theta) rec1_.action = rec1_.candidate;
       }
     }

@@ -46,7 +46,8 @@ struct LbeRecall {
   TreeRecall r, p;
   int winner = -1;             // 0 = R-tree, 1 = P-tree, −1 = no entry anywhere
   double confidence = 0;       // the winner's c
-  int action = 0;              // proposed action: winner's action if c > θ, else 0
+  int action = 0;              // proposed action: winner's action if c > θ, else 0 (the core's
+                               // value.evidence_decay rule may set it from candidate)
   int candidate = 0;           // the winner's action after the share and rival rules, before θ
   std::vector<float> primed_sensation;  // the winner's x_p (S floats); empty if none
 };

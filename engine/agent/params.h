@@ -131,16 +131,17 @@ struct ValueParams {
   // Evidence accumulation (0: off, the paper's rule: an action is proposed
   // only on a tick whose confidence exceeds θ). With 0 < evidence_decay < 1,
   // while no action was executed the tick before, level 1 keeps per action a
-  // leaky sum of the winning confidence over the ticks whose winner would
-  // propose it but for θ (E_a ← decay·E_a + c, after action_share and the
-  // rival rule), and also proposes the winner's action on a tick where c ≤ θ
-  // once E_a > evidence_theta. Level 2 gates it as any proposal, and a gated
+  // leaky sum: every tick each sum is multiplied by evidence_decay, and the
+  // winner's confidence max(c, 0) is added to the sum of the action it would
+  // propose but for θ (after action_share and the rival rule). It also
+  // proposes that action on a tick where c ≤ θ once its sum exceeds
+  // evidence_theta. Level 2 gates it as any proposal, and a gated
   // proposal clears its action's sum; while an action runs every sum is 0. A
   // quiet word whose contexts all lie a little too far from training for
   // c > θ on any one tick still adds up to a decision. In the session-16 set
   // (0.9, 0.35, with θ = 0.12; docs/agent.md "Session 16").
   double evidence_decay = 0;  // 0, or in (0, 1)
-  double evidence_theta = 0.3;  // > 0; used only with evidence_decay > 0
+  double evidence_theta = 0.35;  // > 0; used only with evidence_decay > 0
 };
 
 // Intermodal attention (§III-D): eligibility = amnesic (upper semi-)deviation

@@ -1,6 +1,5 @@
 #include "engine/ihdr/ihdr.h"
 
-#include <cstdlib>
 #include <Eigen/Core>
 #include <algorithm>
 #include <cmath>
@@ -1021,7 +1020,6 @@ void IhdrRegressor::Backtrack(const float* x, const SearchResult& s, uint32_t& i
     const std::byte* lr = leaves_->record(Index(ref));
     const uint32_t m = LeafCount(lr);
     if (m == 0) continue;
-
     ++scanned;
     ++work_.bt_leaves;
     work_.bt_reads += m;

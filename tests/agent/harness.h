@@ -196,8 +196,9 @@ class Harness {
 // value.evidence_decay's rule recomputed from a harness's telemetry, tick by
 // tick from its first: level 1's proposal is the winner's action before θ
 // (candidate_action) when its confidence exceeds θ, or when, from rest (no
-// action executed the tick before), the decayed sum of its confidence on the
-// ticks it was the candidate exceeds evidence_theta. The sums are cleared
+// action executed the tick before), the decayed sum of its confidence (≥ 0)
+// on the ticks it was the candidate exceeds evidence_theta. `v` must be the
+// parameters the core ran with (not those before a SAIL_AGENT_* override). The sums are cleared
 // while an action runs, and an action's sum on a tick level 2 gates it.
 // Returns the ticks whose proposal differs; `summed` counts the ticks that
 // added to a sum and `gated_resets` the sums cleared by the gate.
@@ -206,7 +207,9 @@ struct EvidenceCheck {
 };
 inline EvidenceCheck CheckEvidenceRule(const std::vector<CoreTelemetry>& log, const ValueParams& v) {
   EvidenceCheck r;
-  std::vector<double> e(16, 0.0);
+  int actions = 0;
+  for (const CoreTelemetry& t : log) actions = std::max({actions, t.candidate_action, t.proposed_action});
+  std::vector<double> e(static_cast<size_t>(actions) + 1, 0.0);
   int last = 0;
   for (const CoreTelemetry& t : log) {
     const double c = t.winner_tree == 0 ? t.r_confidence : t.winner_tree == 1 ? t.p_confidence : 0.0;
@@ -218,7 +221,7 @@ inline EvidenceCheck CheckEvidenceRule(const std::vector<CoreTelemetry>& log, co
         for (double& x : e) x *= v.evidence_decay;
         if (t.candidate_action != 0) {
           double& x = e[static_cast<size_t>(t.candidate_action)];
-          x += c;
+          x += std::max(0.0, c);
           ++r.summed;
           if (expect == 0 && x > v.evidence_theta) {
             expect = t.candidate_action;
