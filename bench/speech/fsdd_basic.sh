@@ -25,19 +25,12 @@ fsdd=${FSDD:-../shared/fsdd/recordings}
 n=${SEEDS:-100}; par=${PAR:-2}; epochs=${EPOCHS:-0}
 case "$epochs" in ''|*[!0-9]*) echo "fsdd_basic.sh: EPOCHS must be a number, got '$epochs'" >&2; exit 2 ;; esac
 mkdir -p "$out"
-flags=(--param puq1.lookahead=1 --param puq2.lookahead=1 --param puq1.n_cap=3000 --param puq2.n_cap=3000
-  --param puq1.mu=0 --param puq2.mu=0 --param context.attention_in_action=1 --param value.blur_rival=1
-  --param trees.l1.delta_x=4 --hint-pause 0.2 --punish-wrong -1 --punish-basic -1 --assist
-  --param value.theta=0.10 --hint-wait 6 --param attention.salience_floor=0.3 --punish-skip
-  --param value.confirm_ticks=1 --param value.max_run_ticks=40)
-s15=(--param value.action_share=0.7 --param context.regate_depth=52 --param value.min_run_ticks=20)
+source bench/speech/sets.sh
 case "${SET:-session16}" in
-  session16) flags+=("${s15[@]}" --param value.evidence_decay=0.9 --param value.evidence_theta=0.35
-    --param value.theta=0.12) ;;
-  session15) flags+=("${s15[@]}") ;;
-  session12) ;;
+  session12|session15|session16) probe_set_flags "${SET:-session16}" fsdd_basic.sh ;;
   *) echo "fsdd_basic.sh: unknown SET '${SET}' (known: session12, session15, session16)" >&2; exit 2 ;;
 esac
+flags=("${set_flags[@]}")
 if [ "$epochs" -gt 0 ]; then flags+=(--composite 9=1+2 --transfer-epochs "$epochs"); fi
 export bin fsdd out
 seq 1 "$n" | xargs -P "$par" -I{} sh -c '"$bin/bench/speech/speech_probe" --corpus "$fsdd" --basic 1=1,2=2 \

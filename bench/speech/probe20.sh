@@ -23,23 +23,9 @@ mkdir -p "$out/corpus"
 
 # The same knobs as bench/teach/run.sh's session-6/7 sets (the probe's
 # --hint-wait counts ticks: 3 ticks = sailctl's 0.06 s).
-flags=(--param puq1.lookahead=1 --param puq2.lookahead=1 --param puq1.n_cap=3000 --param puq2.n_cap=3000
-  --param puq1.mu=0 --param puq2.mu=0 --param context.attention_in_action=1 --param value.blur_rival=1
-  --param trees.l1.delta_x=4 --hint-pause 0.2 --punish-wrong -1 --punish-basic -1 --assist)
-s12=(--param value.theta=0.10 --hint-wait 6 --param attention.salience_floor=0.3 --punish-skip
-  --param value.confirm_ticks=1 --param value.max_run_ticks=40)
-s15=("${s12[@]}" --param value.action_share=0.7 --param context.regate_depth=52 --param value.min_run_ticks=20)
-case "${SET:-session16}" in
-  session16) flags+=("${s15[@]}" --param value.evidence_decay=0.9 --param value.evidence_theta=0.35
-    --param value.theta=0.12) ;;
-  session15) flags+=("${s15[@]}") ;;
-  session12) flags+=("${s12[@]}") ;;
-  session10) flags+=(--param value.theta=0.10 --hint-wait 6 --param attention.salience_floor=0.3 --punish-skip) ;;
-  session8) flags+=(--param value.theta=0.10 --hint-wait 6) ;;
-  session7) flags+=(--param value.theta=0.10 --hint-wait 3) ;;
-  session6) flags+=(--hint-wait 3) ;;
-  *) echo "probe20.sh: unknown SET '${SET}' (known: session6, session7, session8, session10, session12, session15, session16)" >&2; exit 2 ;;
-esac
+source bench/speech/sets.sh
+probe_set_flags "${SET:-session16}" probe20.sh
+flags=("${set_flags[@]}")
 
 # An argument given on the command line replaces the set's flag of that name
 # (speech_probe refuses a repeated option); --params add up, the last wins.

@@ -257,7 +257,7 @@ Status TwoLevelCore::Tick(const CoreInput& in, CoreTelemetry* out) {
     if (rec1_.action != 0) passed = v2 > params_.value.gate;
     // Level 2's veto counts against the evidence too: else a gated onset guess
     // would still be summed into the next ticks' proposals.
-    if (!passed && !evidence_.empty()) evidence_[static_cast<size_t>(rec1_.action)] = 0;
+    if (rec1_.action != 0 && !passed && !evidence_.empty()) evidence_[static_cast<size_t>(rec1_.action)] = 0;
   }
 
   // 5. The executed action.

@@ -5,6 +5,7 @@
 #include <cmath>
 #include <cstdlib>
 #include <string>
+#include <string_view>
 #include <variant>
 
 namespace sail::engine {
@@ -219,43 +220,30 @@ void HashParams(const AgentParams& p, Hasher& h) {
     if (q->lookahead != 0) h.UpdateI64(q->lookahead + 100);
   }
   if (p.value.action_share != 0) h.UpdateF64(p.value.action_share);
-  if (p.value.rival_margin != 0) {
-    h.UpdateString("rival_margin");
-    h.UpdateF64(p.value.rival_margin);
-  }
-  if (p.value.blur_rival != 0) {
-    h.UpdateString("blur_rival");
-    h.UpdateI64(p.value.blur_rival);
-  }
-  if (p.value.confirm_ticks != 0) {
-    h.UpdateString("confirm_ticks");
-    h.UpdateI64(p.value.confirm_ticks);
-  }
-  if (p.value.max_run_ticks != 0) {
-    h.UpdateString("max_run_ticks");
-    h.UpdateI64(p.value.max_run_ticks);
-  }
-  if (p.value.min_run_ticks != 0) {
-    h.UpdateString("min_run_ticks");
-    h.UpdateI64(p.value.min_run_ticks);
-  }
+  // A named optional value: hashed with its name, only when set.
+  auto tagged_i64 = [&h](std::string_view name, int64_t v) {
+    if (v == 0) return;
+    h.UpdateString(name);
+    h.UpdateI64(v);
+  };
+  auto tagged_f64 = [&h](std::string_view name, double v) {
+    if (v == 0) return;
+    h.UpdateString(name);
+    h.UpdateF64(v);
+  };
+  tagged_f64("rival_margin", p.value.rival_margin);
+  tagged_i64("blur_rival", p.value.blur_rival);
+  tagged_i64("confirm_ticks", p.value.confirm_ticks);
+  tagged_i64("max_run_ticks", p.value.max_run_ticks);
+  tagged_i64("min_run_ticks", p.value.min_run_ticks);
   if (p.value.evidence_decay != 0) {
     h.UpdateString("evidence");
     h.UpdateF64(p.value.evidence_decay);
     h.UpdateF64(p.value.evidence_theta);
   }
-  if (p.trees.backtrack != 0) {
-    h.UpdateString("backtrack");
-    h.UpdateI64(p.trees.backtrack);
-  }
-  if (p.attention.salience_floor != 0) {
-    h.UpdateString("salience_floor");
-    h.UpdateF64(p.attention.salience_floor);
-  }
-  if (p.context.regate_depth != 0) {
-    h.UpdateString("regate_depth");
-    h.UpdateF64(p.context.regate_depth);
-  }
+  tagged_i64("backtrack", p.trees.backtrack);
+  tagged_f64("salience_floor", p.attention.salience_floor);
+  tagged_f64("regate_depth", p.context.regate_depth);
   h.UpdateI64(p.primed.capacity);
   h.UpdateI64(p.primed.sensation_blocks);
   h.UpdateF64(p.primed.action_match);

@@ -416,12 +416,11 @@ TEST_P(SkillTest, EvidenceAddsUpWeakRecallFromRestOnly) {
       last = a;
     }
     const EvidenceCheck ev = CheckEvidenceRule(h.log(), o.params.value);
-    const int mismatches = ev.mismatches, summed = ev.summed, gated_resets = ev.gated_resets;
     std::printf("[%s] evidence_decay %.1f: %d/%d hits, %d wrong, %d silence fires; %d own starts, %d ticks summed, "
                 "%d gated resets, %d ticks whose proposal differs from the rule's\n",
-                GetParam() ? "nn" : "ihdr", decay, t.hits, t.trials, t.wrong, t.silence_fires, own_starts, summed,
-                gated_resets, mismatches);
-    EXPECT_EQ(mismatches, 0);
+                GetParam() ? "nn" : "ihdr", decay, t.hits, t.trials, t.wrong, t.silence_fires, own_starts, ev.summed,
+                ev.gated_resets, ev.mismatches);
+    EXPECT_EQ(ev.mismatches, 0);
     if (decay == 0) {
       EXPECT_EQ(own_starts, 0);
     } else {

@@ -101,6 +101,23 @@ void ExpectSameTelemetry(const std::vector<TickTelemetry>& a, const std::vector<
   }
 }
 
+// Restores a twin of A (SaveAndRestoreTwin), runs the script on both from A's
+// tick to `to`, and checks that they end with the same hash and telemetry.
+// Returns A's telemetry of that stretch; empty if the restore failed (the
+// test has failed then).
+std::vector<TickTelemetry> ContinueWithTwin(Agent& A, const AgentConfig& a_config, const fs::path& twin_dir,
+                                            uint64_t to, double noise = 0.002, uint64_t press_phase = 90) {
+  const std::unique_ptr<Agent> b = SaveAndRestoreTwin(A, a_config, twin_dir);
+  if (b == nullptr) return {};
+  const uint64_t from = A.tick();
+  std::vector<TickTelemetry> la, lb;
+  RunScript(A, from, to, &la, noise, press_phase);
+  RunScript(*b, from, to, &lb, noise, press_phase);
+  EXPECT_EQ(b->StateHash(), A.StateHash());
+  ExpectSameTelemetry(la, lb);
+  return la;
+}
+
 // Run N ticks, save (trees' files + blob), restore into a fresh agent over a
 // copy of the files, continue both M ticks: equal hashes and telemetry.
 TEST(AgentStateTest, SaveRestoreContinueIsBitIdentical) {
@@ -183,15 +200,8 @@ TEST(AgentStateTest, PendingAndStoppedActionsSurviveSaveAndLoad) {
     if (A.frozen() || !(stopped ? stopped_saves < 2 : pending && pending_saves < 2)) continue;
     ++(stopped ? stopped_saves : pending_saves);
     SCOPED_TRACE("save at tick " + std::to_string(A.tick()) + (stopped ? " (stopped)" : " (pending)"));
-    const std::unique_ptr<Agent> b = SaveAndRestoreTwin(A, ca, db);
-    ASSERT_NE(b, nullptr);
-    Agent& B = *b;
-    const uint64_t n = A.tick(), m = n + 200;
-    std::vector<TickTelemetry> la, lb;
-    RunScript(A, n, m, &la);
-    RunScript(B, n, m, &lb);
-    EXPECT_EQ(B.StateHash(), A.StateHash());
-    ExpectSameTelemetry(la, lb);
+    const std::vector<TickTelemetry> la = ContinueWithTwin(A, ca, db, A.tick() + 200);
+    ASSERT_FALSE(la.empty());
     last = la.back();
   }
   std::printf("[ info ] %d saves with a start awaiting confirmation, %d at the tick a run was stopped, last at tick %llu\n",
@@ -228,15 +238,8 @@ TEST(AgentStateTest, PunishedRunSurvivesSaveAndLoad) {
     if (A.frozen() || !held || cycle % 4 != 3 || t.executed_action == 0) continue;
     ++saves;
     SCOPED_TRACE("save at tick " + std::to_string(next));
-    const std::unique_ptr<Agent> b = SaveAndRestoreTwin(A, ca, db);
-    ASSERT_NE(b, nullptr);
-    Agent& B = *b;
-    const uint64_t m = next + 200;
-    std::vector<TickTelemetry> la, lb;
-    RunScript(A, next, m, &la, 0.002, kPress);
-    RunScript(B, next, m, &lb, 0.002, kPress);
-    EXPECT_EQ(B.StateHash(), A.StateHash());
-    ExpectSameTelemetry(la, lb);
+    const std::vector<TickTelemetry> la = ContinueWithTwin(A, ca, db, next + 200, 0.002, kPress);
+    ASSERT_FALSE(la.empty());
     // The punished run ends on its first tick without a proposal (without
     // the press it would be carried on there).
     const int run = t.executed_action;
@@ -283,14 +286,8 @@ TEST(AgentStateTest, EvidenceSumsSurviveSaveAndLoad) {
     ++saves;
     next_save = A.tick() + 240;
     SCOPED_TRACE("save at tick " + std::to_string(A.tick()));
-    const std::unique_ptr<Agent> b = SaveAndRestoreTwin(A, ca, db);
-    ASSERT_NE(b, nullptr);
-    const uint64_t m = A.tick() + 120;
-    std::vector<TickTelemetry> la, lb;
-    RunScript(A, A.tick(), m, &la);
-    RunScript(*b, b->tick(), m, &lb);
-    EXPECT_EQ(b->StateHash(), A.StateHash());
-    ExpectSameTelemetry(la, lb);
+    const std::vector<TickTelemetry> la = ContinueWithTwin(A, ca, db, A.tick() + 120);
+    ASSERT_FALSE(la.empty());
     for (size_t q = 1; q < la.size(); ++q) {
       const uint64_t ph = la[q].tick % 120;
       const bool imposed = ph >= 25 && ph < 40 && (la[q].tick / 120) % 3 != 2;
@@ -330,14 +327,8 @@ TEST(AgentStateTest, RegatedWindowSurvivesSaveAndLoad) {
     if (n == 843) {
       ASSERT_TRUE(A.frozen());
     }
-    const std::unique_ptr<Agent> b = SaveAndRestoreTwin(A, ca, db);
-    ASSERT_NE(b, nullptr);
-    Agent& B = *b;
-    std::vector<TickTelemetry> la, lb;
-    RunScript(A, n, n + 150, &la, kFaint);
-    RunScript(B, n, n + 150, &lb, kFaint);
-    EXPECT_EQ(B.StateHash(), A.StateHash());
-    ExpectSameTelemetry(la, lb);
+    const std::vector<TickTelemetry> la = ContinueWithTwin(A, ca, db, n + 150, kFaint);
+    ASSERT_FALSE(la.empty());
     with.insert(with.end(), la.begin(), la.end());
   }
   // The rule acted: without it the same script is recalled differently.
