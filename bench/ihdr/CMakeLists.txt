@@ -11,3 +11,11 @@ sail_warnings(ihdr_bench)
 add_executable(ihdr_irrelevant_dims irrelevant_dims.cc)
 target_link_libraries(ihdr_irrelevant_dims PRIVATE sail_ihdr nlohmann_json::nlohmann_json CLI11::CLI11)
 sail_warnings(ihdr_irrelevant_dims)
+
+# What a query's prototype reads cost by memory size (cache vs DRAM, page size),
+# apart from IHDR; compiled like the engine (-mavx2 -mfma). docs/ihdr.md "Shortfalls".
+#   taskset -c 0 build/release/bench/ihdr/row_fetch_probe --json FILE
+add_executable(row_fetch_probe row_fetch_probe.cc)
+target_link_libraries(row_fetch_probe PRIVATE nlohmann_json::nlohmann_json CLI11::CLI11)
+target_compile_options(row_fetch_probe PRIVATE -mavx2 -mfma)
+sail_warnings(row_fetch_probe)

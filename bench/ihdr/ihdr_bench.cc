@@ -59,6 +59,11 @@ struct Dataset {
   std::vector<float> query;   // n_query × kDim
   std::vector<float> query_y;
   std::vector<uint8_t> query_label;
+  // Speech: the query contexts of one pass over the held-out recordings.
+  // Past it the queries are replays of the same utterances (another start
+  // offset, added noise), whose earlier passes every method has learned by
+  // then. 0: no replays (synthetic).
+  size_t query_per_pass = 0;
   const float* ty(size_t i) const { return train_y.data() + i * y_dim; }
   const float* qy(size_t i) const { return query_y.data() + i * y_dim; }
   size_t n_train() const { return train_label.size(); }
@@ -199,7 +204,9 @@ Dataset Speech(const std::string& dir, size_t n_train, size_t n_query, uint64_t 
   }
   for (int pass = 0; d.n_query() < n_query; ++pass) {
     SpeechContexts(query, pass, seed + 1, n_query, d.query, d.query_y, d.query_label);
+    if (pass == 0) d.query_per_pass = d.n_query();
   }
+  std::fprintf(stderr, "speech: %zu query contexts per pass over the held-out recordings\n", d.query_per_pass);
   return d;
 }
 
@@ -473,6 +480,7 @@ nlohmann::json RunMethod(Method& m, const Dataset& d, const std::vector<size_t>&
     nlohmann::json j = {{"method", m.name()},
                         {"dataset", d.name},
                         {"prototypes", at_size},
+                        {"first_query", si * timed},
                         {"timed_samples", step_us.size()},
                         {"learn_retrieve_us_p50", Percentile(step_us, 0.5)},
                         {"learn_retrieve_us_p99", Percentile(step_us, 0.99)},
@@ -592,7 +600,7 @@ nlohmann::json ExactReference(const Dataset& d, const std::vector<size_t>& sizes
     for (int c : correct) acc += c;
     for (double e : sq_err) mse += e;
     mse = sq_err.empty() ? 0.0 : mse / static_cast<double>(sq_err.size());
-    nlohmann::json j = {{"method", "exact_nn"}, {"dataset", d.name}, {"prototypes", loaded + from},
+    nlohmann::json j = {{"method", "exact_nn"}, {"dataset", d.name}, {"prototypes", loaded + from}, {"first_query", from},
                         {"timed_samples", 0}, {"quality_samples", n},
                         {"accuracy", correct.empty() ? 0.0 : acc / static_cast<double>(correct.size())},
                         {"correct", correct}, {"sq_err", sq_err}, {"mse", mse},
@@ -666,6 +674,7 @@ int main(int argc, char** argv) {
       }
       for (auto& r : RunMethod(*m, d, msizes, timed, bf_seconds)) {
         r["load_average"] = LoadAverage();
+        r["query_contexts_per_pass"] = d.query_per_pass;
         results.push_back(r);
       }
       std::ofstream(json_path + ".partial") << results.dump(2) << "\n";  // survives an interrupted run
@@ -673,6 +682,7 @@ int main(int argc, char** argv) {
     if (exact) {
       for (auto& r : ExactReference(d, sizes, timed)) {
         r["load_average"] = LoadAverage();
+        r["query_contexts_per_pass"] = d.query_per_pass;
         results.push_back(r);
       }
       std::ofstream(json_path + ".partial") << results.dump(2) << "\n";
@@ -699,6 +709,27 @@ int main(int argc, char** argv) {
             b["learn_retrieve_us_p50"].get<double>() / std::max(1e-9, r["learn_retrieve_us_p50"].get<double>());
       }
     }
+  }
+  // Speech quality split at the first replayed query: NMSE over the queries of
+  // the first pass over the held-out recordings (utterances no method has
+  // heard) and over the replays (whose earlier passes every method holds),
+  // each normalised by the block's variance like "nmse".
+  for (auto& r : results) {
+    const size_t per_pass = r.value("query_contexts_per_pass", size_t{0});
+    if (per_pass == 0 || !r.contains("first_query") || r["nmse"].get<double>() <= 0) continue;
+    const double var = r["mse"].get<double>() / r["nmse"].get<double>();
+    const size_t q0 = r["first_query"].get<size_t>();
+    double se[2] = {0, 0};
+    size_t n[2] = {0, 0};
+    for (size_t i = 0; i < r["sq_err"].size(); ++i) {
+      const int replay = q0 + i >= per_pass ? 1 : 0;
+      se[replay] += r["sq_err"][i].get<double>();
+      ++n[replay];
+    }
+    r["queries_first_pass"] = n[0];
+    r["queries_replayed"] = n[1];
+    r["nmse_first_pass"] = n[0] == 0 ? 0.0 : se[0] / static_cast<double>(n[0]) / var;
+    r["nmse_replayed"] = n[1] == 0 ? 0.0 : se[1] / static_cast<double>(n[1]) / var;
   }
   for (auto& r : results) {
     r.erase("correct");

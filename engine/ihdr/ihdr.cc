@@ -921,13 +921,18 @@ Retrieval IhdrRegressor::Retrieve(std::span<const float> x) {
     // keeps the primary leaf's (discriminant) answer unless the region's is
     // clearly nearer: where noise dimensions dominate Euclidean distances
     // (issue 3 item 2), all candidates are about equally far.
+    // The margin's reference is this discriminant answer, whichever leaf it
+    // came from; with none (empty primary leaf and beam) the nearest found
+    // answers. Backtracking keeps the same reference, tightened to the
+    // region's answer only when the region replaced it.
+    const uint32_t discriminant = id;
+    const float margin_bound = id == kNoPrototype ? std::numeric_limits<float>::infinity()
+                                                  : static_cast<float>((1.0 - region_margin_) * d2);
     int32_t top = s.primary;
     for (uint32_t l = 0; top >= 0 && l < region_levels_ && entries_[top].parent >= 0; ++l) top = entries_[top].parent;
     if (top != s.primary && region_budget_ > 0) {
       const uint32_t primary_leaf = entries_[s.primary].ref;
-      // With an empty primary leaf (and beam) the region's nearest is the answer.
-      float bound = id == kNoPrototype ? std::numeric_limits<float>::infinity()
-                                       : static_cast<float>((1.0 - region_margin_) * d2);
+      float bound = margin_bound;
       uint32_t read = 0;
       ++work_.region_walks;
       region_stack_.clear();
@@ -953,7 +958,8 @@ Retrieval IhdrRegressor::Retrieve(std::span<const float> x) {
         ScanForNearer(ids, m, x.data(), bound, id, d2);
       }
     }
-    if (backtrack_leaves_ > 0 && s.primary >= 0) Backtrack(x.data(), s, id, d2);
+    if (backtrack_leaves_ > 0 && s.primary >= 0)
+      Backtrack(x.data(), s, id == discriminant ? margin_bound : std::min(margin_bound, d2), id, d2);
   }
   if (id == kNoPrototype) return r;
   r.prototype = id;
@@ -964,14 +970,7 @@ Retrieval IhdrRegressor::Retrieve(std::span<const float> x) {
   return r;
 }
 
-void IhdrRegressor::Backtrack(const float* x, const SearchResult& s, uint32_t& id, float& d2) {
-  const uint32_t primary_leaf = entries_[s.primary].ref;
-  // The region's margin rule: a prototype found here answers only when it is
-  // clearly nearer than the primary leaf's nearest (or than the region's
-  // answer, which already passed that rule).
-  float bound = std::numeric_limits<float>::infinity();
-  if (s.primary_best != kNoPrototype) bound = static_cast<float>((1.0 - region_margin_) * s.primary_d2);
-  if (id != kNoPrototype && id != s.primary_best) bound = std::min(bound, d2);
+void IhdrRegressor::Backtrack(const float* x, const SearchResult& s, float bound, uint32_t& id, float& d2) {
   auto after = [](const std::pair<double, uint32_t>& a, const std::pair<double, uint32_t>& b) { return a > b; };
   bt_heap_.clear();
   double sc[kMaxQ], xq[kMaxQ];
@@ -1016,7 +1015,8 @@ void IhdrRegressor::Backtrack(const float* x, const SearchResult& s, uint32_t& i
       }
       continue;
     }
-    if (ref == primary_leaf) continue;
+    // The primary leaf is never queued: only the children off the primary
+    // path and their subtrees are.
     const std::byte* lr = leaves_->record(Index(ref));
     const uint32_t m = LeafCount(lr);
     if (m == 0) continue;
@@ -1038,7 +1038,10 @@ void IhdrRegressor::ScanForNearer(const uint32_t* ids, uint32_t m, const float* 
   }
   for (uint32_t j = 0; j < m; ++j) {
     const float dj = SquaredDistanceBounded(store_->x(ids[j]), x, X, bound);
-    if (!(dj < bound)) continue;
+    // With no answer yet, the first prototype answers even at an infinite
+    // distance (finite inputs whose squared distance overflows), as Search's
+    // scan does.
+    if (!(dj < bound) && id != kNoPrototype) continue;
     bound = dj;
     id = ids[j], d2 = dj;
   }

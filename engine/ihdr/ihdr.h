@@ -20,7 +20,9 @@
 // answer; the nearest over the beam if that leaf is empty), replaced by the
 // nearest of the primary region (the subtree one level above the primary
 // leaf, ≤ 192 prototypes read) when that is clearly nearer (squared distance
-// < 0.9 × the answer's; set_primary_region).
+// < 0.9 × the answer's; set_primary_region), and then by the nearest of up to
+// 4 further leaves taken by priority backtracking on the SDNLL gaps along the
+// primary path, by the same rule (set_backtrack).
 // Learning: the same search; within delta_x → amnesic update of that
 // prototype's x̄ and ȳ (leaf_amnesic) and of the x/y-clusters on its path
 // (node_amnesic); else a new prototype in the primary leaf (or in the new leaf
@@ -145,21 +147,29 @@ class IhdrRegressor final : public Regressor {
   // Retrieval, "Answer"): the leaves of the subtree `levels` levels above the
   // primary leaf, scanned in depth-first order until `budget` prototypes have
   // been read; a prototype there is the answer only when its squared distance
-  // is below (1 − margin) × the primary leaf's nearest. levels = 0: the primary
-  // leaf alone (version 3's answer). Not persisted (it changes no state, only
-  // what Retrieve answers); the defaults are kRegionLevels, kRegionBudget and
-  // kRegionMargin (ihdr.cc). A seam for experiments.
+  // is below (1 − margin) × that of the discriminant answer (the primary
+  // leaf's nearest, or the beam's nearest when the primary leaf is empty).
+  // levels = 0 or budget = 0: no region (with set_backtrack(0) as well, the
+  // primary leaf alone: version 3's answer). The margin is clamped to [0, 1]
+  // (NaN reads as 1): a negative one would let a farther prototype answer.
+  // Not persisted (it changes no state, only what Retrieve answers); the
+  // defaults are kRegionLevels, kRegionBudget and kRegionMargin (ihdr.cc). A
+  // seam for experiments.
   void set_primary_region(uint32_t levels, uint32_t budget, double margin) noexcept {
     region_levels_ = levels;
     region_budget_ = budget;
-    region_margin_ = margin;
+    region_margin_ = margin >= 0 ? (margin <= 1 ? margin : 1.0) : (margin < 0 ? 0.0 : 1.0);
   }
   // Priority backtracking of Retrieve's discriminant answer (docs/ihdr.md,
   // Retrieval step 7 and "What changed in session 13"): after the primary region, up to `leaves` further
   // leaves are scanned, taken from a priority queue of the children not chosen
   // along the primary path, keyed by the sum of their SDNLL gaps to the chosen
-  // child (FLANN-style). The same margin rule as the region decides whether a
-  // prototype found there replaces the answer. 0: off. The default is
+  // child (FLANN-style). `leaves` counts the non-empty leaves scanned (the
+  // pops, empty leaves and internal nodes included, are capped at
+  // kMaxBacktrackPopsPerLeaf × leaves). The same margin rule as the region
+  // decides whether a prototype found there replaces the answer: below (1 −
+  // margin) × the discriminant answer's squared distance, or below the
+  // region's answer when the region replaced it. 0: off. The default is
   // kBacktrackLeaves (ihdr.cc, 4). Not persisted (it changes no state, only
   // what Retrieve answers); the agent sets its own (trees.backtrack).
   void set_backtrack(uint32_t leaves) noexcept { backtrack_leaves_ = leaves; }
@@ -203,7 +213,9 @@ class IhdrRegressor final : public Regressor {
   // Retrieve's priority backtracking (set_backtrack): may replace id/d2 (the
   // answer so far) by a nearer prototype. REQUIRES: s is the last Search's
   // result (entries_ and xp_ are its), s.primary >= 0.
-  void Backtrack(const float* x, const SearchResult& s, uint32_t& id, float& d2);
+  // Priority backtracking after the region: a prototype answers only when its
+  // squared distance is below `bound` (the margin's, from Retrieve).
+  void Backtrack(const float* x, const SearchResult& s, float bound, uint32_t& id, float& d2);
   // Scans the rows of prototypes ids[0..m) for one strictly nearer than
   // bound (squared); each one found becomes the answer (id, d2) and the new
   // bound. Shared by the region and backtracking.

@@ -483,6 +483,47 @@ TEST(IhdrTest, BacktrackingAnswerIsNeverFartherAndChangesNoState) {
   EXPECT_GT(nearer, 0) << "backtracking found nothing nearer: it is not searched";
   EXPECT_EQ(HashOf(*r), before) << "retrieval changed the state";
 }
+// The margin's reference when the primary leaf is empty (a review finding of
+// session 17): at δx > 0 the beam is searched, and an empty primary leaf
+// makes the beam's nearest the discriminant answer. The region and then
+// backtracking may replace it only by a prototype below (1 − margin) × its
+// squared distance; with margin 1, never. Before the fix, backtracking took
+// any nearer prototype there, with no margin.
+TEST(IhdrTest, BacktrackingKeepsTheMarginWhenThePrimaryLeafIsEmpty) {
+  int checked = 0, replaced = 0, margin_one_differs = 0, margin_broken = 0;
+  for (uint64_t seed = 1; seed <= 24; ++seed) {
+    const Stream s = Clustered(seed, 4500, 64, 4, 150, 0.6f);
+    IhdrParams p;
+    p.delta_x = 1.0f;
+    auto r = Make(RegressorKind::kIhdr, {64, 4, 0}, p);
+    for (size_t i = 0; i < 4000; ++i) ASSERT_TRUE(r->Learn(s.x[i], s.y[i]).ok());
+    auto* t = dynamic_cast<IhdrRegressor*>(r.get());
+    for (size_t i = 4000; i < s.x.size(); ++i) {
+      t->set_primary_region(0, 0, 0.0);
+      t->set_backtrack(0);
+      const Retrieval discriminant = r->Retrieve(s.x[i]);
+      t->set_primary_region(1, 192, 1.0);
+      t->set_backtrack(32);
+      const Retrieval never = r->Retrieve(s.x[i]);
+      t->set_primary_region(1, 192, 0.1);
+      t->set_backtrack(4);
+      const Retrieval answer = r->Retrieve(s.x[i]);
+      if (!discriminant.found()) continue;
+      ASSERT_TRUE(never.found() && answer.found());
+      ++checked;
+      if (never.prototype != discriminant.prototype) ++margin_one_differs;
+      if (answer.prototype == discriminant.prototype) continue;
+      ++replaced;
+      const double a2 = double{discriminant.distance} * discriminant.distance;
+      const double b2 = double{answer.distance} * answer.distance;
+      if (!(b2 < 0.9 * a2 * (1 + 1e-6))) ++margin_broken;
+    }
+  }
+  std::printf("margin with beam answers: %d queries, %d replaced\n", checked, replaced);
+  EXPECT_EQ(margin_one_differs, 0) << "margin 1 must keep the discriminant answer, also the beam's";
+  EXPECT_EQ(margin_broken, 0) << "a replacement must be below 0.9 x the discriminant answer's squared distance";
+  EXPECT_GT(replaced, 0) << "nothing was replaced: the rule is not exercised";
+}
 // Incremental re-homing: a migration in progress is part of the persisted
 // state. Closing and reopening the model between any two Learn calls (here
 // every 700 samples and at some samples where a migration is in progress) gives the state of the uninterrupted run,
