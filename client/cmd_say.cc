@@ -68,8 +68,14 @@ int RunSay(const Context& ctx, const SayArgs& a) {
     out["source_channels"] = ch;
     out["source_frames"] = frames;
     if (a.json) return PrintJson(out);
-    std::printf("said %s: ticks %s..%s\n", a.file.c_str(), out["first_tick"].dump().c_str(),
-                out["tick"].dump().c_str());
+    if (first.value("duplicate", false)) {
+      // A re-sent key: the daemon acknowledges without applying it again.
+      std::printf("said %s: a duplicate key, already applied at tick %s (now at tick %s)\n", a.file.c_str(),
+                  first.value("applied_tick", nlohmann::json()).dump().c_str(), last.value("tick", nlohmann::json()).dump().c_str());
+      return kExitOk;
+    }
+    std::printf("said %s: ticks %s..%s\n", a.file.c_str(), out.value("first_tick", nlohmann::json()).dump().c_str(),
+                out.value("tick", nlohmann::json()).dump().c_str());
     return kExitOk;
   });
 }

@@ -36,7 +36,8 @@ constexpr std::array<ArgSpec, 2> kRewardArgs{{
     kIdArg,
 }};
 constexpr std::array<ArgSpec, 7> kSayArgs{{
-    {"rate", ArgType::kInt, true, 1, 1'000'000, "sample rate of the payload in Hz"},
+    // The resampler's own range (44..1,536,000 Hz) decides within this cap.
+    {"rate", ArgType::kInt, true, 1, 1'536'000, "sample rate of the payload in Hz"},
     {"channels", ArgType::kInt, true, 1, 64, "interleaved channels"},
     {"format", ArgType::kString, true, 3, 3, "\"f32\" (float32 LE) or \"s16\" (int16 LE)"},
     {"frames", ArgType::kInt, true, 0, 1 << 30, "sample frames in the payload"},

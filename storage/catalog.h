@@ -50,7 +50,7 @@ struct SnapshotRow {
   uint64_t manifest_length = 0;
   uint64_t manifest_checksum = 0;  // Checksum64 of the manifest bytes
   uint32_t page_count = 0;         // pages across all files (informational)
-  std::string keys;                // IdempotencyStore::Encode() at capture
+  std::string keys;                // daemon::IdempotencyKeys::Encode() at capture
   std::string app_meta;            // opaque to storage (the daemon's own metadata)
 };
 

@@ -78,7 +78,7 @@ struct SnapshotMeta {
   int64_t tick = 0;
   uint64_t state_hash = 0;
   uint64_t journal_seq = 0;  // last journal record contained in the state
-  std::string keys;          // IdempotencyStore::Encode()
+  std::string keys;          // daemon::IdempotencyKeys::Encode()
   std::string app_meta;      // opaque (e.g. per-tree nodes/prototypes per depth for `snapshot show`)
 };
 

@@ -119,10 +119,18 @@ TEST_F(FeaturesCliTest, NanSamples) {
   EXPECT_NE(r.err.find("non-finite"), std::string::npos) << r.err;
 }
 
+// Usage errors exit 2 with one line on stderr, like every other error
+// (contract); an unknown command is named.
 TEST_F(FeaturesCliTest, UsageErrors) {
-  auto r = RunCommand(SailctlPath() + " features", d_.path());
-  EXPECT_EQ(r.exit_code, 2);
-  EXPECT_EQ(r.signal, 0);
+  for (const std::string args : {" features", " impose", " bogus", " status --no-such-flag", ""}) {
+    auto r = RunCommand(SailctlPath() + args, d_.path());
+    EXPECT_EQ(r.exit_code, 2) << args;
+    EXPECT_EQ(r.signal, 0) << args;
+    EXPECT_EQ(CountLines(r.err), 1) << args << ": [" << r.err << "]";
+    EXPECT_EQ(r.err.rfind("sailctl: ", 0), 0u) << args << ": " << r.err;
+  }
+  auto r = RunCommand(SailctlPath() + " bogus", d_.path());
+  EXPECT_NE(r.err.find("unknown command 'bogus'"), std::string::npos) << r.err;
 }
 
 TEST(CorpusCliTest, SynthTwiceIsByteIdenticalAndSummaryReadsIt) {
