@@ -1,5 +1,5 @@
 // sailctl snapshot create [--label L] | list [--json] | show ID [--json] |
-// rollback ID | verify [ID]: the wire side of the snapshot commands. The
+// rollback ID [--json] | verify [ID] [--json]: the wire side of the snapshot commands. The
 // requests are sent as snapshot.create / .list / .show / .rollback / .verify
 // (docs/protocol.md). verify exits 3 (kExitCorrupt) on corruption.
 #include <cstdio>
@@ -58,9 +58,11 @@ void RegisterSnapshotCommand(CLI::App& app, Context& ctx) {
   show->callback([&ctx, a] { ctx.exit_code = Run(ctx, "show", {{"snapshot", a->id}}, *a); });
   CLI::App* rollback = snap->add_subcommand("rollback", "roll the state back to a snapshot");
   rollback->add_option("ID", a->id, "snapshot id")->required();
+  rollback->add_flag("--json", a->json, "print the reply as one JSON object");
   rollback->callback([&ctx, a] { ctx.exit_code = Run(ctx, "rollback", {{"snapshot", a->id}}, *a); });
   CLI::App* verify = snap->add_subcommand("verify", "verify snapshot checksums (non-zero exit on corruption)");
   verify->add_option("ID", a->id, "snapshot id (default: all)");
+  verify->add_flag("--json", a->json, "print the report as one JSON object");
   verify->callback([&ctx, a] {
     nlohmann::json args = nlohmann::json::object();
     if (!a->id.empty()) args["snapshot"] = a->id;

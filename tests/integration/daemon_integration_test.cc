@@ -47,6 +47,17 @@ TEST(DaemonIntegrationTest, StatusReportsTheContractFields) {
   const RunResult text = Sailctl(d.socket(), {"status"});
   EXPECT_EQ(text.exit_code, 0);
   EXPECT_NE(text.out.find("state_hash"), std::string::npos);
+  // The global --json (contract): before the command, also a nested one; a
+  // command whose output is not data refuses it.
+  const RunResult global = Sailctl(d.socket(), {"--json", "status"});
+  ASSERT_EQ(global.exit_code, 0) << global.err;
+  EXPECT_EQ(json::parse(global.out)["state_hash"], s["state_hash"]) << global.out;
+  const RunResult verify = Sailctl(d.socket(), {"--json", "snapshot", "verify"});
+  ASSERT_EQ(verify.exit_code, 0) << verify.err;
+  EXPECT_EQ(json::parse(verify.out)["ok"], true) << verify.out;
+  const RunResult refused = Sailctl(d.socket(), {"--json", "features", d.dir() + "/none.wav"});
+  EXPECT_EQ(refused.exit_code, 2) << refused.out;
+  EXPECT_NE(refused.err.find("--json"), std::string::npos) << refused.err;
   EXPECT_EQ(d.Terminate(), 0) << d.log();
 }
 
