@@ -46,23 +46,40 @@ StatusOr<int> ConnectUnix(const std::string& path) {
   return fd;
 }
 
+// HOST:PORT with HOST an IPv4 literal or a bracketed IPv6 literal ([::1]),
+// as saild's --tcp takes them.
 StatusOr<int> ConnectTcp(const std::string& hostport) {
   const auto colon = hostport.rfind(':');
   if (colon == std::string::npos) return Status::InvalidArgument("tcp address needs HOST:PORT: " + hostport);
-  const std::string host = hostport.substr(0, colon);
+  std::string host = hostport.substr(0, colon);
   const int port = std::atoi(hostport.c_str() + colon + 1);
   if (port <= 0 || port > 65535) return Status::InvalidArgument("bad TCP port in " + hostport);
-  sockaddr_in addr{};
-  addr.sin_family = AF_INET;
-  addr.sin_port = htons(static_cast<uint16_t>(port));
-  if (::inet_pton(AF_INET, host.c_str(), &addr.sin_addr) != 1) {
-    return Status::InvalidArgument("tcp host must be an IPv4 address such as 127.0.0.1: " + host);
+  sockaddr_storage addr{};
+  socklen_t len = 0;
+  const bool v6 = host.size() > 2 && host.front() == '[' && host.back() == ']';
+  if (v6) {
+    host = host.substr(1, host.size() - 2);
+    auto* a6 = reinterpret_cast<sockaddr_in6*>(&addr);
+    a6->sin6_family = AF_INET6;
+    a6->sin6_port = htons(static_cast<uint16_t>(port));
+    if (::inet_pton(AF_INET6, host.c_str(), &a6->sin6_addr) != 1) {
+      return Status::InvalidArgument("tcp host is not an IPv6 address: [" + host + "]");
+    }
+    len = sizeof(sockaddr_in6);
+  } else {
+    auto* a4 = reinterpret_cast<sockaddr_in*>(&addr);
+    a4->sin_family = AF_INET;
+    a4->sin_port = htons(static_cast<uint16_t>(port));
+    if (::inet_pton(AF_INET, host.c_str(), &a4->sin_addr) != 1) {
+      return Status::InvalidArgument("tcp host must be an IPv4 address such as 127.0.0.1, or [::1]: " + host);
+    }
+    len = sizeof(sockaddr_in);
   }
-  const int fd = ::socket(AF_INET, SOCK_STREAM | SOCK_CLOEXEC, 0);
+  const int fd = ::socket(v6 ? AF_INET6 : AF_INET, SOCK_STREAM | SOCK_CLOEXEC, 0);
   if (fd < 0) return Status::FromErrno(errno, "socket");
   int one = 1;
   ::setsockopt(fd, IPPROTO_TCP, TCP_NODELAY, &one, sizeof one);
-  if (::connect(fd, reinterpret_cast<sockaddr*>(&addr), sizeof addr) != 0) {
+  if (::connect(fd, reinterpret_cast<sockaddr*>(&addr), len) != 0) {
     const int err = errno;
     ::close(fd);
     return Status::FromErrno(err, "cannot connect to saild at tcp://" + hostport);

@@ -200,6 +200,23 @@ uint16_t FreePort() {
   return ntohs(a.sin_port);
 }
 
+// A free port on the IPv6 loopback, or 0 when this machine has none.
+uint16_t FreePort6() {
+  const int fd = ::socket(AF_INET6, SOCK_STREAM, 0);
+  if (fd < 0) return 0;
+  sockaddr_in6 a{};
+  a.sin6_family = AF_INET6;
+  a.sin6_addr = in6addr_loopback;
+  uint16_t port = 0;
+  if (::bind(fd, reinterpret_cast<sockaddr*>(&a), sizeof a) == 0) {
+    socklen_t len = sizeof a;
+    ::getsockname(fd, reinterpret_cast<sockaddr*>(&a), &len);
+    port = ntohs(a.sin6_port);
+  }
+  ::close(fd);
+  return port;
+}
+
 TEST(DaemonIntegrationTest, TcpRefusesAWrongToken) {
   const std::string tdir = MakeTempDir();
   const std::string token_file = tdir + "/token";
@@ -234,6 +251,18 @@ TEST(DaemonIntegrationTest, TcpRefusesAWrongToken) {
   // Loopback only.
   Daemon open_tcp("stepped", {"--tcp", "0.0.0.0:" + std::to_string(FreePort()), "--token-file", token_file});
   EXPECT_FALSE(open_tcp.ok());
+  // The IPv6 loopback, which saild accepts as [::1]:PORT, and sailctl reaches
+  // (where the machine has one).
+  if (const uint16_t port6 = FreePort6(); port6 != 0) {
+    const std::string addr6 = "[::1]:" + std::to_string(port6);
+    Daemon d6("stepped", {"--tcp", addr6, "--token-file", token_file});
+    ASSERT_TRUE(d6.ok()) << d6.log();
+    const RunResult r6 = Sailctl("tcp://" + addr6, {"status", "--json"}, {"SAIL_TOKEN_FILE=" + token_file});
+    EXPECT_EQ(r6.exit_code, 0) << r6.err;
+    EXPECT_EQ(d6.Terminate(), 0) << d6.log();
+  } else {
+    std::printf("no IPv6 loopback here: the [::1] case is not run\n");
+  }
   if (std::system(("rm -rf '" + tdir + "'").c_str()) != 0) {
   }
 }
