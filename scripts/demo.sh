@@ -13,23 +13,20 @@ echo "== features summary"
 "$bin" corpus summary "$out/corpus"
 
 echo "== teaching: basic skills one..four -> actions 1..4, then 'start' -> 1,2,3,4 (the flower)"
-echo "   (agent with the experimental look-ahead PUQ, docs/agent.md \"Session 4\": 'start' -> 1 transfers;"
-echo "    the whole chain does not yet. The default agent's C.R. is 0: docs/experiments.md §2)"
+echo "   (the session-16 transfer set, bench/teach/sets.sh and docs/agent.md \"Session 16\": the agent's"
+echo "    defaults do not transfer on speech, docs/experiments.md §2)"
 saild=build/release/daemon/saild
+source bench/teach/sets.sh
 "$bin" corpus synth --out "$out/teach-corpus" --speakers 1 --reps 6 --words one,two,three,four,start --seed 1
 mem="$out/memory"
-lookahead=(--param puq1.lookahead=1 --param puq2.lookahead=1 --param value.action_share=0.6
-  --param puq1.n_cap=3000 --param puq2.n_cap=3000 --param puq1.mu=0 --param puq2.mu=0
-  --param context.attention_in_action=1)
-"$saild" --memory "$mem" --clock stepped "${lookahead[@]}" 2>"$out/saild.log" &
+"$saild" --memory "$mem" --clock stepped "${s16_saild[@]}" 2>"$out/saild.log" &
 saild_pid=$!
 trap 'kill -TERM $saild_pid 2>/dev/null || true' EXIT
 for _ in $(seq 100); do [ -S "$mem/saild.sock" ] && break; sleep 0.1; done
 "$bin" --socket "$mem/saild.sock" teach --corpus "$out/teach-corpus" \
   --basic one=1,two=2,three=3,four=4 --composite start=one+two+three+four \
-  --train-reps 0,1,2 --test-reps 3,4,5 --basic-epochs 1 --transfer-epochs 10 --seed 1 \
-  --hint-pause 0.2 --hint-wait 0.06 --punish-wrong -1 \
-  --plot-dir "$out/figures" --json >"$out/teach.json"
+  --train-reps 0,1,2 --test-reps 3,4,5 --basic-epochs 1 --transfer-epochs "${SAIL_DEMO_EPOCHS:-12}" --seed 1 \
+  "${s16_teach[@]}" --plot-dir "$out/figures" --json >"$out/teach.json"
 kill -TERM "$saild_pid"; wait "$saild_pid" || true; trap - EXIT
 echo
 echo "== results (docs/experiments.md explains each figure)"
