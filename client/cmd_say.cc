@@ -1,6 +1,7 @@
 // sailctl say FILE [--id KEY] [--json]: sends an utterance. The file is read
 // with libsndfile at its own rate and channel count and sent as raw float32
-// PCM (never base64); the daemon resamples it to 11025 Hz mono. Long files go
+// PCM (never base64); the daemon resamples it to 11025 Hz mono. A file of more
+// than 64 channels (the wire's limit) is averaged to mono before it is sent. Long files go
 // in chunks of at most kChunkFrames frames ("more": true on all but the
 // last), pipelined; chunk i > 0 carries the key "KEY#i". The reply comes when
 // the audio has been applied: it prints the ticks the utterance occupied.
@@ -15,6 +16,9 @@
 
 namespace sail::client {
 namespace {
+
+// say's channel limit on the wire (protocol/commands.cc).
+constexpr int kMaxWireChannels = 64;
 
 struct SayArgs {
   std::string file;
@@ -31,7 +35,20 @@ int RunSay(const Context& ctx, const SayArgs& a) {
   sf_close(f);
   if (got <= 0) return Fail("say: " + a.file + " holds no audio frames");
   pcm.resize(static_cast<size_t>(got) * static_cast<size_t>(info.channels));
-  const int ch = info.channels;
+  int ch = info.channels;
+  if (ch > kMaxWireChannels) {
+    // The wire takes at most kMaxWireChannels (docs/protocol.md `say`), and
+    // the daemon averages the channels anyway: a wider file (libsndfile reads
+    // up to 1,024) is averaged to mono here, frame by frame in channel order.
+    const size_t n = static_cast<size_t>(got);
+    for (size_t i = 0; i < n; ++i) {
+      double sum = 0;
+      for (int k = 0; k < ch; ++k) sum += pcm[i * static_cast<size_t>(ch) + static_cast<size_t>(k)];
+      pcm[i] = static_cast<float>(sum / ch);
+    }
+    pcm.resize(n);
+    ch = 1;
+  }
   // Chunks stay well under the daemon's 8 MiB payload cap.
   const size_t chunk_frames = static_cast<size_t>(std::max(1, (4 << 20) / (4 * ch)));
   const size_t frames = static_cast<size_t>(got);
@@ -65,7 +82,7 @@ int RunSay(const Context& ctx, const SayArgs& a) {
     }
     out["chunks"] = chunks;
     out["source_rate"] = info.samplerate;
-    out["source_channels"] = ch;
+    out["source_channels"] = info.channels;
     out["source_frames"] = frames;
     if (a.json) return PrintJson(out);
     if (first.value("duplicate", false)) {

@@ -8,6 +8,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <fstream>
 #include <sstream>
@@ -284,6 +285,45 @@ TEST(DaemonIntegrationTest, PlotAndArmWritePictures) {
     in.read(magic, 8);
     EXPECT_EQ(std::string(magic + 1, 3), "PNG") << f;
   }
+}
+
+// A 16-bit PCM WAV of `channels` channels: a 440 Hz tone in channel 0 and
+// silence elsewhere (written by hand: this test does not link libsndfile).
+void WriteWideWav(const std::string& path, int rate, int channels, int frames) {
+  std::ofstream f(path, std::ios::binary);
+  auto u32 = [&](uint32_t v) { f.write(reinterpret_cast<const char*>(&v), 4); };
+  auto u16 = [&](uint16_t v) { f.write(reinterpret_cast<const char*>(&v), 2); };
+  const uint32_t data = static_cast<uint32_t>(frames) * static_cast<uint32_t>(channels) * 2;
+  f.write("RIFF", 4);
+  u32(36 + data);
+  f.write("WAVEfmt ", 8);
+  u32(16);
+  u16(1);
+  u16(static_cast<uint16_t>(channels));
+  u32(static_cast<uint32_t>(rate));
+  u32(static_cast<uint32_t>(rate * channels * 2));
+  u16(static_cast<uint16_t>(channels * 2));
+  u16(16);
+  f.write("data", 4);
+  u32(data);
+  for (int i = 0; i < frames; ++i)
+    for (int c = 0; c < channels; ++c)
+      u16(static_cast<uint16_t>(c == 0 ? static_cast<int16_t>(8000 * std::sin(2 * 3.14159265 * 440 * i / rate)) : 0));
+}
+
+// The contract's "any channel count libsndfile reads": the wire takes at
+// most 64 channels, so sailctl averages a wider file to mono first.
+TEST(DaemonIntegrationTest, SayTakesMoreChannelsThanTheWire) {
+  Daemon d("stepped");
+  ASSERT_TRUE(d.ok()) << d.log();
+  const std::string wide = d.dir() + "/wide.wav";
+  WriteWideWav(wide, 8000, 65, 4000);  // 0.5 s
+  const RunResult r = Sailctl(d.socket(), {"say", "--json", wide});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const json j = json::parse(r.out);
+  EXPECT_EQ(j["source_channels"], 65) << r.out;
+  EXPECT_GT(j["ticks"].get<int>(), 20) << r.out;
+  EXPECT_EQ(d.Terminate(), 0) << d.log();
 }
 
 TEST(DaemonIntegrationTest, ErrorsAreOneLineAndNonZero) {
