@@ -64,6 +64,7 @@ int RunSay(const Context& ctx, const SayArgs& a) {
       if (Status s = c.Send("say", args, payload); !s.ok()) return Fail("say: " + s.message());
     }
     nlohmann::json first, last;
+    size_t duplicates = 0;
     for (size_t i = 0; i < chunks; ++i) {
       auto r = c.Receive();
       if (!r.ok()) return Fail("say: " + r.status().message());
@@ -74,6 +75,7 @@ int RunSay(const Context& ctx, const SayArgs& a) {
       if (!r->ok) return Fail("say: " + DescribeError(r->error));
       if (i == 0) first = r->result;
       last = r->result;
+      if (r->result.value("duplicate", false)) ++duplicates;
     }
     nlohmann::json out = last;
     if (first.contains("first_tick") && last.contains("tick")) {
@@ -85,14 +87,17 @@ int RunSay(const Context& ctx, const SayArgs& a) {
     out["source_channels"] = info.channels;
     out["source_frames"] = frames;
     if (a.json) return PrintJson(out);
-    if (first.value("duplicate", false)) {
+    if (duplicates == chunks) {
       // A re-sent key: the daemon acknowledges without applying it again.
       std::printf("said %s: a duplicate key, already applied at tick %s (now at tick %s)\n", a.file.c_str(),
                   first.value("applied_tick", nlohmann::json()).dump().c_str(), last.value("tick", nlohmann::json()).dump().c_str());
       return kExitOk;
     }
-    std::printf("said %s: ticks %s..%s\n", a.file.c_str(), out.value("first_tick", nlohmann::json()).dump().c_str(),
+    std::printf("said %s: ticks %s..%s", a.file.c_str(), out.value("first_tick", nlohmann::json()).dump().c_str(),
                 out.value("tick", nlohmann::json()).dump().c_str());
+    // A re-send after a lost answer: the chunks applied before are not again.
+    if (duplicates > 0) std::printf(" (%zu of %zu chunks were duplicates, not applied again)", duplicates, chunks);
+    std::printf("\n");
     return kExitOk;
   });
 }

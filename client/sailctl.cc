@@ -71,7 +71,7 @@ std::vector<std::string> HoistGlobalJson(CLI::App& app, int argc, char** argv) {
 
 int main(int argc, char** argv) {
   using namespace sail::client;
-  CLI::App app{"sailctl: talk to saild, the sail developmental agent daemon"};
+  CLI::App app{"sailctl: talk to saild, the sail developmental agent daemon", "sailctl"};
   app.require_subcommand(1);
   // Usage errors too are one line on stderr (contract), prefixed like Fail's;
   // CLI11's default adds a second line. Subcommands inherit the formatter.
@@ -107,8 +107,10 @@ int main(int argc, char** argv) {
   } catch (const CLI::ParseError& e) {
     // An unknown command name is left over as an extra argument, and CLI11
     // reports only that a command is missing: name the word instead.
-    if (app.get_subcommands().empty() && !app.remaining().empty()) {
-      std::fprintf(stderr, "sailctl: unknown command '%s' (see --help)\n", app.remaining().front().c_str());
+    if (e.get_exit_code() != 0 && app.get_subcommands().empty() && !app.remaining().empty()) {
+      const std::string word = app.remaining().front();  // remaining() returns a copy
+      std::fprintf(stderr, "sailctl: unknown %s '%s' (see --help)\n", word.rfind('-', 0) == 0 ? "option" : "command",
+                   word.c_str());
       return kExitUsage;
     }
     return app.exit(e) == 0 ? kExitOk : kExitUsage;

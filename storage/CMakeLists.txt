@@ -1,4 +1,4 @@
-# sail_storage: input journal, idempotency keys, SQLite catalog, page-granular
+# sail_storage: input journal, SQLite catalog, page-granular
 # copy-on-write snapshot store (docs/storage.md).
 sail_library(sail_storage
   SOURCES journal.cc catalog.cc paged_file.cc pread_paged_file.cc snapshot_store.cc

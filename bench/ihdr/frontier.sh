@@ -33,11 +33,12 @@ for rule in "${rules[@]}"; do
   read -r name region bt <<<"$rule"
   echo "frontier.sh: $name (IHDR_REGION=$region IHDR_BACKTRACK=$bt)" >&2
   IHDR_REGION="$region" IHDR_BACKTRACK="$bt" OMP_NUM_THREADS=1 taskset -c "$core" "$bench" --datasets speech \
-    --methods ihdr --sizes 10000,1000000 --exact false --json "$out/$name.json" >"$out/$name.log" 2>&1
+    --methods ihdr --sizes 10000,1000000 --exact false --json "$out/$name.json" >"$out/$name.log" 2>&1 ||
+    { echo "frontier.sh: the $name run failed; see $out/$name.log" >&2; exit 1; }
 done
 echo "frontier.sh: exact NN reference" >&2
 OMP_NUM_THREADS=1 taskset -c "$core" "$bench" --datasets speech --methods ihdr --sizes 10000,1000000 --exact true \
-  --json "$out/exact.json" >"$out/exact.log" 2>&1
+  --json "$out/exact.json" >"$out/exact.log" 2>&1 || { echo "frontier.sh: the exact run failed; see $out/exact.log" >&2; exit 1; }
 python3 - "$out" "${rules[@]}" <<'EOF'
 import json, sys
 out, rules = sys.argv[1], sys.argv[2:]

@@ -37,8 +37,9 @@ constexpr double kDriftFraction = 0.5;
 constexpr uint32_t kDriftE = 1, kDriftG = 2;
 // Retrieve's primary region (docs/ihdr.md, Retrieval, "Answer"): the subtree
 // kRegionLevels above the primary leaf, read up to kRegionBudget prototypes;
-// its nearest replaces the primary leaf's when its squared distance is below
-// (1 − kRegionMargin) × the primary leaf's nearest.
+// its nearest replaces the discriminant answer (the primary leaf's nearest, or
+// the beam's when that leaf is empty) when its squared distance is below
+// (1 − kRegionMargin) × the answer's.
 constexpr uint32_t kRegionLevels = 1;
 constexpr uint32_t kRegionBudget = 192;
 constexpr double kRegionMargin = 0.1;

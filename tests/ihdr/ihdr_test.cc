@@ -488,7 +488,9 @@ TEST(IhdrTest, BacktrackingAnswerIsNeverFartherAndChangesNoState) {
 // makes the beam's nearest the discriminant answer. The region and then
 // backtracking may replace it only by a prototype below (1 − margin) × its
 // squared distance; with margin 1, never. Before the fix, backtracking took
-// any nearer prototype there, with no margin.
+// any nearer prototype there, with no margin: on these 24 streams (fixed
+// seeds, so the tree and the empty primary leaves are the same every run) the
+// old code broke the margin-1 check on 28 queries and the 0.9 rule on 4.
 TEST(IhdrTest, BacktrackingKeepsTheMarginWhenThePrimaryLeafIsEmpty) {
   int checked = 0, replaced = 0, margin_one_differs = 0, margin_broken = 0;
   for (uint64_t seed = 1; seed <= 24; ++seed) {
