@@ -21,8 +21,9 @@ build/fuzz/tests/fuzz/protocol_fuzzer -max_total_time="${SAIL_FUZZ_SECONDS:-60}"
 echo "fuzz: no crash, no leak"
 
 # Tests labelled known_failure are real tests of behaviour the code does not
-# reach yet; each is tracked by an open issue. They run and are shown, but do
-# not gate.
+# reach; each names its gap in docs/ (today teach_transfer_test: the agent's
+# defaults do not transfer on speech, docs/agent.md "Speech"; the transfer sets
+# do, teach_e2e_test). They run and are shown, but do not gate.
 echo "== known failures (reported, not gating)"
 if ctest --test-dir build/release --output-on-failure -L known_failure >build/known_failures.log 2>&1; then
   echo "known failures now pass: remove their known_failure label"

@@ -167,7 +167,9 @@ void SpeechContexts(const std::vector<const Recording*>& recs, int pass, uint64_
   }
 }
 
-Dataset Speech(const std::string& dir, size_t n_train, size_t n_query, uint64_t seed) {
+// held_out: the last digits of the recording indices held out as queries.
+Dataset Speech(const std::string& dir, size_t n_train, size_t n_query, uint64_t seed,
+               const std::vector<int>& held_out) {
   Dataset d;
   d.name = "speech";
   d.y_dim = kSpeechY;
@@ -189,10 +191,13 @@ Dataset Speech(const std::string& dir, size_t n_train, size_t n_query, uint64_t 
   for (const auto& r : recs) speakers.push_back(r.speaker);
   std::sort(speakers.begin(), speakers.end());
   speakers.erase(std::unique(speakers.begin(), speakers.end()), speakers.end());
-  // Held out: every recording whose index ends in 9 (unseen utterances of the
+  // Held out: every recording whose index ends in a --held-out digit (9; unseen utterances of the
   // same speakers, as the agent hears new utterances of its teachers).
   std::vector<const Recording*> train, query;
-  for (const auto& r : recs) (r.index % 10 == 9 ? query : train).push_back(&r);
+  for (const auto& r : recs) {
+    const bool q = std::find(held_out.begin(), held_out.end(), r.index % 10) != held_out.end();
+    (q ? query : train).push_back(&r);
+  }
   std::mt19937_64 rng(seed);
   std::shuffle(train.begin(), train.end(), rng);
   std::shuffle(query.begin(), query.end(), rng);
@@ -628,6 +633,12 @@ int main(int argc, char** argv) {
   size_t hnsw_max = 1000000, hnsw_max_synthetic = 100000, faiss_max = 0;
   app.add_option("--json", json_path, "where to write the JSON results");
   app.add_option("--fsdd", fsdd, "FSDD recordings folder (dataset a)");
+  std::vector<int> held_out{9};
+  app.add_option("--held-out", held_out,
+                 "last digits of the FSDD recording indices held out as queries (default 9; with 8,9 and --timed 1600 "
+                 "every query of three checkpoints is a first pass)")
+      ->delimiter(',')
+      ->check(CLI::Range(0, 9));
   app.add_option("--sizes", sizes, "prototype counts to measure at")->delimiter(',');
   app.add_option("--datasets", datasets, "speech,synthetic")->delimiter(',');
   app.add_option("--methods", methods, "ihdr,ihdr_region,ihdr_leaf,brute_force,hnswlib,faiss_hnswflat")->delimiter(',');
@@ -650,7 +661,7 @@ int main(int argc, char** argv) {
   nlohmann::json results = nlohmann::json::array();
   for (const std::string& ds : datasets) {
     const auto g0 = Clock::now();
-    Dataset d = ds == "speech" ? Speech(fsdd, n_train, n_query, 7) : Synthetic(n_train, n_query, 7);
+    Dataset d = ds == "speech" ? Speech(fsdd, n_train, n_query, 7, held_out) : Synthetic(n_train, n_query, 7);
     std::fprintf(stderr, "%s: %zu train, %zu query contexts in %.1fs\n", ds.c_str(), d.n_train(), d.n_query(),
                  std::chrono::duration<double>(Clock::now() - g0).count());
     for (const std::string& mn : methods) {

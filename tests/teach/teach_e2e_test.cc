@@ -8,7 +8,10 @@
 
 #include <algorithm>
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
+#include <string>
+#include <vector>
 
 #include "tests/integration/daemon_harness.h"
 
@@ -160,6 +163,56 @@ TEST(TeachEndToEndTest, AssistedTransferReachesTheWholeChain) {
                 e["cr"][3].get<double>());
   }
   std::printf("\n");
+  std::filesystem::remove_all(t.dir);
+}
+
+// One array of bench/teach/sets.sh (the transfer sets' single definition,
+// also sourced by bench/teach/run.sh and scripts/demo.sh), one word per line.
+std::vector<std::string> TransferSet(const std::string& array) {
+  const char* src = std::getenv("SAIL_SOURCE_DIR");
+  EXPECT_NE(src, nullptr) << "SAIL_SOURCE_DIR is not set";
+  if (src == nullptr) return {};
+  const std::string cmd = "bash -c 'source \"" + std::string(src) + "/bench/teach/sets.sh\" && printf \"%s\\n\" \"${" +
+                          array + "[@]}\"'";
+  std::vector<std::string> words;
+  if (FILE* p = ::popen(cmd.c_str(), "r")) {
+    char line[512];
+    while (std::fgets(line, sizeof line, p) != nullptr) {
+      std::string w(line);
+      if (!w.empty() && w.back() == '\n') w.pop_back();
+      if (!w.empty()) words.push_back(w);
+    }
+    EXPECT_EQ(::pclose(p), 0) << cmd;
+  }
+  EXPECT_FALSE(words.empty()) << "no " << array << " in bench/teach/sets.sh";
+  return words;
+}
+
+// The session-16 transfer set (docs/agent.md "Session 16"; bench/teach/sets.sh),
+// the product's transfer configuration (the demo's and chain20's): the whole
+// chain "start" -> 1, 2, 3, 4 on this corpus within a few transfer epochs.
+// Measured (release and ASan builds alike, deterministic): basic 1.0, no
+// silence fire, no wrong action; C.R. [1, 1, 1, 0] in transfer epoch 1 and
+// [1, 1, 1, 1] in epochs 2-8. Asserted: the chain in at least one of the two
+// test trials of each of the last three of 6 epochs.
+TEST(TeachEndToEndTest, SessionSixteenSetTransfersTheWholeChain) {
+  std::vector<std::string> teach = {"--transfer-epochs", "6"};
+  const std::vector<std::string> set_teach = TransferSet("s16_teach");
+  teach.insert(teach.end(), set_teach.begin(), set_teach.end());
+  const TeachRun t = RunTeach(TransferSet("s16_saild"), teach);
+  ASSERT_TRUE(t.j.is_object()) << t.out;
+  EXPECT_GE(t.j["basic"]["accuracy"].get<double>(), 0.95) << t.out;
+  EXPECT_EQ(t.j["basic"]["silence_fires"].get<int>(), 0) << t.out;
+  const json& epochs = t.j["transfer"]["epochs"];
+  ASSERT_EQ(epochs.size(), 6u) << t.out;
+  std::printf("session-16 set: C.R.1/C.R.2/C.R.3/C.R.4 per epoch:");
+  for (const json& e : epochs) {
+    std::printf(" %.2f/%.2f/%.2f/%.2f", e["cr"][0].get<double>(), e["cr"][1].get<double>(), e["cr"][2].get<double>(),
+                e["cr"][3].get<double>());
+  }
+  std::printf("\n");
+  for (size_t i = epochs.size() - 3; i < epochs.size(); ++i)
+    EXPECT_GE(epochs[i]["cr"][3].get<double>(), 0.5) << "epoch " << i + 1 << ": " << t.out;
   std::filesystem::remove_all(t.dir);
 }
 
