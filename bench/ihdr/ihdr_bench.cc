@@ -59,10 +59,11 @@ struct Dataset {
   std::vector<float> query;   // n_query × kDim
   std::vector<float> query_y;
   std::vector<uint8_t> query_label;
-  // Speech: the query contexts of one pass over the held-out recordings.
-  // Past it the queries are replays of the same utterances (another start
-  // offset, added noise), whose earlier passes every method has learned by
-  // then. 0: no replays (synthetic).
+  // Speech: the query contexts of the first pass over the held-out
+  // recordings, at most the queries needed (then there are no replays). Past
+  // it the queries are replays of the same utterances (another start offset,
+  // added noise), whose earlier passes every method has learned by then.
+  // 0: synthetic (no replays).
   size_t query_per_pass = 0;
   const float* ty(size_t i) const { return train_y.data() + i * y_dim; }
   const float* qy(size_t i) const { return query_y.data() + i * y_dim; }
