@@ -13,12 +13,18 @@
 #include <vector>
 
 #include "client/daemon_command.h"
+#include "protocol/commands.h"
 
 namespace sail::client {
 namespace {
 
-// say's channel limit on the wire (protocol/commands.cc).
-constexpr int kMaxWireChannels = 64;
+// The most channels a say request takes: the command table's range for
+// "channels" (protocol/commands.h, the one source of the wire's limits).
+int MaxWireChannels() {
+  for (const protocol::ArgSpec& a : protocol::FindCommand("say")->args)
+    if (a.name == "channels") return static_cast<int>(a.max);
+  return 1;
+}
 
 struct SayArgs {
   std::string file;
@@ -36,8 +42,8 @@ int RunSay(const Context& ctx, const SayArgs& a) {
   if (got <= 0) return Fail("say: " + a.file + " holds no audio frames");
   pcm.resize(static_cast<size_t>(got) * static_cast<size_t>(info.channels));
   int ch = info.channels;
-  if (ch > kMaxWireChannels) {
-    // The wire takes at most kMaxWireChannels (docs/protocol.md `say`), and
+  if (ch > MaxWireChannels()) {
+    // The wire takes at most MaxWireChannels() (docs/protocol.md `say`), and
     // the daemon averages the channels anyway: a wider file (libsndfile reads
     // up to 1,024) is averaged to mono here, frame by frame in channel order.
     const size_t n = static_cast<size_t>(got);

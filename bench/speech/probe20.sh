@@ -21,8 +21,8 @@ sailctl=$bin/client/sailctl
 n=${SEEDS:-20}; epochs=${EPOCHS:-40}; par=${PAR:-2}
 mkdir -p "$out/corpus"
 
-# The same knobs as bench/teach/run.sh's session-6/7 sets (the probe's
-# --hint-wait counts ticks: 3 ticks = sailctl's 0.06 s).
+# The transfer set's flags, derived from bench/teach/sets.sh (the probe's
+# --hint-wait counts ticks: 6 ticks = sailctl's 0.11 s).
 source bench/speech/sets.sh
 probe_set_flags "${SET:-session16}" probe20.sh
 flags=("${set_flags[@]}")

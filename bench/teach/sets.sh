@@ -1,8 +1,9 @@
-# The transfer sets of docs/agent.md, as saild flags (sN_saild) and sailctl teach
 # shellcheck shell=bash
-# flags (sN_teach): sourced by bench/teach/run.sh (SET=sessionN) and
-# scripts/demo.sh (the session-16 set). The agent's defaults are not a transfer
-# set: they do not transfer on speech (docs/experiments.md §2).
+# The transfer sets of docs/agent.md, as saild flags (sN_saild) and sailctl teach
+# flags (sN_teach), defined here only: sourced by bench/teach/run.sh
+# (SET=sessionN), scripts/demo.sh (the session-16 set), bench/speech/sets.sh (as
+# speech_probe flags) and teach_e2e_test. The agent's defaults are not a
+# transfer set: they do not transfer on speech (docs/experiments.md §2).
 # The session-6 transfer set (docs/agent.md "Session 6"): the look-ahead PUQ
 # knobs, the blurred-entry rival and a coarser level-1 tree, and a teacher that
 # holds the arm in an action begun as expected and punishes wrong onsets.

@@ -53,6 +53,8 @@
 #ifndef SAIL_ENGINE_IHDR_IHDR_H_
 #define SAIL_ENGINE_IHDR_IHDR_H_
 
+#include <algorithm>
+#include <cmath>
 #include <memory>
 #include <vector>
 
@@ -158,7 +160,7 @@ class IhdrRegressor final : public Regressor {
   void set_primary_region(uint32_t levels, uint32_t budget, double margin) noexcept {
     region_levels_ = levels;
     region_budget_ = budget;
-    region_margin_ = margin >= 0 ? (margin <= 1 ? margin : 1.0) : (margin < 0 ? 0.0 : 1.0);
+    region_margin_ = std::isnan(margin) ? 1.0 : std::clamp(margin, 0.0, 1.0);
   }
   // Priority backtracking of Retrieve's discriminant answer (docs/ihdr.md,
   // Retrieval step 7 and "What changed in session 13"): after the primary region, up to `leaves` further
@@ -210,11 +212,10 @@ class IhdrRegressor final : public Regressor {
   // Search, or the last search's result when x equals its input and the tree
   // has not changed since (every Learn clears the cache).
   void CachedSearch(const float* x, SearchResult& out);
-  // Retrieve's priority backtracking (set_backtrack): may replace id/d2 (the
-  // answer so far) by a nearer prototype. REQUIRES: s is the last Search's
-  // result (entries_ and xp_ are its), s.primary >= 0.
-  // Priority backtracking after the region: a prototype answers only when its
-  // squared distance is below `bound` (the margin's, from Retrieve).
+  // Retrieve's priority backtracking (set_backtrack), after the region: may
+  // replace id/d2 (the answer so far) by a prototype whose squared distance is
+  // below `bound` (the margin's, from Retrieve). REQUIRES: s is the last
+  // Search's result (entries_ and xp_ are its), s.primary >= 0.
   void Backtrack(const float* x, const SearchResult& s, float bound, uint32_t& id, float& d2);
   // Scans the rows of prototypes ids[0..m) for one strictly nearer than
   // bound (squared); each one found becomes the answer (id, d2) and the new
