@@ -19,3 +19,11 @@ add_executable(row_fetch_probe row_fetch_probe.cc)
 target_link_libraries(row_fetch_probe PRIVATE nlohmann_json::nlohmann_json CLI11::CLI11)
 target_compile_options(row_fetch_probe PRIVATE -mavx2 -mfma)
 sail_warnings(row_fetch_probe)
+
+# The row sketch's one-off (basis, rebuild at open) and per-call costs
+# (docs/ihdr.md "Session 18"); compiled like the engine.
+#   taskset -c 0 build/release/bench/ihdr/row_sketch_bench --json FILE
+add_executable(row_sketch_bench row_sketch_bench.cc)
+target_link_libraries(row_sketch_bench PRIVATE sail_ihdr nlohmann_json::nlohmann_json CLI11::CLI11)
+target_compile_options(row_sketch_bench PRIVATE -mavx2 -mfma)
+sail_warnings(row_sketch_bench)

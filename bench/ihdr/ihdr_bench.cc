@@ -244,6 +244,7 @@ class Method {
 };
 
 using sail::bench::ApplyBacktrackEnv;
+using sail::bench::ApplySketchEnv;
 using sail::bench::ApplyRegionEnv;
 
 // IHDR or brute force behind the Regressor interface.
@@ -272,6 +273,7 @@ class RegressorMethod final : public Method {
     r_ = std::move(sail::engine::OpenRegressor(o)).value();
     ApplyRegionEnv(r_.get());
     ApplyBacktrackEnv(r_.get());
+    ApplySketchEnv(r_.get());
     if (auto* t = dynamic_cast<sail::engine::ihdr::IhdrRegressor*>(r_.get())) {
       if (answer_ != Answer::kDefault) t->set_backtrack(0);
       if (answer_ == Answer::kLeaf) t->set_primary_region(0, 0, 0.0);
@@ -303,13 +305,20 @@ class RegressorMethod final : public Method {
     const auto& w = t->work();
     return {{"nodes_scored", w.nodes_scored}, {"leaves_scanned", w.leaves_scanned}, {"leaf_reads", w.leaf_reads},
             {"region_nodes", w.region_nodes}, {"region_reads", w.region_reads}, {"backtracks", w.backtracks},
-            {"bt_nodes", w.bt_nodes},         {"bt_leaves", w.bt_leaves},         {"bt_reads", w.bt_reads}};
+            {"bt_nodes", w.bt_nodes},         {"bt_leaves", w.bt_leaves},         {"bt_reads", w.bt_reads},
+            {"sketch_skips", w.sketch_skips}};
   }
   nlohmann::json Extra() const override {
     if (kind_ != sail::engine::RegressorKind::kIhdr) return nlohmann::json::object();
     const auto st = r_->Stats();
-    return {{"nodes", st.nodes}, {"depth", st.depth}, {"memory_bytes", st.memory_bytes},
-            {"q", params_.q}, {"leaf_capacity", params_.leaf_capacity}, {"beam", params_.beam}};
+    nlohmann::json e = {{"nodes", st.nodes}, {"depth", st.depth}, {"memory_bytes", st.memory_bytes},
+                        {"q", params_.q}, {"leaf_capacity", params_.leaf_capacity}, {"beam", params_.beam}};
+    if (const auto* t = dynamic_cast<const sail::engine::ihdr::IhdrRegressor*>(r_.get())) {
+      e["row_sketch"] = t->row_sketch_ready();
+      e["row_sketch_captured"] = t->row_sketch_captured();
+      e["row_sketch_bytes"] = t->row_sketch_bytes();
+    }
+    return e;
   }
 
  private:

@@ -31,6 +31,15 @@ inline void ApplyBacktrackEnv(sail::engine::Regressor* r) {
   if (std::sscanf(v, "%u", &leaves) == 1) t->set_backtrack(leaves);
 }
 
+// IHDR_SKETCH=0 switches the row sketch off (IhdrRegressor::set_row_sketch,
+// session 18), =1 on; for A/B runs of the same answers.
+inline void ApplySketchEnv(sail::engine::Regressor* r) {
+  auto* t = dynamic_cast<sail::engine::ihdr::IhdrRegressor*>(r);
+  const char* v = std::getenv("IHDR_SKETCH");
+  if (t == nullptr || v == nullptr || (v[0] != '0' && v[0] != '1') || v[1] != 0) return;
+  t->set_row_sketch(v[0] == '1');
+}
+
 }  // namespace sail::bench
 
 #endif  // SAIL_BENCH_IHDR_REGION_ENV_H_

@@ -242,7 +242,15 @@ IhdrRegressor::IhdrRegressor(const ModelConfig& config, std::unique_ptr<Prototyp
   region_budget_ = kRegionBudget;
   region_margin_ = kRegionMargin;
   backtrack_leaves_ = kBacktrackLeaves;
+  sketch_ = std::make_unique<RowSketch>(config_.shape.x_dim, sketch_on_);
   InitScratch();
+}
+
+void IhdrRegressor::set_row_sketch(bool on) {
+  sketch_on_ = on;
+  sketch_ = std::make_unique<RowSketch>(config_.shape.x_dim, on);
+  sketch_->CatchUp(*store_);
+  cache_valid_ = false;
 }
 
 IhdrRegressor::~IhdrRegressor() { (void)Flush(); }
@@ -259,6 +267,8 @@ void IhdrRegressor::InitScratch() {
   old_linv_.reserve(size_t{q} * kMaxQ * kMaxQ);
   path_.reserve(64);
   region_stack_.reserve(64 * q);
+  scan_ids_.reserve(size_t{kRegionBudget} + size_t{kBacktrackLeaves} * config_.params.leaf_capacity);
+  sketch_lb_.resize(std::max<size_t>(config_.params.leaf_capacity, scan_ids_.capacity()));
   cache_x_.assign(config_.shape.x_dim, 0.0f);
 }
 
@@ -359,6 +369,8 @@ StatusOr<std::unique_ptr<IhdrRegressor>> IhdrRegressor::Open(FileSystem* fs, con
     return Status::Corruption(dir + ": unknown tree metadata version " + std::to_string(meta.version));
   }
   SAIL_RETURN_IF_ERROR(r->CheckInvariants().WithContext(dir));
+  // Rebuilt at open, off the first Retrieve's clock (bench/ihdr/row_sketch_bench).
+  r->sketch_->CatchUp(*r->store_);
   return r;
 }
 
@@ -867,15 +879,38 @@ void IhdrRegressor::Search(const float* x, SearchResult& out) {
     const bool is_primary = static_cast<int32_t>(e) == out.primary;
     ++work_.leaves_scanned;
     work_.leaf_reads += m;
+    // The row sketch skips rows certainly farther than `cut`: the bound, or
+    // with none yet (the primary leaf), the distance of the row with the
+    // smallest lower bound. A row farther than that row is not the leaf's
+    // first nearest, and being skipped, it cannot change which row is.
     // The first block of 64 dims of every microcluster (most distances are
-    // abandoned after it), requested at once for the same reason as PrefetchRef.
+    // abandoned after it), requested at once for the same reason as
+    // PrefetchRef, and before the sketches are read: a leaf is at most
+    // leaf_capacity rows, so the sketch saves their further blocks here, not
+    // a round trip to memory.
     for (uint32_t j = 0; j < m; ++j) {
       const std::byte* px = reinterpret_cast<const std::byte*>(store_->x(ids[j]));
       for (uint32_t o = 0; o < 256; o += 64) __builtin_prefetch(px + o);
     }
+    float cut = kInf;
+    const bool sketched = SketchBounds(ids, m);
+    if (sketched) {
+      cut = out.best == kNoPrototype ? kInf : out.best_d2;
+      if (!is_primary && out.primary_best != kNoPrototype) cut = std::min(cut, dx2);
+      if (!(cut < kInf) && m > 1) {
+        const uint32_t jp = static_cast<uint32_t>(std::min_element(sketch_lb_.begin(), sketch_lb_.begin() + m) -
+                                                  sketch_lb_.begin());
+        cut = SquaredDistanceBounded(store_->x(ids[jp]), x, X, kInf);
+      }
+    }
+
     for (uint32_t j = 0; j < m; ++j) {
       float bound = out.best == kNoPrototype ? kInf : out.best_d2;
       if (!is_primary && out.primary_best != kNoPrototype) bound = std::min(bound, dx2);
+      if (sketched && sketch_lb_[j] > std::min(bound, cut)) {
+        ++work_.sketch_skips;
+        continue;
+      }
       const float d2 = SquaredDistanceBounded(store_->x(ids[j]), x, X, bound);
       if (d2 > bound || (out.best != kNoPrototype && !(d2 < out.best_d2))) continue;
       out.best = ids[j];
@@ -891,10 +926,18 @@ void IhdrRegressor::Search(const float* x, SearchResult& out) {
 
 void IhdrRegressor::CachedSearch(const float* x, SearchResult& out) {
   const uint32_t X = config_.shape.x_dim;
+  // Rows not sketched yet (Learn sketches the rows it creates) get their
+  // sketches; the query's sketch is renewed whenever it may not be x's.
+  sketch_->CatchUp(*store_);
   if (cache_valid_ && std::memcmp(cache_x_.data(), x, 4ull * X) == 0) {
+    if (sketch_->ready() && !sketch_->has_query()) sketch_->Query(x);
     out = cache_;
     return;
   }
+  // Invalid until Search returns: a Search that throws (allocation) must not
+  // leave the old x cached beside the new x's query sketch.
+  cache_valid_ = false;
+  sketch_->Query(x);
   Search(x, out);
   std::memcpy(cache_x_.data(), x, 4ull * X);
   cache_ = out;
@@ -926,14 +969,19 @@ Retrieval IhdrRegressor::Retrieve(std::span<const float> x) {
     // came from; with none (empty primary leaf and beam) the nearest found
     // answers. Backtracking keeps the same reference, tightened to the
     // region's answer only when the region replaced it.
-    const uint32_t discriminant = id;
     const float margin_bound = id == kNoPrototype ? std::numeric_limits<float>::infinity()
                                                   : static_cast<float>((1.0 - region_margin_) * d2);
+    // The rows of the region and then of backtracking's leaves are gathered
+    // first and scanned in two lists, in the same order and with the same
+    // bounds as leaf by leaf: which leaves are read does not depend on the
+    // distances, and a list requests all its leaves' rows at once instead of
+    // one leaf's dependent reads after another's.
+    const uint32_t discriminant = id;
+    scan_ids_.clear();
     int32_t top = s.primary;
     for (uint32_t l = 0; top >= 0 && l < region_levels_ && entries_[top].parent >= 0; ++l) top = entries_[top].parent;
     if (top != s.primary && region_budget_ > 0) {
       const uint32_t primary_leaf = entries_[s.primary].ref;
-      float bound = margin_bound;
       uint32_t read = 0;
       ++work_.region_walks;
       region_stack_.clear();
@@ -947,7 +995,10 @@ Retrieval IhdrRegressor::Retrieve(std::span<const float> x) {
         if (!IsLeaf(ref)) {
           const std::byte* nr = CNODE(Index(ref));
           const uint32_t* ch = U32(nr + L.child);
-          for (uint32_t c = NodeNc(nr); c-- > 0;) region_stack_.push_back(ch[c]);
+          for (uint32_t c = NodeNc(nr); c-- > 0;) {
+            if (IsLeaf(ch[c])) __builtin_prefetch(leaves_->record(Index(ch[c])));
+            region_stack_.push_back(ch[c]);
+          }
           continue;
         }
         if (ref == primary_leaf) continue;
@@ -956,11 +1007,16 @@ Retrieval IhdrRegressor::Retrieve(std::span<const float> x) {
         const uint32_t* ids = LeafIds(lr);
         read += m;
         work_.region_reads += m;
-        ScanForNearer(ids, m, x.data(), bound, id, d2);
+        scan_ids_.insert(scan_ids_.end(), ids, ids + m);
       }
     }
-    if (backtrack_leaves_ > 0 && s.primary >= 0)
-      Backtrack(x.data(), s, id == discriminant ? margin_bound : std::min(margin_bound, d2), id, d2);
+    const uint32_t in_region = static_cast<uint32_t>(scan_ids_.size());
+    if (backtrack_leaves_ > 0 && s.primary >= 0) Backtrack(x.data(), s);
+    float bound = margin_bound;
+    ScanForNearer(scan_ids_.data(), in_region, x.data(), bound, id, d2);
+    bound = id == discriminant ? margin_bound : std::min(margin_bound, d2);
+    ScanForNearer(scan_ids_.data() + in_region, static_cast<uint32_t>(scan_ids_.size()) - in_region, x.data(), bound,
+                  id, d2);
   }
   if (id == kNoPrototype) return r;
   r.prototype = id;
@@ -971,7 +1027,7 @@ Retrieval IhdrRegressor::Retrieve(std::span<const float> x) {
   return r;
 }
 
-void IhdrRegressor::Backtrack(const float* x, const SearchResult& s, float bound, uint32_t& id, float& d2) {
+void IhdrRegressor::Backtrack(const float* x, const SearchResult& s) {
   auto after = [](const std::pair<double, uint32_t>& a, const std::pair<double, uint32_t>& b) { return a > b; };
   bt_heap_.clear();
   double sc[kMaxQ], xq[kMaxQ];
@@ -1024,20 +1080,46 @@ void IhdrRegressor::Backtrack(const float* x, const SearchResult& s, float bound
     ++scanned;
     ++work_.bt_leaves;
     work_.bt_reads += m;
-    ScanForNearer(LeafIds(lr), m, x, bound, id, d2);
+    scan_ids_.insert(scan_ids_.end(), LeafIds(lr), LeafIds(lr) + m);
   }
 }
 
+bool IhdrRegressor::SketchBounds(const uint32_t* ids, uint32_t m) {
+  if (!sketch_->has_query()) return false;
+  if (sketch_lb_.size() < m) sketch_lb_.resize(m);
+  for (uint32_t j = 0; j < m; ++j) sketch_->Prefetch(ids[j]);
+  for (uint32_t j = 0; j < m; ++j) sketch_lb_[j] = sketch_->LowerBoundOf(ids[j]);
+  return true;
+}
+
 void IhdrRegressor::ScanForNearer(const uint32_t* ids, uint32_t m, const float* x, float& bound, uint32_t& id,
-                                  float& d2) const {
+                                  float& d2) {
   const uint32_t X = config_.shape.x_dim;
+  // With no answer yet every row is read (the first one answers).
+  const bool sketched = id != kNoPrototype && m > 1 && SketchBounds(ids, m);
+  // The row with the smallest lower bound is measured first: a row farther
+  // than it is not the first nearest below the bound, and being skipped, it
+  // cannot change which row is (the scan keeps its order), so `cut` skips
+  // more than the bound alone.
+  float cut = bound;
+  if (sketched) {
+    const uint32_t jp =
+        static_cast<uint32_t>(std::min_element(sketch_lb_.begin(), sketch_lb_.begin() + m) - sketch_lb_.begin());
+    if (sketch_lb_[jp] <= bound) cut = std::min(cut, SquaredDistanceBounded(store_->x(ids[jp]), x, X, bound));
+  }
   // The first block of every row at once (most distances are abandoned after
-  // it), for the same reason as PrefetchRef.
+  // it), for the same reason as PrefetchRef; the bound only falls during the
+  // scan, so a row the sketch skips now stays skipped.
   for (uint32_t j = 0; j < m; ++j) {
+    if (sketched && sketch_lb_[j] > cut) continue;
     const std::byte* px = reinterpret_cast<const std::byte*>(store_->x(ids[j]));
     for (uint32_t o = 0; o < 256; o += 64) __builtin_prefetch(px + o);
   }
   for (uint32_t j = 0; j < m; ++j) {
+    if (sketched && sketch_lb_[j] > std::min(bound, cut)) {
+      ++work_.sketch_skips;
+      continue;
+    }
     const float dj = SquaredDistanceBounded(store_->x(ids[j]), x, X, bound);
     // With no answer yet, the first prototype answers even at an infinite
     // distance (finite inputs whose squared distance overflows), as Search's
@@ -1632,6 +1714,7 @@ StatusOr<LearnResult> IhdrRegressor::Learn(std::span<const float> x, std::span<c
                                           xp_.data() + size_t{path_[i]} * kMaxQ, false).status());
     }
     store_->Update(s.best, x, y, config_.params.leaf_amnesic);
+    sketch_->Resketch(s.best, store_->x(s.best));
     const uint32_t leaf = LeafOf(s.best);
     std::byte* lr = leaves_->mutable_record(leaf);
     Put<uint64_t>(lr, LeafN(lr) + 1);
@@ -1708,6 +1791,8 @@ StatusOr<LearnResult> IhdrRegressor::Learn(std::span<const float> x, std::span<c
   }
   // Version 4 keeps the leaf in owners.arena (the record's leaf word stays 0).
   SAIL_ASSIGN_OR_RETURN(out.prototype, store_->Create(x, y, owners_ ? 0u : leaf));
+  // The new row is x, whose sketch the search made.
+  sketch_->AppendQueryAsRow(*store_, out.prototype);
   SAIL_RETURN_IF_ERROR(EnsureOwner(out.prototype));
   SetLeafOf(out.prototype, leaf);
   std::byte* lr = leaves_->mutable_record(leaf);

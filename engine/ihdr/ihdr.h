@@ -61,6 +61,7 @@
 #include "engine/ihdr/arena.h"
 #include "engine/ihdr/model_config.h"
 #include "engine/ihdr/prototype_store.h"
+#include "engine/ihdr/row_sketch.h"
 #include "engine/regressor.h"
 
 namespace sail::engine::ihdr {
@@ -120,6 +121,7 @@ class IhdrRegressor final : public Regressor {
     uint64_t bt_nodes = 0;        // internal nodes projected and scored there
     uint64_t bt_leaves = 0;       // non-empty leaves scanned there
     uint64_t bt_reads = 0;        // prototypes read there
+    uint64_t sketch_skips = 0;    // of the reads counted above, rows the row sketch skipped unread
     uint64_t learns = 0, creates = 0, spawns = 0;
     uint64_t rehome_reads = 0;    // prototypes projected by Rehome, MigrateStep and Replace
     uint64_t subtree_walks = 0;   // records visited by SubtreeAtMost
@@ -175,6 +177,21 @@ class IhdrRegressor final : public Regressor {
   // kBacktrackLeaves (ihdr.cc, 4). Not persisted (it changes no state, only
   // what Retrieve answers); the agent sets its own (trees.backtrack).
   void set_backtrack(uint32_t leaves) noexcept { backtrack_leaves_ = leaves; }
+  // The row sketch (engine/ihdr/row_sketch.h, docs/ihdr.md "Row sketches"):
+  // an in-memory lower-bound index that lets the leaf scans skip rows that
+  // cannot be nearer than their bound. It changes no answer and no state
+  // (bit for bit; RowSketchTest), only how many rows are read. On by default
+  // (off for x_dim < RowSketch::kMinDim); off rebuilds nothing. Not persisted:
+  // a seam for tests and benchmarks. Switching it on sketches every row.
+  void set_row_sketch(bool on);
+  bool row_sketch() const noexcept { return sketch_on_; }
+  // Whether the sketch prunes now, and the variance share its basis captures
+  // (RowSketch::captured; 0 before it has a basis). For benchmarks.
+  bool row_sketch_ready() const noexcept { return sketch_->ready(); }
+  double row_sketch_captured() const noexcept { return sketch_->captured(); }
+  // Heap bytes the sketch holds (not in Stats().memory_bytes, which counts the
+  // arenas only and is recorded in snapshots).
+  uint64_t row_sketch_bytes() const noexcept { return sketch_->bytes(); }
   uint32_t backtrack() const noexcept { return backtrack_leaves_; }
   // Checks structural invariants (every prototype in exactly one leaf, leaf
   // back-pointers, child refs in range). For tests; O(size).
@@ -212,15 +229,21 @@ class IhdrRegressor final : public Regressor {
   // Search, or the last search's result when x equals its input and the tree
   // has not changed since (every Learn clears the cache).
   void CachedSearch(const float* x, SearchResult& out);
-  // Retrieve's priority backtracking (set_backtrack), after the region: may
-  // replace id/d2 (the answer so far) by a prototype whose squared distance is
-  // below `bound` (the margin's, from Retrieve). REQUIRES: s is the last
-  // Search's result (entries_ and xp_ are its), s.primary >= 0.
-  void Backtrack(const float* x, const SearchResult& s, float bound, uint32_t& id, float& d2);
+  // Retrieve's priority backtracking (set_backtrack), after the region:
+  // appends the rows of the leaves it picks to scan_ids_, which Retrieve then
+  // scans after the region's (the pick depends on SDNLL gaps only, not on
+  // distances). REQUIRES: s is the last Search's result (entries_ and xp_ are
+  // its), s.primary >= 0.
+  void Backtrack(const float* x, const SearchResult& s);
   // Scans the rows of prototypes ids[0..m) for one strictly nearer than
   // bound (squared); each one found becomes the answer (id, d2) and the new
   // bound. Shared by the region and backtracking.
-  void ScanForNearer(const uint32_t* ids, uint32_t m, const float* x, float& bound, uint32_t& id, float& d2) const;
+  // Rows that the row sketch proves farther than the bound are skipped unread
+  // (the same answer). REQUIRES: the sketch's query is x's (CachedSearch).
+  void ScanForNearer(const uint32_t* ids, uint32_t m, const float* x, float& bound, uint32_t& id, float& d2);
+  // Lower bounds of rows ids[0..m) into sketch_lb_ (prefetching their
+  // sketches first); false when the sketch has no query (nothing is skipped).
+  bool SketchBounds(const uint32_t* ids, uint32_t m);
   // Prefetches what Search reads of a node or leaf record (ref as in Entry).
   void PrefetchRef(uint32_t ref) const;
   // Prefetches what Learn's descent along path_ will update (a hint only).
@@ -305,6 +328,10 @@ class IhdrRegressor final : public Regressor {
   std::vector<uint32_t> region_stack_;  // Retrieve's region walk (node refs)
   uint32_t backtrack_leaves_;
   std::vector<std::pair<double, uint32_t>> bt_heap_;  // (priority, node ref), min-heap
+  bool sketch_on_ = true;
+  std::unique_ptr<RowSketch> sketch_;  // derived from the rows; not state
+  std::vector<float> sketch_lb_;       // SketchBounds' output (scratch)
+  std::vector<uint32_t> scan_ids_;     // Retrieve: the region's, then backtracking's rows, in scan order
   // Incremental re-homing (persisted in the tree metadata, docs/ihdr.md).
   uint32_t active_ = 0xffffffffu;   // node whose re-homing is in progress, or none
   uint32_t shadow_ = 0xffffffffu;   // internal record holding active_'s previous routing
