@@ -32,7 +32,9 @@ constexpr double kBasisSlack = 1.0e-5;
 constexpr double kAbsPerDim = 0x1p-144;
 double DistanceSlack(uint32_t n) { return 2.0e-4 + (n / 64.0 + 80.0) * 0x1p-23; }
 constexpr uint32_t kOversample = 9;   // randomized range finder: kDims + 9 columns
-constexpr int kPowerIterations = 2;
+// One: a second gave 0.868 of speech's variance instead of 0.866 and one more
+// skipped row in 218, for 2 ms more in the one-off step (docs/ihdr.md).
+constexpr int kPowerIterations = 1;
 constexpr uint32_t kBlockRows = 256;  // SketchRows' GEMM block
 
 // splitmix64: a fixed, portable sequence (std:: distributions are not), so the
@@ -98,6 +100,7 @@ void RowSketch::CatchUp(const PrototypeStore& store) {
       enabled_ = false;
       basis_ = {};
       mean_ = {};
+      scratch_ = {};
       return;
     }
     ready_ = true;
@@ -116,27 +119,43 @@ void RowSketch::MakeBasis(const PrototypeStore& store) {
   mu /= static_cast<double>(n);
   mean_.resize(X);
   Eigen::Map<Eigen::VectorXf>(mean_.data(), X) = mu.cast<float>();
-  const Eigen::Map<const Eigen::VectorXf> m(mean_.data(), X);
-  RowMajorF D(n, X);
-  for (uint64_t i = 0; i < n; ++i) D.row(i) = (Eigen::Map<const Eigen::VectorXf>(store.x(i), X) - m).transpose();
+  const Eigen::Map<const Eigen::RowVectorXf> m(mean_.data(), X);
+  // The centred rows D are visited in blocks of kBlockRows (the one scratch
+  // block SketchRows uses next), not copied whole: a fresh 2.2 MB matrix cost
+  // ~6 ms of page faults here, on the learning thread (a growing tree's one
+  // tick; the agent's l1 trees grow in step and cross kMinRows together).
+  scratch_.resize(size_t{X} * kBlockRows);
+  auto for_blocks = [&](auto&& f) {
+    for (uint64_t b = 0; b < n; b += kBlockRows) {
+      const uint32_t nb = static_cast<uint32_t>(std::min<uint64_t>(kBlockRows, n - b));
+      Eigen::Map<RowMajorF> C(scratch_.data(), nb, X);
+      for (uint32_t j = 0; j < nb; ++j) C.row(j) = Eigen::Map<const Eigen::RowVectorXf>(store.x(b + j), X) - m;
+      f(C);
+    }
+  };
   // Randomized subspace iteration (Halko, Martinsson & Tropp 2011, alg. 4.4:
-  // the range finder and kPowerIterations power iterations, three products
-  // with DᵀD): a few passes over the rows instead of an eigensolver on X × X,
-  // so the one-off cost stays a few milliseconds on the learning thread.
+  // the range finder and kPowerIterations power iterations, 1 + that many
+  // products with DᵀD): a few passes over the rows instead of an eigensolver
+  // on X × X, so the one-off cost stays a few milliseconds.
   const uint32_t l = std::min<uint32_t>(kDims + kOversample, X);
-  Eigen::MatrixXf Q(X, l);
+  Eigen::MatrixXf Q(X, l), Y(X, l);
   uint64_t seed = 0x5a11'5ce7'c400'0001ull;
   for (uint32_t j = 0; j < l; ++j)
     for (uint32_t i = 0; i < X; ++i) Q(i, j) = static_cast<float>(static_cast<double>(SplitMix(seed) >> 11) * 0x1p-53 * 2.0 - 1.0);
   for (int it = 0; it <= kPowerIterations; ++it) {
-    const Eigen::MatrixXf Y = D.transpose() * (D * Q);
+    Y.setZero();
+    for_blocks([&](const Eigen::Map<RowMajorF>& C) { Y.noalias() += C.transpose() * (C * Q); });
     Eigen::HouseholderQR<Eigen::MatrixXf> qr(Y);
     Q = qr.householderQ() * Eigen::MatrixXf::Identity(X, l);
   }
-  const Eigen::MatrixXd B = (D * Q).cast<double>();
-  Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> es(B.transpose() * B);
+  Eigen::MatrixXd G = Eigen::MatrixXd::Zero(l, l);
   double total = 0;
-  for (uint64_t i = 0; i < n; ++i) total += static_cast<double>(D.row(i).squaredNorm());
+  for_blocks([&](const Eigen::Map<RowMajorF>& C) {
+    const Eigen::MatrixXd B = (C * Q).cast<double>();
+    G.noalias() += B.transpose() * B;
+    total += static_cast<double>(C.squaredNorm());
+  });
+  Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> es(G);
   captured_ = total > 0 ? es.eigenvalues().tail(kDims).sum() / total : 0.0;
   // Eigenvalues ascend: the leading directions are the last columns.
   const Eigen::MatrixXd lead = Q.cast<double>() * es.eigenvectors().rightCols(kDims).rowwise().reverse();
