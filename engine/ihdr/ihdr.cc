@@ -242,12 +242,11 @@ IhdrRegressor::IhdrRegressor(const ModelConfig& config, std::unique_ptr<Prototyp
   region_budget_ = kRegionBudget;
   region_margin_ = kRegionMargin;
   backtrack_leaves_ = kBacktrackLeaves;
-  sketch_ = std::make_unique<RowSketch>(config_.shape.x_dim, sketch_on_);
+  sketch_ = std::make_unique<RowSketch>(config_.shape.x_dim, true);
   InitScratch();
 }
 
 void IhdrRegressor::set_row_sketch(bool on) {
-  sketch_on_ = on;
   sketch_ = std::make_unique<RowSketch>(config_.shape.x_dim, on);
   sketch_->CatchUp(*store_);
   cache_valid_ = false;
@@ -893,14 +892,15 @@ void IhdrRegressor::Search(const float* x, SearchResult& out) {
       for (uint32_t o = 0; o < 256; o += 64) __builtin_prefetch(px + o);
     }
     float cut = kInf;
+    uint32_t probe = m;  // the probed row, whose full distance is `cut`
     const bool sketched = SketchBounds(ids, m);
     if (sketched) {
       cut = out.best == kNoPrototype ? kInf : out.best_d2;
       if (!is_primary && out.primary_best != kNoPrototype) cut = std::min(cut, dx2);
       if (!(cut < kInf) && m > 1) {
-        const uint32_t jp = static_cast<uint32_t>(std::min_element(sketch_lb_.begin(), sketch_lb_.begin() + m) -
-                                                  sketch_lb_.begin());
-        cut = SquaredDistanceBounded(store_->x(ids[jp]), x, X, kInf);
+        probe = static_cast<uint32_t>(std::min_element(sketch_lb_.begin(), sketch_lb_.begin() + m) -
+                                      sketch_lb_.begin());
+        cut = SquaredDistanceBounded(store_->x(ids[probe]), x, X, kInf);
       }
     }
 
@@ -911,7 +911,9 @@ void IhdrRegressor::Search(const float* x, SearchResult& out) {
         ++work_.sketch_skips;
         continue;
       }
-      const float d2 = SquaredDistanceBounded(store_->x(ids[j]), x, X, bound);
+      // The probe's full distance decides as its bounded one would: a sum
+      // abandoned above the bound is rejected, and so is the full one.
+      const float d2 = j == probe ? cut : SquaredDistanceBounded(store_->x(ids[j]), x, X, bound);
       if (d2 > bound || (out.best != kNoPrototype && !(d2 < out.best_d2))) continue;
       out.best = ids[j];
       out.best_d2 = d2;
@@ -1102,10 +1104,16 @@ void IhdrRegressor::ScanForNearer(const uint32_t* ids, uint32_t m, const float* 
   // cannot change which row is (the scan keeps its order), so `cut` skips
   // more than the bound alone.
   float cut = bound;
+  uint32_t probe = m;  // the probed row, and its distance bounded by the initial bound
+  float probe_d2 = 0;
   if (sketched) {
     const uint32_t jp =
         static_cast<uint32_t>(std::min_element(sketch_lb_.begin(), sketch_lb_.begin() + m) - sketch_lb_.begin());
-    if (sketch_lb_[jp] <= bound) cut = std::min(cut, SquaredDistanceBounded(store_->x(ids[jp]), x, X, bound));
+    if (sketch_lb_[jp] <= bound) {
+      probe = jp;
+      probe_d2 = SquaredDistanceBounded(store_->x(ids[jp]), x, X, bound);
+      cut = std::min(cut, probe_d2);
+    }
   }
   // The first block of every row at once (most distances are abandoned after
   // it), for the same reason as PrefetchRef; the bound only falls during the
@@ -1120,7 +1128,9 @@ void IhdrRegressor::ScanForNearer(const uint32_t* ids, uint32_t m, const float* 
       ++work_.sketch_skips;
       continue;
     }
-    const float dj = SquaredDistanceBounded(store_->x(ids[j]), x, X, bound);
+    // The probe's value decides as a fresh one would: the bound only fell
+    // since, and a sum abandoned above a bound stays above a lower one.
+    const float dj = j == probe ? probe_d2 : SquaredDistanceBounded(store_->x(ids[j]), x, X, bound);
     // With no answer yet, the first prototype answers even at an infinite
     // distance (finite inputs whose squared distance overflows), as Search's
     // scan does.

@@ -184,7 +184,6 @@ class IhdrRegressor final : public Regressor {
   // (off for x_dim < RowSketch::kMinDim); off rebuilds nothing. Not persisted:
   // a seam for tests and benchmarks. Switching it on sketches every row.
   void set_row_sketch(bool on);
-  bool row_sketch() const noexcept { return sketch_on_; }
   // Whether the sketch prunes now, and the variance share its basis captures
   // (RowSketch::captured; 0 before it has a basis). For benchmarks.
   bool row_sketch_ready() const noexcept { return sketch_->ready(); }
@@ -328,7 +327,6 @@ class IhdrRegressor final : public Regressor {
   std::vector<uint32_t> region_stack_;  // Retrieve's region walk (node refs)
   uint32_t backtrack_leaves_;
   std::vector<std::pair<double, uint32_t>> bt_heap_;  // (priority, node ref), min-heap
-  bool sketch_on_ = true;
   std::unique_ptr<RowSketch> sketch_;  // derived from the rows; not state
   std::vector<float> sketch_lb_;       // SketchBounds' output (scratch)
   std::vector<uint32_t> scan_ids_;     // Retrieve: the region's, then backtracking's rows, in scan order

@@ -89,10 +89,7 @@ class RowSketch {
   // ready, when id ≥ rows(), for a non-finite query, and for bound = +inf or
   // NaN. The query is the last Query's, unless has_query() is false (no
   // Query yet, a non-finite one, or a CatchUp that made the basis since).
-  bool Prunes(uint32_t id, float bound) const noexcept {
-    if (!query_ok_ || id >= rows_ || !(bound < kHuge)) return false;
-    return LowerBound(Row(id)) > bound;
-  }
+  bool Prunes(uint32_t id, float bound) const noexcept { return LowerBoundOf(id) > bound; }
   // Conservative lower bound, in [0, FLT_MAX], of row id's squared distance
   // to the query as the scans compute it (0 when nothing is known: no query,
   // id ≥ rows(), a non-finite sketch). A scan skips a row only when this is
@@ -114,7 +111,6 @@ class RowSketch {
 
  private:
   static constexpr uint64_t kChunkRows = 16384;  // 2 MiB per chunk
-  static constexpr float kHuge = 3.0e38f;
   const float* Row(uint64_t id) const noexcept { return chunks_[id / kChunkRows].get() + (id % kChunkRows) * kStride; }
   float* MutableRow(uint64_t id) noexcept { return chunks_[id / kChunkRows].get() + (id % kChunkRows) * kStride; }
   float LowerBound(const float* s) const noexcept;
