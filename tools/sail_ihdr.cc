@@ -1,7 +1,8 @@
 // sail-ihdr: the regressor on its own (docs/contract.md "sail-ihdr").
 //   sail-ihdr train   --x X.npy --y Y.npy --model DIR [--regressor ihdr|nn] [params]
-//   sail-ihdr predict --model DIR --x X.npy --out Y.npy [--backtrack N]
+//   sail-ihdr predict --model DIR --x X.npy --out Y.npy [--backtrack N] [--temporal on|off]
 //   sail-ihdr stream  --x X.npy --y Y.npy --out Y.npy [--model DIR] [--regressor ihdr|nn] [--backtrack N]
+//                     [--temporal on|off]
 // Each prints one JSON summary line {"samples","seconds","prototypes","nodes","depth"}
 // (stream adds "mse" and "argmax_error", the prequential errors). Any error is
 // one line on stderr ("sail-ihdr: error: ...") and exit status 1.
@@ -28,6 +29,7 @@ struct Args {
   std::string x, y, out, model, regressor;
   sail::engine::IhdrParams params;
   int backtrack = -1;  // IHDR's retrieval backtracking (leaves); -1: its default
+  std::string temporal;  // "on" | "off" | "" (its default, on)
 };
 
 int Fail(const Status& s) {
@@ -65,6 +67,11 @@ StatusOr<std::unique_ptr<Regressor>> Open(const Args& a, uint32_t x_dim, uint32_
     auto* t = dynamic_cast<sail::engine::ihdr::IhdrRegressor*>(r->get());
     if (t == nullptr) return Status::InvalidArgument("--backtrack applies to ihdr models only, this one is nn");
     t->set_backtrack(static_cast<uint32_t>(a.backtrack));
+  }
+  if (!a.temporal.empty()) {
+    auto* t = dynamic_cast<sail::engine::ihdr::IhdrRegressor*>(r->get());
+    if (t == nullptr) return Status::InvalidArgument("--temporal applies to ihdr models only, this one is nn");
+    t->set_temporal(a.temporal == "on");
   }
   return r;
 }
@@ -196,12 +203,15 @@ int main(int argc, char** argv) {
   predict->add_option("--regressor", a.regressor, "ihdr|nn (must match the model)")->check(CLI::IsMember({"ihdr", "nn"}));
   const char* backtrack_help = "ihdr: leaves of retrieval's priority backtracking, 0 = off (default 4; not stored)";
   predict->add_option("--backtrack", a.backtrack, backtrack_help)->check(CLI::Range(0, 4096));
+  const char* temporal_help = "ihdr: retrieval's temporal candidates, on|off (default on; not stored)";
+  predict->add_option("--temporal", a.temporal, temporal_help)->check(CLI::IsMember({"on", "off"}));
   auto* stream = app.add_subcommand("stream", "prequential: predict each row, then learn it");
   stream->add_option("--x", a.x, "inputs, .npy float32 2-D")->required();
   stream->add_option("--y", a.y, "outputs, .npy float32 2-D")->required();
   stream->add_option("--out", a.out, "predictions to write (.npy)")->required();
   stream->add_option("--model", a.model, "model directory (default: anonymous memory)");
   stream->add_option("--backtrack", a.backtrack, backtrack_help)->check(CLI::Range(0, 4096));
+  stream->add_option("--temporal", a.temporal, temporal_help)->check(CLI::IsMember({"on", "off"}));
   AddParams(stream, a);
   try {
     app.parse(argc, argv);

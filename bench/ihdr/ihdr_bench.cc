@@ -245,6 +245,7 @@ class Method {
 
 using sail::bench::ApplyBacktrackEnv;
 using sail::bench::ApplySketchEnv;
+using sail::bench::ApplyTemporalEnv;
 using sail::bench::ApplyRegionEnv;
 
 // IHDR or brute force behind the Regressor interface.
@@ -275,9 +276,11 @@ class RegressorMethod final : public Method {
     ApplyBacktrackEnv(r_.get());
     ApplySketchEnv(r_.get());
     if (auto* t = dynamic_cast<sail::engine::ihdr::IhdrRegressor*>(r_.get())) {
-      if (answer_ != Answer::kDefault) t->set_backtrack(0);
+      // The older answer rules had no temporal candidates (session 19).
+      if (answer_ != Answer::kDefault) t->set_backtrack(0), t->set_temporal(false);
       if (answer_ == Answer::kLeaf) t->set_primary_region(0, 0, 0.0);
     }
+    if (answer_ == Answer::kDefault) ApplyTemporalEnv(r_.get());
   }
   std::string name() const override {
     if (kind_ != sail::engine::RegressorKind::kIhdr) return "brute_force";
@@ -306,7 +309,8 @@ class RegressorMethod final : public Method {
     return {{"nodes_scored", w.nodes_scored}, {"leaves_scanned", w.leaves_scanned}, {"leaf_reads", w.leaf_reads},
             {"region_nodes", w.region_nodes}, {"region_reads", w.region_reads}, {"backtracks", w.backtracks},
             {"bt_nodes", w.bt_nodes},         {"bt_leaves", w.bt_leaves},         {"bt_reads", w.bt_reads},
-            {"sketch_skips", w.sketch_skips}};
+            {"sketch_skips", w.sketch_skips}, {"temporal_reads", w.temporal_reads},
+            {"chain_reads", w.chain_reads}};
   }
   nlohmann::json Extra() const override {
     if (kind_ != sail::engine::RegressorKind::kIhdr) return nlohmann::json::object();
@@ -317,6 +321,7 @@ class RegressorMethod final : public Method {
       e["row_sketch"] = t->row_sketch_ready();
       e["row_sketch_captured"] = t->row_sketch_captured();
       e["row_sketch_bytes"] = t->row_sketch_bytes();
+      e["temporal"] = t->temporal();
     }
     return e;
   }

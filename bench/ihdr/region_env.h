@@ -40,6 +40,15 @@ inline void ApplySketchEnv(sail::engine::Regressor* r) {
   t->set_row_sketch(v[0] == '1');
 }
 
+// IHDR_TEMPORAL=0|1 switches Retrieve's temporal candidates
+// (IhdrRegressor::set_temporal, session 19); anything else leaves them as is.
+inline void ApplyTemporalEnv(sail::engine::Regressor* r) {
+  auto* t = dynamic_cast<sail::engine::ihdr::IhdrRegressor*>(r);
+  const char* v = std::getenv("IHDR_TEMPORAL");
+  if (t == nullptr || v == nullptr || (v[0] != '0' && v[0] != '1') || v[1] != 0) return;
+  t->set_temporal(v[0] == '1');
+}
+
 }  // namespace sail::bench
 
 #endif  // SAIL_BENCH_IHDR_REGION_ENV_H_

@@ -59,9 +59,13 @@ StatusOr<std::unique_ptr<TwoLevelCore>> TwoLevelCore::Create(const CoreConfig& c
                                         std::to_string(got.payload_bytes) + ")");
     }
     // Retrieval's backtracking is not part of a tree's stored parameters, so
-    // the agent sets its own on every tree it opens.
+    // the agent sets its own on every tree it opens. The same goes for the
+    // temporal candidates (session 19), which the agent does not use: they
+    // were measured on the IHDR benchmark only, and the agent's figures and
+    // tests stand without them (docs/agent.md).
     if (auto* t = dynamic_cast<ihdr::IhdrRegressor*>(r.value().get())) {
       t->set_backtrack(static_cast<uint32_t>(p.trees.backtrack));
+      t->set_temporal(false);
     }
     return std::move(r).value();
   };

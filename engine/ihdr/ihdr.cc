@@ -49,6 +49,10 @@ constexpr uint32_t kBacktrackLeaves = 4;
 // At most this many heap pops per backtracking leaf (empty leaves and the
 // internal nodes on the way to a leaf are pops too).
 constexpr uint64_t kMaxBacktrackPopsPerLeaf = 64;
+// The temporal chain (session 19, docs/ihdr.md "Session 19") is
+// IhdrRegressor::kTemporalChain long; its tree metadata (version 4) needs
+// format version 5.
+constexpr uint32_t kTemporalFormatVersion = 5;
 
 
 bool IsLeaf(uint32_t ref) { return (ref & kLeafBit) != 0; }
@@ -59,13 +63,15 @@ size_t Align8(size_t v) { return (v + 7) / 8 * 8; }
 // Tree metadata stored in the internal arena's metadata. Version 2: exactly
 // these 16 bytes (version = 0). Version 3 (version = 3) appends the migration
 // state: active u32, shadow u32, cursor_len u32, queue_len u32,
-// cursor u8[cursor_len], queue u32[queue_len].
+// cursor u8[cursor_len], queue u32[queue_len]. Version 4 (version = 4, format
+// version 5 only) appends the temporal chain: u32[kTemporalChain].
 struct TreeMeta {
   uint32_t root;
   uint32_t version;
   uint64_t samples;
 };
 constexpr uint32_t kTreeMetaVersion = 3;
+constexpr uint32_t kTreeMetaChainVersion = 4;
 // owners.arena (version 4): prototype id's leaf is u32 [id % 1024] of record
 // id / 1024, one page each.
 constexpr uint32_t kOwnerRecordBytes = 4096;
@@ -242,6 +248,7 @@ IhdrRegressor::IhdrRegressor(const ModelConfig& config, std::unique_ptr<Prototyp
   region_budget_ = kRegionBudget;
   region_margin_ = kRegionMargin;
   backtrack_leaves_ = kBacktrackLeaves;
+  chain_on_ = internal_->format_version() >= kTemporalFormatVersion;
   sketch_ = std::make_unique<RowSketch>(config_.shape.x_dim, true);
   InitScratch();
 }
@@ -276,7 +283,7 @@ StatusOr<std::unique_ptr<IhdrRegressor>> IhdrRegressor::Create(FileSystem* fs, c
                                                                std::unique_ptr<PrototypeStore> store,
                                                                uint32_t format_version) {
   if (format_version < 3 || format_version > kModelFormatVersion) {
-    return Status::InvalidArgument("a tree can be written as format version 3 or 4, not " +
+    return Status::InvalidArgument("a tree can be written as format version 3, 4 or 5, not " +
                                    std::to_string(format_version));
   }
   Layout layout(config.shape, config.params, format_version);
@@ -319,10 +326,11 @@ StatusOr<std::unique_ptr<IhdrRegressor>> IhdrRegressor::Open(FileSystem* fs, con
   if (internal->format_version() < 2) {
     // Version 1 nodes lack the routing factors (docs/ihdr.md "Storage formats").
     return Status::Unsupported(dir + ": tree written by format version " +
-                               std::to_string(internal->format_version()) + "; this build reads versions 2 to 4");
+                               std::to_string(internal->format_version()) + "; this build reads versions 2 to 5");
   }
-  // The node layout is the file's own: version 4's, or version 3's (also
-  // version 2's) for a tree written before it, which keeps that layout.
+  // The node layout is the file's own: version 4's (also version 5's), or
+  // version 3's (also version 2's) for a tree written before it, which keeps
+  // that layout.
   const Layout layout(config.shape, config.params, internal->format_version());
   if (internal->stride() != layout.stride || leaves->stride() != layout.leaf_stride) {
     return Status::Corruption(dir + ": tree record strides do not match the stored shape");
@@ -346,13 +354,23 @@ StatusOr<std::unique_ptr<IhdrRegressor>> IhdrRegressor::Open(FileSystem* fs, con
   if (meta.version == 0) {
     // Version 2: no migration state (and no migration can be pending).
     if (mb.size() != sizeof(TreeMeta)) return Status::Corruption(dir + ": tree metadata size mismatch");
-  } else if (meta.version == kTreeMetaVersion) {
+  } else if (meta.version == kTreeMetaVersion ||
+             (meta.version == kTreeMetaChainVersion && r->internal_->format_version() >= kTemporalFormatVersion)) {
     uint32_t f[4];
     if (mb.size() < sizeof(TreeMeta) + sizeof f) return Status::Corruption(dir + ": tree metadata truncated");
     std::memcpy(f, mb.data() + sizeof(TreeMeta), sizeof f);
-    const size_t need = sizeof(TreeMeta) + sizeof f + f[2] + 4ull * f[3];
+    const size_t chain = meta.version == kTreeMetaChainVersion ? sizeof r->chain_ : 0;
+    const size_t need = sizeof(TreeMeta) + sizeof f + f[2] + 4ull * f[3] + chain;
     if (f[2] > kMaxCursor || f[3] > kMaxQueue || mb.size() != need) {
       return Status::Corruption(dir + ": tree metadata size mismatch");
+    }
+    if (chain > 0) {
+      std::memcpy(r->chain_, mb.data() + need - chain, chain);
+      for (uint32_t m : r->chain_) {
+        if (m != kNoPrototype && m >= r->store_->size()) {
+          return Status::Corruption(dir + ": tree temporal chain out of range");
+        }
+      }
     }
     r->active_ = f[0];
     r->shadow_ = f[1];
@@ -374,15 +392,20 @@ StatusOr<std::unique_ptr<IhdrRegressor>> IhdrRegressor::Open(FileSystem* fs, con
 }
 
 void IhdrRegressor::SaveMeta() {
-  const TreeMeta meta{root_, kTreeMetaVersion, samples_};
+  // Trees of format versions 3 and 4 keep tree metadata version 3 (a build of
+  // their time must still read them), and have no chain.
+  const bool chain = chain_on_;
+  const TreeMeta meta{root_, chain ? kTreeMetaChainVersion : kTreeMetaVersion, samples_};
   const uint32_t f[4] = {active_, shadow_, static_cast<uint32_t>(cursor_.size()),
                          static_cast<uint32_t>(queue_.size())};
-  meta_buf_.resize(sizeof meta + sizeof f + cursor_.size() + 4 * queue_.size());
+  const size_t base = sizeof meta + sizeof f + cursor_.size() + 4 * queue_.size();
+  meta_buf_.resize(base + (chain ? sizeof chain_ : 0));
   std::byte* at = meta_buf_.data();
   std::memcpy(at, &meta, sizeof meta);
   std::memcpy(at + sizeof meta, f, sizeof f);
   if (!cursor_.empty()) std::memcpy(at + sizeof meta + sizeof f, cursor_.data(), cursor_.size());
   if (!queue_.empty()) std::memcpy(at + sizeof meta + sizeof f + cursor_.size(), queue_.data(), 4 * queue_.size());
+  if (chain) std::memcpy(at + base, chain_, sizeof chain_);
   internal_->SetMeta(meta_buf_);
   if (internal_->format_version() < 3) {
     // An opened version-2 tree now carries version-3 metadata (its node
@@ -1019,6 +1042,15 @@ Retrieval IhdrRegressor::Retrieve(std::span<const float> x) {
     bound = id == discriminant ? margin_bound : std::min(margin_bound, d2);
     ScanForNearer(scan_ids_.data() + in_region, static_cast<uint32_t>(scan_ids_.size()) - in_region, x.data(), bound,
                   id, d2);
+    if (temporal_) {
+      // The temporal candidates, under the same margin rule: tightened to the
+      // answer once the region or backtracking replaced the discriminant one.
+      uint32_t tc[kTemporalChain + 1];
+      const uint32_t nt = TemporalCandidates(tc);
+      work_.temporal_reads += nt;
+      bound = id == discriminant ? margin_bound : std::min(margin_bound, d2);
+      ScanForNearer(tc, nt, x.data(), bound, id, d2);
+    }
   }
   if (id == kNoPrototype) return r;
   r.prototype = id;
@@ -1027,6 +1059,20 @@ Retrieval IhdrRegressor::Retrieve(std::span<const float> x) {
   r.y_mean = YMean(id);
   r.payload = store_->payload(id);
   return r;
+}
+
+uint32_t IhdrRegressor::TemporalCandidates(uint32_t* out) const {
+  const uint64_t count = store_->size();
+  uint32_t n = 0;
+  auto add = [&](uint64_t c) {
+    if (c >= count) return;
+    const uint32_t id = static_cast<uint32_t>(c);
+    if (std::find(out, out + n, id) == out + n) out[n++] = id;
+  };
+  if (count > 0) add(count - 1);
+  for (uint32_t k = 0; k < kTemporalChain; ++k)
+    if (chain_[k] != kNoPrototype) add(uint64_t{chain_[k]} + k + 1);
+  return n;
 }
 
 void IhdrRegressor::Backtrack(const float* x, const SearchResult& s) {
@@ -1703,6 +1749,24 @@ StatusOr<LearnResult> IhdrRegressor::Learn(std::span<const float> x, std::span<c
   // leaves in entries_/xp_) is reused when nothing changed in between.
   CachedSearch(x.data(), s);
   cache_valid_ = false;  // every Learn changes the tree
+  if (chain_on_) {
+    // The temporal chain: the sample's match is the nearest of the search's
+    // and the temporal candidates', measured before the tree changes. It
+    // depends on the tree and x only (never on Retrieve or its settings), so
+    // a Retrieve before this Learn changes no state.
+    uint32_t tc[kTemporalChain + 1];
+    const uint32_t nt = TemporalCandidates(tc);
+    uint32_t m = s.best;
+    float md = s.best == kNoPrototype ? std::numeric_limits<float>::infinity() : s.best_d2;
+    for (uint32_t j = 0; j < nt; ++j) {
+      if (tc[j] == m) continue;
+      ++work_.chain_reads;
+      const float dj = SquaredDistanceBounded(store_->x(tc[j]), x.data(), config_.shape.x_dim, md);
+      if (dj < md || m == kNoPrototype) md = dj, m = tc[j];
+    }
+    std::memmove(chain_ + 1, chain_, sizeof chain_ - sizeof chain_[0]);
+    chain_[0] = m;
+  }
   const float dx = config_.params.delta_x;
   LearnResult out;
   ++samples_;
@@ -1827,6 +1891,8 @@ void IhdrRegressor::HashState(Hasher& h) const {
   for (uint8_t c : cursor_) h.UpdateU64(c);
   h.UpdateU64(queue_.size());
   for (uint32_t q : queue_) h.UpdateU64(q);
+  if (chain_on_)
+    for (uint32_t m : chain_) h.UpdateU64(m);
   // The arenas hash their chunk checksums, kept current for the chunks
   // written since the last hash: the cost follows what changed, not the
   // memory size (docs/storage.md §9c "The state hash").

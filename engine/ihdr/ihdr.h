@@ -122,6 +122,8 @@ class IhdrRegressor final : public Regressor {
     uint64_t bt_leaves = 0;       // non-empty leaves scanned there
     uint64_t bt_reads = 0;        // prototypes read there
     uint64_t sketch_skips = 0;    // of the reads counted above, rows the row sketch skipped unread
+    uint64_t temporal_reads = 0;  // temporal candidates Retrieve considered (the sketch may skip them)
+    uint64_t chain_reads = 0;     // temporal candidates Learn measured for its match
     uint64_t learns = 0, creates = 0, spawns = 0;
     uint64_t rehome_reads = 0;    // prototypes projected by Rehome, MigrateStep and Replace
     uint64_t subtree_walks = 0;   // records visited by SubtreeAtMost
@@ -192,6 +194,23 @@ class IhdrRegressor final : public Regressor {
   // arenas only and is recorded in snapshots).
   uint64_t row_sketch_bytes() const noexcept { return sketch_->bytes(); }
   uint32_t backtrack() const noexcept { return backtrack_leaves_; }
+  // The temporal chain (docs/ihdr.md "Session 19"). Every Learn records the
+  // sample's match: the nearest of the search's nearest and the temporal
+  // candidates, which are the newest prototype and, for each of the last
+  // kTemporalChain matches, the prototype created k + 1 prototypes after the
+  // match of k samples ago (what followed it when it was learned). That chain
+  // is state: hashed, and persisted in the tree metadata of format version 5.
+  // A tree of version 3 or 4 keeps no chain (its temporal candidate is the
+  // newest prototype alone), so it reopens and hashes as before. With
+  // set_temporal(true) (the default) Retrieve also reads the temporal
+  // candidates and, under the margin rule of the region, answers with one
+  // that is nearer: a stream that repeats what it has seen before is answered
+  // from the continuation of its earlier pass. It uses the order of the
+  // stream, which a nearest-neighbour search does not. Not persisted (it
+  // changes no state, only what Retrieve answers); the agent sets its own.
+  void set_temporal(bool on) noexcept { temporal_ = on; }
+  bool temporal() const noexcept { return temporal_; }
+  static constexpr uint32_t kTemporalChain = 8;
   // Checks structural invariants (every prototype in exactly one leaf, leaf
   // back-pointers, child refs in range). For tests; O(size).
   Status CheckInvariants() const;
@@ -330,6 +349,15 @@ class IhdrRegressor final : public Regressor {
   std::unique_ptr<RowSketch> sketch_;  // derived from the rows; not state
   std::vector<float> sketch_lb_;       // SketchBounds' output (scratch)
   std::vector<uint32_t> scan_ids_;     // Retrieve: the region's, then backtracking's rows, in scan order
+  // The temporal candidates for the current chain (≤ kTemporalChain + 1,
+  // distinct, existing ids): the newest prototype, then chain_[k] + k + 1.
+  uint32_t TemporalCandidates(uint32_t* out) const;
+  // The matches of the last kTemporalChain samples learned, newest first
+  // (kNoPrototype: none). State (hashed; tree metadata version 4).
+  uint32_t chain_[kTemporalChain] = {kNoPrototype, kNoPrototype, kNoPrototype, kNoPrototype,
+                                     kNoPrototype, kNoPrototype, kNoPrototype, kNoPrototype};
+  bool temporal_ = true;
+  bool chain_on_ = false;  // format version ≥ 5
   // Incremental re-homing (persisted in the tree metadata, docs/ihdr.md).
   uint32_t active_ = 0xffffffffu;   // node whose re-homing is in progress, or none
   uint32_t shadow_ = 0xffffffffu;   // internal record holding active_'s previous routing

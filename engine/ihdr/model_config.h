@@ -15,11 +15,12 @@
 
 namespace sail::engine::ihdr {
 
-// Version 4 changed only the internal-node record layout (docs/ihdr.md
-// "Storage formats"); version-3 models still open and keep their layout.
-inline constexpr uint32_t kModelFormatVersion = 4;
+// Version 4 changed only the internal-node record layout, and version 5 only
+// the tree metadata (the temporal chain) (docs/ihdr.md "Storage formats");
+// version-3 and -4 models still open and keep their layout.
+inline constexpr uint32_t kModelFormatVersion = 5;
 // Written after the kind in a version-3 and later config (explicit layout
-// tag; the config layout is the same in versions 3 and 4).
+// tag; the config layout is the same in versions 3, 4 and 5).
 inline constexpr uint32_t kConfigVersion = 3;
 inline constexpr char kPrototypeMagic[8] = {'S', 'A', 'I', 'L', 'P', 'R', 'O', 'T'};
 inline constexpr char kInternalMagic[8] = {'S', 'A', 'I', 'L', 'I', 'N', 'O', 'D'};

@@ -7,3 +7,4 @@ sail_test(ihdr_irrelevant_dims_test SOURCES irrelevant_dims_test.cc DEPS sail_ih
 sail_test(ihdr_layout_test SOURCES layout_test.cc DEPS sail_ihdr)
 sail_test(ihdr_work_counters_test SOURCES work_counters_test.cc DEPS sail_ihdr)
 sail_test(ihdr_row_sketch_test SOURCES row_sketch_test.cc DEPS sail_ihdr)
+sail_test(ihdr_temporal_test SOURCES temporal_test.cc DEPS sail_ihdr)

@@ -415,6 +415,7 @@ TEST(IhdrTest, PrimaryRegionAnswerIsNeverFartherAndChangesNoState) {
   ASSERT_NO_FATAL_FAILURE(TrainForAnswerTests(s, &r));
   auto* t = dynamic_cast<IhdrRegressor*>(r.get());
   t->set_backtrack(0);  // the region alone; the backtracking test below covers the two together
+  t->set_temporal(false);  // the temporal candidates have their own test (temporal_test.cc)
   const uint64_t before = HashOf(*r);
   int nearer = 0, farther = 0, margin_differs = 0, empty = 0;
   for (size_t i = 4000; i < s.x.size(); ++i) {
@@ -451,6 +452,7 @@ TEST(IhdrTest, BacktrackingAnswerIsNeverFartherAndChangesNoState) {
   std::unique_ptr<Regressor> r;
   ASSERT_NO_FATAL_FAILURE(TrainForAnswerTests(s, &r));
   auto* t = dynamic_cast<IhdrRegressor*>(r.get());
+  t->set_temporal(false);  // as above
   const uint64_t before = HashOf(*r);
   int nearer = 0, farther = 0, more_farther = 0, margin_differs = 0;
   for (size_t i = 4000; i < s.x.size(); ++i) {
@@ -500,6 +502,7 @@ TEST(IhdrTest, BacktrackingKeepsTheMarginWhenThePrimaryLeafIsEmpty) {
     auto r = Make(RegressorKind::kIhdr, {64, 4, 0}, p);
     for (size_t i = 0; i < 4000; ++i) ASSERT_TRUE(r->Learn(s.x[i], s.y[i]).ok());
     auto* t = dynamic_cast<IhdrRegressor*>(r.get());
+    t->set_temporal(false);  // as above
     for (size_t i = 4000; i < s.x.size(); ++i) {
       t->set_primary_region(0, 0, 0.0);
       t->set_backtrack(0);
@@ -601,7 +604,8 @@ TEST(IhdrTest, ConfigLayoutFollowsTheDeclaredFormatVersion) {
   EXPECT_EQ(DecodeConfig(v2, 3).status().code(), StatusCode::kCorruption);
   EXPECT_EQ(DecodeConfig(v3, 2).status().code(), StatusCode::kCorruption);
   EXPECT_TRUE(DecodeConfig(v3, 4).ok());  // version 4 changed the node layout only
-  EXPECT_EQ(DecodeConfig(v3, 5).status().code(), StatusCode::kUnsupported);
+  EXPECT_TRUE(DecodeConfig(v3, 5).ok());  // version 5 the tree metadata only
+  EXPECT_EQ(DecodeConfig(v3, kModelFormatVersion + 1).status().code(), StatusCode::kUnsupported);
   std::vector<std::byte> bad = v3;
   bad[8] = std::byte{7};  // config_version 7 in a version-3 file
   EXPECT_EQ(DecodeConfig(bad, 3).status().code(), StatusCode::kCorruption);

@@ -73,16 +73,24 @@ TEST(IhdrLayoutTest, Version4AnswersExactlyAsVersion3) {
     const Stream q = Clustered(99, 400, kShape.x_dim, kShape.y_dim, 120, 0.3f);
     auto v3 = Make(kShape, AgentLike(sw_live), "", 3);
     auto v4 = Make(kShape, AgentLike(sw_live), "", 4);
+    // Version 5 adds the temporal chain, which changes no Learn (only the
+    // temporal candidates Retrieve reads).
+    auto v5 = Make(kShape, AgentLike(sw_live), "", 5);
     ASSERT_NE(v3, nullptr);
     ASSERT_NE(v4, nullptr);
+    ASSERT_NE(v5, nullptr);
     int updates = 0;
     for (size_t i = 0; i < s.x.size(); ++i) {
       auto a = v3->Learn(s.x[i], s.y[i]);
       auto b = v4->Learn(s.x[i], s.y[i]);
-      ASSERT_TRUE(a.ok() && b.ok());
+      auto c = v5->Learn(s.x[i], s.y[i]);
+      ASSERT_TRUE(a.ok() && b.ok() && c.ok());
       ASSERT_EQ(a->prototype, b->prototype) << i;
       ASSERT_EQ(a->created, b->created) << i;
       ASSERT_EQ(a->distance, b->distance) << i;
+      ASSERT_EQ(b->prototype, c->prototype) << i;
+      ASSERT_EQ(b->created, c->created) << i;
+      ASSERT_EQ(b->distance, c->distance) << i;
       updates += a->created ? 0 : 1;
     }
     EXPECT_GT(updates, 300);  // the stream exercises the update path (404 and more)
@@ -100,9 +108,9 @@ TEST(IhdrLayoutTest, Version4AnswersExactlyAsVersion3) {
   }
 }
 
-// A new memory is version 4 unless asked otherwise; versions other than 3
-// and 4 cannot be written.
-TEST(IhdrLayoutTest, WritesVersion4AndRefusesOtherVersions) {
+// A new memory is version 5 unless asked otherwise; versions other than 3,
+// 4 and 5 cannot be written.
+TEST(IhdrLayoutTest, WritesVersion5AndRefusesOtherVersions) {
   TempDir tmp;
   auto r = Make(kShape, AgentLike(0), tmp.sub("m"), 0);
   ASSERT_NE(r, nullptr);
@@ -110,12 +118,12 @@ TEST(IhdrLayoutTest, WritesVersion4AndRefusesOtherVersions) {
   for (const char* f : {"internal.arena", "leaves.arena", "prototypes.arena", "owners.arena"}) {
     const std::string h = ReadFile(tmp.sub("m") + "/" + f);
     ASSERT_GE(h.size(), 4096u);
-    EXPECT_EQ(U32At(h, 8), 4u) << f;   // format_version
-    EXPECT_EQ(U32At(h, 12), 4u) << f;  // oldest_readable
+    EXPECT_EQ(U32At(h, 8), 5u) << f;   // format_version
+    EXPECT_EQ(U32At(h, 12), 5u) << f;  // oldest_readable
   }
-  // Version 4's record is a page multiple at this shape (page-aligned records).
+  // Version 4's record (also version 5's) is a page multiple at this shape (page-aligned records).
   EXPECT_EQ(U32At(ReadFile(tmp.sub("m") + "/internal.arena"), 20) % kPageBytes, 0u);
-  for (uint32_t bad : {1u, 2u, 5u}) {
+  for (uint32_t bad : {1u, 2u, 6u}) {
     RegressorOptions o;
     o.shape = kShape;
     o.format_version = bad;

@@ -165,6 +165,49 @@ TEST_F(SailIhdrCliTest, BacktrackOption) {
                      "--backtrack applies to ihdr models only");
 }
 
+// --temporal on|off: a stream of walks replayed with noise is answered from
+// its earlier pass more often with IHDR's temporal candidates than without
+// (docs/ihdr.md "Session 19"); bad values and nn models are refused.
+TEST_F(SailIhdrCliTest, TemporalOption) {
+  std::mt19937_64 rng(9);
+  std::normal_distribution<float> g(0.0f, 1.0f);
+  const size_t seqs = 40, len = 40, d = 16, n = seqs * len;
+  std::vector<float> x(2 * n * d), y(2 * n * 2);
+  for (size_t s = 0; s < seqs; ++s) {
+    std::vector<float> at(d);
+    for (float& f : at) f = g(rng);
+    for (size_t t = 0; t < len; ++t) {
+      const size_t i = s * len + t;
+      for (size_t k = 0; k < d; ++k) at[k] += 0.3f * g(rng), x[i * d + k] = at[k];
+      y[i * 2] = g(rng), y[i * 2 + 1] = g(rng);
+    }
+  }
+  for (size_t i = 0; i < n; ++i) {  // pass 1: the same walks with noise
+    for (size_t k = 0; k < d; ++k) x[(n + i) * d + k] = x[i * d + k] + 0.3f * g(rng);
+    y[(n + i) * 2] = g(rng), y[(n + i) * 2 + 1] = g(rng);
+  }
+  WriteF32(tmp_.sub("tx.npy"), 2 * n, d, x);
+  WriteF32(tmp_.sub("ty.npy"), 2 * n, 2, y);
+  auto earlier_pass = [&](const std::string& flag) {
+    CliRun p = Exec(tmp_, "stream --x " + tmp_.sub("tx.npy") + " --y " + tmp_.sub("ty.npy") + " --out " +
+                              tmp_.sub("tp.npy") + " --delta-x 0 --backtrack 0 " + flag);
+    EXPECT_EQ(p.code, 0) << p.err;
+    const std::vector<float> got = ReadF32(tmp_.sub("tp.npy"), 2 * n * 2);
+    int hits = 0;
+    for (size_t i = 0; i < n; ++i) hits += got[(n + i) * 2] == y[i * 2] && got[(n + i) * 2 + 1] == y[i * 2 + 1];
+    return hits;
+  };
+  const int off = earlier_pass("--temporal off"), on = earlier_pass("--temporal on");
+  std::printf("earlier pass answered for %d (temporal off) and %d (on) of %zu replays\n", off, on, n);
+  EXPECT_GT(on, off + static_cast<int>(n / 20));
+  CliRun bad = Exec(tmp_, "stream --x " + tmp_.sub("tx.npy") + " --y " + tmp_.sub("ty.npy") + " --out " +
+                              tmp_.sub("tp.npy") + " --temporal maybe");
+  EXPECT_EQ(bad.code, 2) << bad.err;
+  ExpectOneLineError(Exec(tmp_, "stream --x " + tmp_.sub("tx.npy") + " --y " + tmp_.sub("ty.npy") + " --out " +
+                                    tmp_.sub("tp.npy") + " --regressor nn --temporal on"),
+                     "--temporal applies to ihdr models only");
+}
+
 TEST_F(SailIhdrCliTest, WrongDtype) {
   std::vector<double> d(rows_ * 8, 0.5);
   WriteNpyRaw(tmp_.sub("x64.npy"), "<f8", "(300, 8)", std::string(reinterpret_cast<const char*>(d.data()), d.size() * 8));

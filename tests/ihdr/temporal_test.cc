@@ -1,0 +1,264 @@
+// The temporal chain and the temporal candidates (docs/ihdr.md "Session 19"):
+// a stream that repeats sequences it has seen is answered from the
+// continuation of the earlier pass; the chain is state (hashed, persisted in
+// format version 5), independent of Retrieve; older formats keep no chain.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <limits>
+#include <numeric>
+#include <random>
+
+#include "engine/ihdr/ihdr.h"
+#include "engine/ihdr/open_regressor.h"
+#include "tests/ihdr/test_util.h"
+
+namespace sail::engine::ihdr {
+namespace {
+
+using testing::HashOf;
+using testing::OpenForTest;
+using testing::RandomVector;
+using testing::TempDir;
+
+constexpr uint32_t kDim = 96, kY = 4;
+// Walks start near each other (so they cross) and replays carry noise of
+// about the step's size, so that the primary leaf misses the earlier pass for
+// about a sixth of the replays (2,974 of 3,581 found without the temporal
+// candidates, 3,562 with them, in the run that set these values).
+constexpr float kStart = 1.0f, kNoise = 0.3f;
+
+// Smooth random walks (one per sequence), pass 0; y is the sequence's class,
+// one-hot over kY, so that the nodes split by class as well.
+struct Walks {
+  std::vector<std::vector<float>> x, y;  // sequence-major
+  int sequences = 0, length = 0;
+};
+Walks MakeWalks(uint64_t seed, int sequences, int length) {
+  std::mt19937_64 rng(seed);
+  Walks w;
+  w.sequences = sequences, w.length = length;
+  for (int s = 0; s < sequences; ++s) {
+    std::vector<float> at = RandomVector(rng, kDim, kStart);
+    std::vector<float> y(kY, 0.0f);
+    y[static_cast<size_t>(s) % kY] = 1.0f;
+    for (int t = 0; t < length; ++t) {
+      const std::vector<float> step = RandomVector(rng, kDim, 0.3f);
+      for (uint32_t k = 0; k < kDim; ++k) at[k] += step[k];
+      w.x.push_back(at);
+      w.y.push_back(y);
+    }
+  }
+  return w;
+}
+
+std::unique_ptr<Regressor> Tree(uint32_t version = 0, const std::string& dir = "") {
+  IhdrParams p;
+  p.delta_x = 0.0f;  // every sample its own prototype: ids follow the stream
+  return OpenForTest(RegressorKind::kIhdr, {kDim, kY, 0}, p, dir, version);
+}
+
+IhdrRegressor* AsIhdr(Regressor* r) { return dynamic_cast<IhdrRegressor*>(r); }
+
+double Distance(const std::vector<float>& a, const std::vector<float>& b) {
+  double s = 0;
+  for (size_t k = 0; k < a.size(); ++k) s += (double(a[k]) - b[k]) * (double(a[k]) - b[k]);
+  return std::sqrt(s);
+}
+
+struct ReplayCounts {
+  int queries = 0;
+  int exact_on = 0, exact_off = 0;  // answers at the exact nearest prototype's distance
+  int farther = 0;                  // temporal answer farther than the answer without it
+  int nearer = 0;
+};
+
+// Pass 0 (each sample retrieved, then learned), then pass 1: the same walks
+// in another order of sequences, each point with noise, retrieved with the
+// temporal candidates off and on, then learned. Counts against the exact
+// nearest prototype (brute force over everything learned so far).
+ReplayCounts Replay(Regressor& r, const Walks& w, uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  std::vector<std::vector<float>> learned;
+  for (size_t i = 0; i < w.x.size(); ++i) {
+    (void)r.Retrieve(w.x[i]);
+    EXPECT_TRUE(r.Learn(w.x[i], w.y[i]).ok());
+    learned.push_back(w.x[i]);
+  }
+  std::vector<int> order(static_cast<size_t>(w.sequences));
+  std::iota(order.begin(), order.end(), 0);
+  std::shuffle(order.begin(), order.end(), rng);
+  IhdrRegressor* t = AsIhdr(&r);
+  // The primary leaf's answer, so that the tree alone misses the earlier pass
+  // often enough to show what the temporal candidates add.
+  t->set_primary_region(0, 0, 0.1);
+  t->set_backtrack(0);
+  ReplayCounts c;
+  for (int s : order) {
+    for (int k = 0; k < w.length; ++k) {
+      const size_t i = static_cast<size_t>(s) * static_cast<size_t>(w.length) + static_cast<size_t>(k);
+      std::vector<float> q = w.x[i];
+      const std::vector<float> noise = RandomVector(rng, kDim, kNoise);
+      for (uint32_t j = 0; j < kDim; ++j) q[j] += noise[j];
+      double exact = std::numeric_limits<double>::infinity();
+      for (const auto& p : learned) exact = std::min(exact, Distance(p, q));
+      t->set_temporal(false);
+      const Retrieval off = r.Retrieve(q);
+      t->set_temporal(true);
+      const Retrieval on = r.Retrieve(q);
+      EXPECT_TRUE(on.found());
+      // An empty primary leaf answers nothing without the temporal candidates.
+      if (off.found() && on.found()) {
+        ++c.queries;
+        const double tol = 1e-4 * exact + 1e-6;
+        if (std::abs(on.distance - exact) <= tol) ++c.exact_on;
+        if (std::abs(off.distance - exact) <= tol) ++c.exact_off;
+        if (on.distance > off.distance) ++c.farther;
+        if (on.distance < off.distance) ++c.nearer;
+      }
+      EXPECT_TRUE(r.Learn(q, w.y[i]).ok());
+      learned.push_back(q);
+    }
+  }
+  return c;
+}
+
+// A replayed sequence is answered from its earlier pass far more often with
+// the temporal candidates than without, never farther, and the chain (not the
+// newest prototype alone) does it: a version-4 tree, which keeps no chain,
+// gains less.
+TEST(IhdrTemporalTest, ReplayedSequencesAreAnsweredFromTheirEarlierPass) {
+  const Walks w = MakeWalks(7, 60, 60);
+  auto v5 = Tree();
+  auto v4 = Tree(4);
+  ASSERT_NE(v5, nullptr);
+  ASSERT_NE(v4, nullptr);
+  const ReplayCounts c5 = Replay(*v5, w, 11);
+  const ReplayCounts c4 = Replay(*v4, w, 11);
+  std::printf("replays: %d queries; exact NN with / without temporal: %d / %d (v5), %d / %d (v4); nearer %d\n",
+              c5.queries, c5.exact_on, c5.exact_off, c4.exact_on, c4.exact_off, c5.nearer);
+  EXPECT_EQ(c5.farther, 0) << "a temporal candidate only ever replaces the answer by a nearer one";
+  EXPECT_EQ(c4.farther, 0);
+  // The trees are the same (the chain changes no Learn), so are the answers
+  // without the temporal candidates.
+  EXPECT_EQ(c5.exact_off, c4.exact_off);
+  EXPECT_GE(c5.exact_on, c5.exact_off + c5.queries / 10) << "the chain found too few earlier passes";
+  EXPECT_GE(c5.exact_on, c4.exact_on + c5.queries / 10) << "the chain did no better than the newest prototype";
+  EXPECT_GE(c5.exact_on, c5.queries * 9 / 10);
+}
+
+// The chain depends on the tree and the samples only: a tree that learns the
+// same samples without any Retrieve, or with the temporal candidates off for
+// some of them, has the same state; and retrieval changes no state.
+TEST(IhdrTemporalTest, ChainIsIndependentOfRetrieve) {
+  const Walks w = MakeWalks(17, 20, 40);
+  auto a = Tree(), b = Tree();
+  ASSERT_NE(a, nullptr);
+  ASSERT_NE(b, nullptr);
+  for (size_t i = 0; i < w.x.size(); ++i) {
+    AsIhdr(a.get())->set_temporal(i % 3 != 0);
+    (void)a->Retrieve(w.x[i]);
+    ASSERT_TRUE(a->Learn(w.x[i], w.y[i]).ok());
+    ASSERT_TRUE(b->Learn(w.x[i], w.y[i]).ok());
+  }
+  EXPECT_EQ(HashOf(*a), HashOf(*b));
+  const uint64_t before = HashOf(*b);
+  std::mt19937_64 rng(3);
+  for (size_t i = 0; i < 200; ++i) {
+    std::vector<float> q = w.x[i];
+    const std::vector<float> noise = RandomVector(rng, kDim, kNoise);
+    for (uint32_t j = 0; j < kDim; ++j) q[j] += noise[j];
+    (void)b->Retrieve(q);
+  }
+  EXPECT_EQ(HashOf(*b), before) << "retrieval changed the state";
+}
+
+// Reopened mid-stream, a version-5 tree continues exactly as one never
+// closed: the chain is in the tree metadata (version 4 there).
+TEST(IhdrTemporalTest, ChainSurvivesReopen) {
+  TempDir tmp;
+  const std::string dir = tmp.sub("m");
+  const Walks w = MakeWalks(23, 30, 50);
+  auto ref = Tree();
+  ASSERT_NE(ref, nullptr);
+  const size_t half = w.x.size() / 2 + 7;
+  {
+    auto r = Tree(0, dir);
+    ASSERT_NE(r, nullptr);
+    for (size_t i = 0; i < half; ++i) {
+      ASSERT_TRUE(r->Learn(w.x[i], w.y[i]).ok());
+      ASSERT_TRUE(ref->Learn(w.x[i], w.y[i]).ok());
+    }
+    ASSERT_EQ(HashOf(*r), HashOf(*ref));
+    ASSERT_TRUE(r->Flush().ok());
+  }
+  RegressorOptions o;
+  o.kind = RegressorKind::kAny;
+  o.directory = dir;
+  auto r = OpenRegressor(o);
+  ASSERT_TRUE(r.ok()) << r.status().ToString();
+  EXPECT_EQ(HashOf(**r), HashOf(*ref));
+  std::mt19937_64 rng(5);
+  for (size_t i = half; i < w.x.size(); ++i) {
+    // A noisy replay of an earlier point: the temporal candidates answer it
+    // from the chain, which must be the same in both trees.
+    std::vector<float> q = w.x[i - half];
+    const std::vector<float> noise = RandomVector(rng, kDim, kNoise);
+    for (uint32_t j = 0; j < kDim; ++j) q[j] += noise[j];
+    const Retrieval a = (*r)->Retrieve(q), b = ref->Retrieve(q);
+    ASSERT_EQ(a.prototype, b.prototype) << i;
+    ASSERT_EQ(a.distance, b.distance) << i;
+    ASSERT_TRUE((*r)->Learn(w.x[i], w.y[i]).ok());
+    ASSERT_TRUE(ref->Learn(w.x[i], w.y[i]).ok());
+  }
+  EXPECT_EQ(HashOf(**r), HashOf(*ref));
+  ASSERT_TRUE((*r)->Flush().ok());
+  // Tree metadata version 4 (the chain) in the internal arena's header.
+  const std::string path = dir + "/internal.arena";
+  FILE* f = std::fopen(path.c_str(), "rb");
+  ASSERT_NE(f, nullptr);
+  unsigned char h[64];
+  ASSERT_EQ(std::fread(h, 1, sizeof h, f), sizeof h);
+  std::fclose(f);
+  uint32_t meta_version = 0;
+  std::memcpy(&meta_version, h + 60, 4);
+  EXPECT_EQ(meta_version, 4u);
+}
+
+// A version-4 tree keeps tree metadata version 3 and no chain, so a build of
+// its time still reads it, and it reopens with the state it was closed with.
+TEST(IhdrTemporalTest, VersionFourTreeKeepsNoChain) {
+  TempDir tmp;
+  const std::string dir = tmp.sub("v4");
+  const Walks w = MakeWalks(29, 20, 40);
+  uint64_t closed = 0;
+  {
+    auto r = Tree(4, dir);
+    ASSERT_NE(r, nullptr);
+    for (size_t i = 0; i < w.x.size(); ++i) ASSERT_TRUE(r->Learn(w.x[i], w.y[i]).ok());
+    closed = HashOf(*r);
+    ASSERT_TRUE(r->Flush().ok());
+  }
+  FILE* f = std::fopen((dir + "/internal.arena").c_str(), "rb");
+  ASSERT_NE(f, nullptr);
+  unsigned char h[64];
+  ASSERT_EQ(std::fread(h, 1, sizeof h, f), sizeof h);
+  std::fclose(f);
+  uint32_t format = 0, meta_version = 0;
+  std::memcpy(&format, h + 8, 4);
+  std::memcpy(&meta_version, h + 60, 4);
+  EXPECT_EQ(format, 4u);
+  EXPECT_EQ(meta_version, 3u);
+  RegressorOptions o;
+  o.kind = RegressorKind::kAny;
+  o.directory = dir;
+  auto r = OpenRegressor(o);
+  ASSERT_TRUE(r.ok()) << r.status().ToString();
+  EXPECT_EQ(HashOf(**r), closed);
+}
+
+}  // namespace
+}  // namespace sail::engine::ihdr
