@@ -222,10 +222,7 @@ TEST(IhdrTest, ReopenGivesIdenticalPredictions) {
     h1 = HashOf(*r);
     ASSERT_TRUE(r->Flush().ok());
   }
-  RegressorOptions o;
-  o.kind = RegressorKind::kAny;
-  o.directory = dir;
-  auto r = OpenRegressor(o);
+  auto r = testing::Reopen(dir);
   ASSERT_TRUE(r.ok()) << r.status().ToString();
   EXPECT_EQ((*r)->kind(), "ihdr");
   EXPECT_EQ(HashOf(**r), h1);

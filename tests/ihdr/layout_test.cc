@@ -151,10 +151,7 @@ TEST(IhdrLayoutTest, Version3ModelStillOpensAndKeepsItsLayout) {
     closed_hash = HashOf(*r);
     ASSERT_TRUE(r->Flush().ok());
   }
-  RegressorOptions o;
-  o.kind = RegressorKind::kAny;
-  o.directory = dir;
-  auto r = OpenRegressor(o);
+  auto r = testing::Reopen(dir);
   ASSERT_TRUE(r.ok()) << r.status().ToString();
   EXPECT_EQ(HashOf(**r), closed_hash);
   for (size_t i = 1200; i < s.x.size(); ++i) {

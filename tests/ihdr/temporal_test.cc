@@ -7,7 +7,6 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
-#include <cstring>
 #include <limits>
 #include <numeric>
 #include <random>
@@ -62,6 +61,18 @@ std::unique_ptr<Regressor> Tree(uint32_t version = 0, const std::string& dir = "
 }
 
 IhdrRegressor* AsIhdr(Regressor* r) { return dynamic_cast<IhdrRegressor*>(r); }
+
+// Arena header offsets (docs/ihdr.md "Storage formats"): format_version, and
+// the tree metadata's version word (meta starts at 56: root u32, version u32).
+constexpr long kFormatVersionAt = 8, kMetaVersionAt = 60;
+uint32_t HeaderU32(const std::string& path, long at) {
+  uint32_t v = 0;
+  FILE* f = std::fopen(path.c_str(), "rb");
+  if (f == nullptr) return 0xffffffffu;
+  if (std::fseek(f, at, SEEK_SET) != 0 || std::fread(&v, 4, 1, f) != 1) v = 0xffffffffu;
+  std::fclose(f);
+  return v;
+}
 
 double Distance(const std::vector<float>& a, const std::vector<float>& b) {
   double s = 0;
@@ -195,10 +206,7 @@ TEST(IhdrTemporalTest, ChainSurvivesReopen) {
     ASSERT_EQ(HashOf(*r), HashOf(*ref));
     ASSERT_TRUE(r->Flush().ok());
   }
-  RegressorOptions o;
-  o.kind = RegressorKind::kAny;
-  o.directory = dir;
-  auto r = OpenRegressor(o);
+  auto r = testing::Reopen(dir);
   ASSERT_TRUE(r.ok()) << r.status().ToString();
   EXPECT_EQ(HashOf(**r), HashOf(*ref));
   std::mt19937_64 rng(5);
@@ -217,15 +225,7 @@ TEST(IhdrTemporalTest, ChainSurvivesReopen) {
   EXPECT_EQ(HashOf(**r), HashOf(*ref));
   ASSERT_TRUE((*r)->Flush().ok());
   // Tree metadata version 4 (the chain) in the internal arena's header.
-  const std::string path = dir + "/internal.arena";
-  FILE* f = std::fopen(path.c_str(), "rb");
-  ASSERT_NE(f, nullptr);
-  unsigned char h[64];
-  ASSERT_EQ(std::fread(h, 1, sizeof h, f), sizeof h);
-  std::fclose(f);
-  uint32_t meta_version = 0;
-  std::memcpy(&meta_version, h + 60, 4);
-  EXPECT_EQ(meta_version, 4u);
+  EXPECT_EQ(HeaderU32(dir + "/internal.arena", kMetaVersionAt), 4u);
 }
 
 // A version-4 tree keeps tree metadata version 3 and no chain, so a build of
@@ -242,20 +242,9 @@ TEST(IhdrTemporalTest, VersionFourTreeKeepsNoChain) {
     closed = HashOf(*r);
     ASSERT_TRUE(r->Flush().ok());
   }
-  FILE* f = std::fopen((dir + "/internal.arena").c_str(), "rb");
-  ASSERT_NE(f, nullptr);
-  unsigned char h[64];
-  ASSERT_EQ(std::fread(h, 1, sizeof h, f), sizeof h);
-  std::fclose(f);
-  uint32_t format = 0, meta_version = 0;
-  std::memcpy(&format, h + 8, 4);
-  std::memcpy(&meta_version, h + 60, 4);
-  EXPECT_EQ(format, 4u);
-  EXPECT_EQ(meta_version, 3u);
-  RegressorOptions o;
-  o.kind = RegressorKind::kAny;
-  o.directory = dir;
-  auto r = OpenRegressor(o);
+  EXPECT_EQ(HeaderU32(dir + "/internal.arena", kFormatVersionAt), 4u);
+  EXPECT_EQ(HeaderU32(dir + "/internal.arena", kMetaVersionAt), 3u);
+  auto r = testing::Reopen(dir);
   ASSERT_TRUE(r.ok()) << r.status().ToString();
   EXPECT_EQ(HashOf(**r), closed);
 }

@@ -60,6 +60,15 @@ inline std::unique_ptr<Regressor> OpenForTest(RegressorKind kind, RegressorShape
   return r.ok() ? std::move(r).value() : nullptr;
 }
 
+// Reopens the model in dir, whatever its kind (the way a restarted process
+// would).
+inline StatusOr<std::unique_ptr<Regressor>> Reopen(const std::string& dir) {
+  RegressorOptions o;
+  o.kind = RegressorKind::kAny;
+  o.directory = dir;
+  return OpenRegressor(o);
+}
+
 inline uint64_t HashOf(const Regressor& r) {
   Hasher h;
   r.HashState(h);
