@@ -354,8 +354,9 @@ StatusOr<std::unique_ptr<IhdrRegressor>> IhdrRegressor::Open(FileSystem* fs, con
   if (meta.version == 0) {
     // Version 2: no migration state (and no migration can be pending).
     if (mb.size() != sizeof(TreeMeta)) return Status::Corruption(dir + ": tree metadata size mismatch");
-  } else if (meta.version == kTreeMetaVersion ||
-             (meta.version == kTreeMetaChainVersion && r->internal_->format_version() >= kTemporalFormatVersion)) {
+  } else if (meta.version == (r->chain_on_ ? kTreeMetaChainVersion : kTreeMetaVersion)) {
+    // A format-5 tree always writes version 4 (Create saves it before its
+    // first flush), an older one version 3.
     uint32_t f[4];
     if (mb.size() < sizeof(TreeMeta) + sizeof f) return Status::Corruption(dir + ": tree metadata truncated");
     std::memcpy(f, mb.data() + sizeof(TreeMeta), sizeof f);
@@ -1752,12 +1753,21 @@ StatusOr<LearnResult> IhdrRegressor::Learn(std::span<const float> x, std::span<c
   if (chain_on_) {
     // The temporal chain: the sample's match is the nearest of the search's
     // and the temporal candidates', measured before the tree changes. It
-    // depends on the tree and x only (never on Retrieve or its settings), so
-    // a Retrieve before this Learn changes no state.
+    // depends on the tree and x only, never on Retrieve or its settings, so a
+    // Retrieve before this Learn changes no state. The search's part is the
+    // nearest within δx if there is one (sound pruning finds every such
+    // prototype), else the primary leaf's nearest: the beam's nearest beyond
+    // δx depends on set_beam_pruning, which is not stored.
+    const float dx2 = config_.params.delta_x * config_.params.delta_x;
+    uint32_t m = kNoPrototype;
+    float md = std::numeric_limits<float>::infinity();
+    if (s.best != kNoPrototype && s.best_d2 <= dx2) {
+      m = s.best, md = s.best_d2;
+    } else if (s.primary_best != kNoPrototype) {
+      m = s.primary_best, md = s.primary_d2;
+    }
     uint32_t tc[kTemporalChain + 1];
     const uint32_t nt = TemporalCandidates(tc);
-    uint32_t m = s.best;
-    float md = s.best == kNoPrototype ? std::numeric_limits<float>::infinity() : s.best_d2;
     for (uint32_t j = 0; j < nt; ++j) {
       if (tc[j] == m) continue;
       ++work_.chain_reads;

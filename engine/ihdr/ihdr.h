@@ -210,6 +210,8 @@ class IhdrRegressor final : public Regressor {
   // changes no state, only what Retrieve answers); the agent sets its own.
   void set_temporal(bool on) noexcept { temporal_ = on; }
   bool temporal() const noexcept { return temporal_; }
+  // Part of format version 5: the tree metadata holds exactly this many
+  // entries, so another length needs another tree metadata version.
   static constexpr uint32_t kTemporalChain = 8;
   // Checks structural invariants (every prototype in exactly one leaf, leaf
   // back-pointers, child refs in range). For tests; O(size).

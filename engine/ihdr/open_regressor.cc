@@ -88,7 +88,7 @@ StatusOr<std::unique_ptr<Regressor>> OpenRegressor(const RegressorOptions& optio
   SAIL_RETURN_IF_ERROR(ihdr::ValidateConfig(config));
   const uint32_t version = options.format_version == 0 ? ihdr::kModelFormatVersion : options.format_version;
   if (version < 3 || version > ihdr::kModelFormatVersion) {
-    return Status::InvalidArgument("a new memory can be written as format version 3 or " +
+    return Status::InvalidArgument("a new memory can be written as format version 3 to " +
                                    std::to_string(ihdr::kModelFormatVersion) + ", not " + std::to_string(version));
   }
   if (!dir.empty()) SAIL_RETURN_IF_ERROR(fs->CreateDir(dir));

@@ -7,11 +7,15 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <limits>
 #include <numeric>
 #include <random>
 
+#include "engine/ihdr/arena.h"
+#include "engine/ihdr/file.h"
 #include "engine/ihdr/ihdr.h"
+#include "engine/ihdr/model_config.h"
 #include "engine/ihdr/open_regressor.h"
 #include "tests/ihdr/test_util.h"
 
@@ -85,6 +89,8 @@ struct ReplayCounts {
   int exact_on = 0, exact_off = 0;  // answers at the exact nearest prototype's distance
   int farther = 0;                  // temporal answer farther than the answer without it
   int nearer = 0;
+  int margin_broken = 0;            // replacements not below 0.9 × the discriminant answer's squared distance
+  int margin_one_differs = 0;       // answers that differ from the discriminant one at margin 1
 };
 
 // Pass 0 (each sample retrieved, then learned), then pass 1: the same walks
@@ -120,6 +126,9 @@ ReplayCounts Replay(Regressor& r, const Walks& w, uint64_t seed) {
       const Retrieval off = r.Retrieve(q);
       t->set_temporal(true);
       const Retrieval on = r.Retrieve(q);
+      t->set_primary_region(0, 0, 1.0);
+      const Retrieval never = r.Retrieve(q);
+      t->set_primary_region(0, 0, 0.1);
       EXPECT_TRUE(on.found());
       // An empty primary leaf answers nothing without the temporal candidates.
       if (off.found() && on.found()) {
@@ -129,6 +138,11 @@ ReplayCounts Replay(Regressor& r, const Walks& w, uint64_t seed) {
         if (std::abs(off.distance - exact) <= tol) ++c.exact_off;
         if (on.distance > off.distance) ++c.farther;
         if (on.distance < off.distance) ++c.nearer;
+        // The margin rule, as for the region and backtracking (the sqrt of
+        // Retrieval::distance rounds, hence the 1e-5).
+        const double on2 = double(on.distance) * on.distance, off2 = double(off.distance) * off.distance;
+        if (on.prototype != off.prototype && !(on2 < 0.9 * off2 * (1 + 1e-5))) ++c.margin_broken;
+        if (never.prototype != off.prototype) ++c.margin_one_differs;
       }
       EXPECT_TRUE(r.Learn(q, w.y[i]).ok());
       learned.push_back(q);
@@ -153,6 +167,8 @@ TEST(IhdrTemporalTest, ReplayedSequencesAreAnsweredFromTheirEarlierPass) {
               c5.queries, c5.exact_on, c5.exact_off, c4.exact_on, c4.exact_off, c5.nearer);
   EXPECT_EQ(c5.farther, 0) << "a temporal candidate only ever replaces the answer by a nearer one";
   EXPECT_EQ(c4.farther, 0);
+  EXPECT_EQ(c5.margin_broken, 0) << "a temporal candidate must be below 0.9 x the discriminant answer's squared distance";
+  EXPECT_EQ(c5.margin_one_differs, 0) << "margin 1 must keep the discriminant answer";
   // The trees are the same (the chain changes no Learn), so are the answers
   // without the temporal candidates.
   EXPECT_EQ(c5.exact_off, c4.exact_off);
@@ -185,6 +201,30 @@ TEST(IhdrTemporalTest, ChainIsIndependentOfRetrieve) {
     (void)b->Retrieve(q);
   }
   EXPECT_EQ(HashOf(*b), before) << "retrieval changed the state";
+}
+
+// Nor does it depend on the beam's pruning, which is not stored either (a
+// review finding: with an empty primary leaf the beam's nearest beyond δx
+// depends on it, and the chain once started from it). Clustered data at
+// δx = 0, where spawns leave empty children.
+TEST(IhdrTemporalTest, ChainIsIndependentOfBeamPruning) {
+  const testing::Stream s = testing::Clustered(41, 4000, 64, 4, 60, 0.4f);
+  IhdrParams p;
+  p.delta_x = 0.0f;
+  auto a = OpenForTest(RegressorKind::kIhdr, {64, 4, 0}, p);
+  auto b = OpenForTest(RegressorKind::kIhdr, {64, 4, 0}, p);
+  ASSERT_NE(a, nullptr);
+  ASSERT_NE(b, nullptr);
+  IhdrRegressor* tb = AsIhdr(b.get());
+  ASSERT_NE(tb, nullptr);
+  tb->set_beam_pruning(false, 1.0);
+  int differ = 0;
+  for (size_t i = 0; i < s.x.size(); ++i) {
+    ASSERT_TRUE(a->Learn(s.x[i], s.y[i]).ok());
+    ASSERT_TRUE(b->Learn(s.x[i], s.y[i]).ok());
+    if (HashOf(*a) != HashOf(*b)) ++differ;
+  }
+  EXPECT_EQ(differ, 0) << "the state depends on set_beam_pruning";
 }
 
 // Reopened mid-stream, a version-5 tree continues exactly as one never
@@ -247,6 +287,44 @@ TEST(IhdrTemporalTest, VersionFourTreeKeepsNoChain) {
   auto r = testing::Reopen(dir);
   ASSERT_TRUE(r.ok()) << r.status().ToString();
   EXPECT_EQ(HashOf(**r), closed);
+}
+
+// The chain is part of the state hash, and Open checks its ids: the stored
+// chain rewritten (with valid checksums, through the arena) to other ids
+// gives another hash, and to an id that is not a prototype, kCorruption.
+TEST(IhdrTemporalTest, StoredChainIsHashedAndChecked) {
+  TempDir tmp;
+  const std::string dir = tmp.sub("m");
+  const Walks w = MakeWalks(31, 10, 40);
+  uint64_t closed = 0, count = 0;
+  {
+    auto r = Tree(0, dir);
+    ASSERT_NE(r, nullptr);
+    for (size_t i = 0; i < w.x.size(); ++i) ASSERT_TRUE(r->Learn(w.x[i], w.y[i]).ok());
+    closed = HashOf(*r);
+    count = r->Stats().prototypes;
+    ASSERT_TRUE(r->Flush().ok());
+  }
+  // The chain is the last 8 u32 of the tree metadata (version 4).
+  auto rewrite = [&](uint32_t first) {
+    auto a = Arena::Open(DefaultFileSystem(), dir + "/" + kInternalFile, kInternalMagic, kModelFormatVersion);
+    ASSERT_TRUE(a.ok()) << a.status().ToString();
+    std::vector<std::byte> meta((*a)->meta().begin(), (*a)->meta().end());
+    ASSERT_GE(meta.size(), 32u);
+    std::memcpy(meta.data() + meta.size() - 32, &first, 4);
+    (*a)->SetMeta(meta);
+    ASSERT_TRUE((*a)->Flush().ok());
+  };
+  ASSERT_NO_FATAL_FAILURE(rewrite(3));  // the newest match is now prototype 3
+  {
+    auto r = testing::Reopen(dir);
+    ASSERT_TRUE(r.ok()) << r.status().ToString();
+    EXPECT_NE(HashOf(**r), closed) << "the chain is not in the state hash";
+  }
+  ASSERT_NO_FATAL_FAILURE(rewrite(static_cast<uint32_t>(count)));  // one past the last prototype
+  auto r = testing::Reopen(dir);
+  ASSERT_FALSE(r.ok());
+  EXPECT_EQ(r.status().code(), StatusCode::kCorruption) << r.status().ToString();
 }
 
 }  // namespace
