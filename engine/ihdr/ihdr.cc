@@ -360,7 +360,7 @@ StatusOr<std::unique_ptr<IhdrRegressor>> IhdrRegressor::Open(FileSystem* fs, con
     uint32_t f[4];
     if (mb.size() < sizeof(TreeMeta) + sizeof f) return Status::Corruption(dir + ": tree metadata truncated");
     std::memcpy(f, mb.data() + sizeof(TreeMeta), sizeof f);
-    const size_t chain = meta.version == kTreeMetaChainVersion ? sizeof r->chain_ : 0;
+    const size_t chain = r->chain_on_ ? sizeof r->chain_ : 0;
     const size_t need = sizeof(TreeMeta) + sizeof f + f[2] + 4ull * f[3] + chain;
     if (f[2] > kMaxCursor || f[3] > kMaxQueue || mb.size() != need) {
       return Status::Corruption(dir + ": tree metadata size mismatch");
@@ -395,18 +395,17 @@ StatusOr<std::unique_ptr<IhdrRegressor>> IhdrRegressor::Open(FileSystem* fs, con
 void IhdrRegressor::SaveMeta() {
   // Trees of format versions 3 and 4 keep tree metadata version 3 (a build of
   // their time must still read them), and have no chain.
-  const bool chain = chain_on_;
-  const TreeMeta meta{root_, chain ? kTreeMetaChainVersion : kTreeMetaVersion, samples_};
+  const TreeMeta meta{root_, chain_on_ ? kTreeMetaChainVersion : kTreeMetaVersion, samples_};
   const uint32_t f[4] = {active_, shadow_, static_cast<uint32_t>(cursor_.size()),
                          static_cast<uint32_t>(queue_.size())};
   const size_t base = sizeof meta + sizeof f + cursor_.size() + 4 * queue_.size();
-  meta_buf_.resize(base + (chain ? sizeof chain_ : 0));
+  meta_buf_.resize(base + (chain_on_ ? sizeof chain_ : 0));
   std::byte* at = meta_buf_.data();
   std::memcpy(at, &meta, sizeof meta);
   std::memcpy(at + sizeof meta, f, sizeof f);
   if (!cursor_.empty()) std::memcpy(at + sizeof meta + sizeof f, cursor_.data(), cursor_.size());
   if (!queue_.empty()) std::memcpy(at + sizeof meta + sizeof f + cursor_.size(), queue_.data(), 4 * queue_.size());
-  if (chain) std::memcpy(at + base, chain_, sizeof chain_);
+  if (chain_on_) std::memcpy(at + base, chain_, sizeof chain_);
   internal_->SetMeta(meta_buf_);
   if (internal_->format_version() < 3) {
     // An opened version-2 tree now carries version-3 metadata (its node
@@ -1003,6 +1002,9 @@ Retrieval IhdrRegressor::Retrieve(std::span<const float> x) {
     // distances, and a list requests all its leaves' rows at once instead of
     // one leaf's dependent reads after another's.
     const uint32_t discriminant = id;
+    // A later step's bound: the margin's, tightened to the answer once an
+    // earlier step replaced the discriminant one.
+    auto next_bound = [&] { return id == discriminant ? margin_bound : std::min(margin_bound, d2); };
     scan_ids_.clear();
     int32_t top = s.primary;
     for (uint32_t l = 0; top >= 0 && l < region_levels_ && entries_[top].parent >= 0; ++l) top = entries_[top].parent;
@@ -1040,16 +1042,15 @@ Retrieval IhdrRegressor::Retrieve(std::span<const float> x) {
     if (backtrack_leaves_ > 0 && s.primary >= 0) Backtrack(x.data(), s);
     float bound = margin_bound;
     ScanForNearer(scan_ids_.data(), in_region, x.data(), bound, id, d2);
-    bound = id == discriminant ? margin_bound : std::min(margin_bound, d2);
+    bound = next_bound();
     ScanForNearer(scan_ids_.data() + in_region, static_cast<uint32_t>(scan_ids_.size()) - in_region, x.data(), bound,
                   id, d2);
     if (temporal_) {
-      // The temporal candidates, under the same margin rule: tightened to the
-      // answer once the region or backtracking replaced the discriminant one.
+      // The temporal candidates, under the same margin rule.
       uint32_t tc[kTemporalChain + 1];
       const uint32_t nt = TemporalCandidates(tc);
       work_.temporal_reads += nt;
-      bound = id == discriminant ? margin_bound : std::min(margin_bound, d2);
+      bound = next_bound();
       ScanForNearer(tc, nt, x.data(), bound, id, d2);
     }
   }

@@ -195,8 +195,8 @@ class IhdrRegressor final : public Regressor {
   uint64_t row_sketch_bytes() const noexcept { return sketch_->bytes(); }
   uint32_t backtrack() const noexcept { return backtrack_leaves_; }
   // The temporal chain (docs/ihdr.md "Session 19"). Every Learn records the
-  // sample's match: the nearest of the search's nearest and the temporal
-  // candidates, which are the newest prototype and, for each of the last
+  // sample's match: the nearest of the search's part (the nearest within δx,
+  // else the primary leaf's nearest) and the temporal candidates, which are the newest prototype and, for each of the last
   // kTemporalChain matches, the prototype created k + 1 prototypes after the
   // match of k samples ago (what followed it when it was learned). That chain
   // is state: hashed, and persisted in the tree metadata of format version 5.
@@ -257,7 +257,7 @@ class IhdrRegressor final : public Regressor {
   void Backtrack(const float* x, const SearchResult& s);
   // Scans the rows of prototypes ids[0..m) for one strictly nearer than
   // bound (squared); each one found becomes the answer (id, d2) and the new
-  // bound. Shared by the region and backtracking.
+  // bound. Shared by the region, backtracking and the temporal candidates.
   // Rows that the row sketch proves farther than the bound are skipped unread
   // (the same answer). REQUIRES: the sketch's query is x's (CachedSearch).
   void ScanForNearer(const uint32_t* ids, uint32_t m, const float* x, float& bound, uint32_t& id, float& d2);
