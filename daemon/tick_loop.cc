@@ -179,6 +179,7 @@ nlohmann::json TickLoop::BuildStatus() {
       {"rss_bytes", ResidentBytes()},
       {"ticks_run", ticks_run_},
       {"tick_errors", tick_errors_},
+      {"tick_error", tick_error_},
       {"inputs_applied", inputs_applied_},
       {"duplicates", duplicates_},
       {"idempotency_keys", keys_.size()},
@@ -399,10 +400,10 @@ void TickLoop::ApplyDurable(Input& in) {
   }
 }
 
-size_t TickLoop::TakeHop(float* out) {
+size_t TickLoop::PeekHop(float* out) const {
   size_t got = 0;
-  while (got < static_cast<size_t>(engine::kHopSamples) && !segments_.empty()) {
-    Segment& s = segments_.front();
+  for (auto it = segments_.begin(); got < static_cast<size_t>(engine::kHopSamples) && it != segments_.end(); ++it) {
+    const Segment& s = *it;
     const size_t want = static_cast<size_t>(engine::kHopSamples) - got;
     const size_t n = static_cast<size_t>(std::min<uint64_t>(want, s.remaining()));
     if (s.data.empty()) {
@@ -410,16 +411,25 @@ size_t TickLoop::TakeHop(float* out) {
     } else {
       std::copy(s.data.begin() + static_cast<std::ptrdiff_t>(s.pos),
                 s.data.begin() + static_cast<std::ptrdiff_t>(s.pos + n), out + got);
-      backlog_.fetch_sub(n);
     }
-    s.pos += n;
     got += n;
+  }
+  std::fill(out + got, out + engine::kHopSamples, 0.0f);
+  return got;
+}
+
+void TickLoop::ConsumeHop(size_t got) {
+  size_t left = got;
+  while (left > 0 && !segments_.empty()) {
+    Segment& s = segments_.front();
+    const size_t n = static_cast<size_t>(std::min<uint64_t>(left, s.remaining()));
+    if (!s.data.empty()) backlog_.fetch_sub(n);
+    s.pos += n;
+    left -= n;
     if (s.remaining() == 0) segments_.pop_front();
   }
   buffered_ -= got;
   audio_out_ += got;
-  std::fill(out + got, out + engine::kHopSamples, 0.0f);
-  return got;
 }
 
 void TickLoop::EndSilenceIfIdle(int executed) {
@@ -447,11 +457,11 @@ void TickLoop::EndSilenceIfIdle(int executed) {
   }
 }
 
-void TickLoop::RunTick(int64_t lateness_us) {
+bool TickLoop::RunTick(int64_t lateness_us) {
   const auto start = Clock::now();
   const int64_t cpu0 = ThreadCpuUs();
   const uint64_t tick_index = agent_->tick();
-  TakeHop(hop_.data());
+  const size_t got = PeekHop(hop_.data());
   engine::TickInput in;
   in.audio = hop_;
   in.imposed_action = imposed_left_ > 0 ? imposed_action_ : 0;
@@ -459,17 +469,26 @@ void TickLoop::RunTick(int64_t lateness_us) {
   in.effector_sensors = arm_.executed();
   engine::TickTelemetry tel;
   Status s = agent_->Tick(in, &tel);
-  TelemetryRecord rec;
   if (!s.ok()) {
+    // Refused before anything changed (a tree cannot grow, engine/agent/
+    // agent.h): the hop stays buffered and nothing else moves, so the tick is
+    // run again at the next try and the live state stays the journal's.
     ++tick_errors_;
+    if (tick_error_.empty()) ++status_version_;
+    tick_error_ = s.ToString();
     if (tick_errors_ <= 10 || tick_errors_ % 1000 == 0) {
       spdlog::error("tick {}: agent refused the tick ({} errors so far): {}", agent_->tick(),
                     tick_errors_, s.ToString());
     }
-    tel = engine::TickTelemetry{};
-    tel.tick = agent_->tick();
+    return false;
   }
-  const int executed = arm_.Step(s.ok() ? tel.executed_action : 0);
+  if (!tick_error_.empty()) {
+    tick_error_.clear();
+    ++status_version_;
+  }
+  ConsumeHop(got);
+  TelemetryRecord rec;
+  const int executed = arm_.Step(tel.executed_action);
   for (PendingAudio& p : pending_audio_) {
     if (p.want_executed && tick_index >= p.first_tick) p.executed.push_back(tel.executed_action);
   }
@@ -518,6 +537,7 @@ void TickLoop::RunTick(int64_t lateness_us) {
   if (on_tick_) on_tick_();
   last_ring_us_ = ToUs(p1 - p0);
   last_publish_us_ = ToUs(Clock::now() - p0);
+  return true;
 }
 
 TickLoop::Usage TickLoop::ThreadUsage() {
@@ -635,7 +655,7 @@ Status TickLoop::Replay(const storage::Journal& journal, uint64_t after_seq, uin
     }
     while (agent_->tick() < until) {
       const uint64_t before = agent_->tick();
-      RunTick(0);
+      if (!RunTick(0)) return Status::IOError("replay: the agent refused tick " + std::to_string(before) + ": " + tick_error_);
       FireAudioCompletions(false);
       if (agent_->tick() == before) return Status::Internal("replay: the agent did not advance at tick " + std::to_string(before));
     }
@@ -649,7 +669,7 @@ Status TickLoop::Replay(const storage::Journal& journal, uint64_t after_seq, uin
       Apply(d.input);
       if (stepped) {
         while (buffered_ >= static_cast<uint64_t>(engine::kHopSamples)) {
-          RunTick(0);
+          if (!RunTick(0)) return Status::IOError("replay: the agent refused tick " + std::to_string(agent_->tick()) + ": " + tick_error_);
           FireAudioCompletions(false);
         }
         FireAudioCompletions(true);
@@ -784,7 +804,16 @@ void TickLoop::Run() {
       for (size_t i = 0; i < batch.size(); ++i) {
         Apply(batch[i]);
         while (buffered_ >= static_cast<uint64_t>(engine::kHopSamples)) {
-          RunTick(0);
+          if (!RunTick(0)) {
+            // The trees cannot grow: retry until they can. The next input
+            // waits (unjournaled), because stepped mode runs an input's hops
+            // before the next input applies, and a replay does the same.
+            heartbeat_ns_.store(Clock::now().time_since_epoch().count());
+            AnswerQueries();
+            if (stop_requested()) break;
+            std::this_thread::sleep_for(kRefusedTickRetry);
+            continue;
+          }
           FireAudioCompletions(false);
           if ((ticks_run_ & 15) == 0) {
             heartbeat_ns_.store(Clock::now().time_since_epoch().count());
@@ -811,7 +840,7 @@ void TickLoop::Run() {
   // durable). Then nothing more is applied: fail what is waiting, then flush.
   if (inflight_) {
     while (agent_->tick() < inflight_->tick) {
-      RunTick(0);
+      if (!RunTick(0)) break;  // the trees cannot grow: the journal keeps the batch
       FireAudioCompletions(false);
     }
     FinishRealtimeInput(false);

@@ -145,6 +145,9 @@ class TickLoop {
   // REQUIRES: before Start(); called at most once.
   void AttachJournal(storage::Journal* journal) noexcept { journal_ = journal; }
   static constexpr uint64_t kIdleRecordTicks = 6;  // ~109 ms
+  // Stepped mode: how often a tick the agent refused (its trees cannot grow)
+  // is tried again; status, watch and the queries keep being answered.
+  static constexpr std::chrono::milliseconds kRefusedTickRetry{10};
   // Realtime with a journal: inputs taken at tick t are journaled (one
   // AppendBatch: all or none) for tick t + kJournalLeadTicks and applied
   // there (~54 ms later). The append and its fdatasync run on a helper thread
@@ -292,8 +295,15 @@ class TickLoop {
   // Realtime, between ticks with no batch in flight: the controls that may
   // run, then the next inputs.
   void PumpRealtime();
-  void RunTick(int64_t lateness_us);
-  size_t TakeHop(float* out);  // fills up to kHopSamples from the buffer
+  // Runs one tick. False when the agent refused it (its trees cannot grow:
+  // state unchanged): then nothing is consumed or moved either (the hop stays
+  // buffered, the arm, the imposed action and the reward wait), so the same
+  // tick runs at the next try, as a replay of the journal runs it.
+  bool RunTick(int64_t lateness_us);
+  // Copies the next hop (up to kHopSamples samples from the buffer, zero
+  // padded) without consuming it; returns how many came from the buffer.
+  size_t PeekHop(float* out) const;
+  void ConsumeHop(size_t got);  // consumes what PeekHop returned
   // After a tick with executed action `executed`: cut the front "until idle"
   // silence short if this tick ended the arm's movement.
   void EndSilenceIfIdle(int executed);
@@ -429,6 +439,7 @@ class TickLoop {
   uint64_t deadline_misses_ = 0;
   uint64_t ticks_skipped_ = 0;
   uint64_t tick_errors_ = 0;
+  std::string tick_error_;  // why the last tick was refused; empty once one runs
   uint64_t inputs_applied_ = 0;
   uint64_t duplicates_ = 0;
   std::chrono::steady_clock::time_point t0_;

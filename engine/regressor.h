@@ -15,7 +15,12 @@
 // Thread-safety: not thread-safe. One thread (the agent's tick loop) owns a
 // regressor; readers elsewhere must go through the owner.
 // Failure: Learn() fails only if storage cannot grow (kNoSpace / kIOError); the
-// memory is then unchanged. Retrieve() never fails.
+// memory is then unchanged (HashState is equal), because every Learn() first
+// makes room for what it may append (PrepareLearn) and changes nothing when
+// that fails. The one exception is an IHDR Learn() that restructures more of
+// the tree than its headroom and then meets a full disk (docs/ihdr.md,
+// "Storage failures"); it is counted (IhdrRegressor::unreserved_growths()).
+// Retrieve() never fails.
 #ifndef SAIL_ENGINE_REGRESSOR_H_
 #define SAIL_ENGINE_REGRESSOR_H_
 
@@ -82,6 +87,13 @@ class Regressor {
   // updates the nearest one (x̄ and ȳ together, amnesic average).
   // REQUIRES: sizes match shape(), all finite.
   virtual StatusOr<LearnResult> Learn(std::span<const float> x, std::span<const float> y) = 0;
+
+  // Makes room for the next Learn() (Learn() does this itself first), so that
+  // a caller that changes several memories as one step, as the agent's tick
+  // does, can find out that storage cannot grow before it changes any of
+  // them. Failure (kNoSpace / kIOError): nothing changes (HashState is equal;
+  // the backing files may have grown).
+  virtual Status PrepareLearn() = 0;
 
   // The payload of a prototype, rewritable in place.
   // REQUIRES: prototype < Stats().prototypes.

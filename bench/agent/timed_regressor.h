@@ -37,6 +37,13 @@ class TimedRegressor final : public Regressor {
     t_->learn_ns += std::chrono::duration<double, std::nano>(Clock::now() - t0).count();
     return r;
   }
+  // Counted as learning time: the agent prepares every tree before it learns.
+  Status PrepareLearn() override {
+    const auto t0 = Clock::now();
+    Status s = r_->PrepareLearn();
+    t_->learn_ns += std::chrono::duration<double, std::nano>(Clock::now() - t0).count();
+    return s;
+  }
   std::span<std::byte> Payload(uint32_t p) override { return r_->Payload(p); }
   std::span<const float> XMean(uint32_t p) const override { return r_->XMean(p); }
   std::span<const float> YMean(uint32_t p) const override { return r_->YMean(p); }

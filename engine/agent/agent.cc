@@ -121,8 +121,9 @@ class AgentImpl final : public Agent {
     }
     if (in.reward < -1 || in.reward > 1) return Status::InvalidArgument("reward must be -1, 0 or +1");
 
-    // Everything is valid: the front end advances now (see agent.h for what a
-    // storage failure after this point leaves behind).
+    // Everything is valid, and the trees have room for this tick (a full disk
+    // refuses it here, before anything changes): the front end advances now.
+    SAIL_RETURN_IF_ERROR(core_->PrepareTick());
     frames_.clear();
     mfcc_.Push(in.audio, &frames_);
     if (!frames_.empty()) {

@@ -8,9 +8,11 @@
 // the same initial state gives bit-identical state (StateHash()).
 // Failure: Tick() returns kInvalidArgument for malformed input, and the state
 // is then unchanged (bit for bit: StateHash() is equal). When a tree's storage
-// cannot grow (kNoSpace/kIOError) the front end, attention and the trees
-// learned before the failing one have advanced; the agent stays usable (the
-// next tick proceeds normally) but that tick's learning is incomplete.
+// cannot grow (kNoSpace/kIOError) the tick is refused before anything changes
+// (every tree is prepared first, Regressor::PrepareLearn): the state is
+// unchanged, tick() does not advance, and the same tick can be run again once
+// there is room. (Only an IHDR Learn that restructures more than its headroom
+// could still fail midway: engine/regressor.h.)
 #ifndef SAIL_ENGINE_AGENT_AGENT_H_
 #define SAIL_ENGINE_AGENT_AGENT_H_
 

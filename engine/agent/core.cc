@@ -156,6 +156,13 @@ void TwoLevelCore::MaskOlderActionRuns(std::span<const float> ctx) {
   }
 }
 
+Status TwoLevelCore::PrepareTick() {
+  if (frozen_) return Status::Ok();
+  SAIL_RETURN_IF_ERROR(l1_->PrepareLearn());
+  if (l2_ != nullptr) SAIL_RETURN_IF_ERROR(l2_->PrepareLearn());
+  return Status::Ok();
+}
+
 Status TwoLevelCore::Tick(const CoreInput& in, CoreTelemetry* out) {
   // Validate everything before touching any state.
   if (in.audio.size() != static_cast<size_t>(audio::ContextLayout::kMfcc)) {
@@ -181,6 +188,8 @@ Status TwoLevelCore::Tick(const CoreInput& in, CoreTelemetry* out) {
     return Status::InvalidArgument("imposed action must be in [0, " + std::to_string(k_) + "]");
   }
   if (in.reward < -1 || in.reward > 1) return Status::InvalidArgument("reward must be -1, 0 or +1");
+  // Storage next: a tree that cannot grow refuses the tick before it changes.
+  SAIL_RETURN_IF_ERROR(PrepareTick());
 
   const ContextParams& cp = params_.context;
   // 1. What the arm executed last tick.

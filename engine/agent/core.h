@@ -97,8 +97,14 @@ class TwoLevelCore {
                                                         const RegressorFactory& factory);
 
   // Runs one tick. kInvalidArgument (state unchanged) for malformed input;
-  // kNoSpace/kIOError if a tree cannot grow.
+  // kNoSpace/kIOError (state unchanged: PrepareTick() fails first) if a tree
+  // cannot grow.
   Status Tick(const CoreInput& in, CoreTelemetry* out);
+  // Makes room in every tree for one tick's learning (nothing when frozen),
+  // so that a caller with state of its own (the agent's front end) can find
+  // out that storage cannot grow before it changes anything. Tick() calls it
+  // too. Failure (kNoSpace/kIOError): nothing changes.
+  Status PrepareTick();
 
   // Freeze: recall and behaviour go on, no tree, payload or PUQ changes.
   // Unfreezing forgets the PUQs (their time chains were broken).

@@ -304,6 +304,12 @@ void Lbe::Sweep() {
   }
 }
 
+Status Lbe::PrepareLearn() {
+  if (rtree_ != nullptr) SAIL_RETURN_IF_ERROR(rtree_->PrepareLearn());
+  if (ptree_ != nullptr) SAIL_RETURN_IF_ERROR(ptree_->PrepareLearn());
+  return Status::Ok();
+}
+
 Status Lbe::Learn(const LbeLearnInput& in) {
   // The deferred write: the entry learned last tick is primed with this input.
   PrimedEntry e(nullptr, layout_);

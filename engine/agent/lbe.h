@@ -82,8 +82,13 @@ class Lbe {
   // REQUIRES: no Learn() since that Recall().
   float PValueNearest(const LbeRecall& rec, std::span<const float> action);
 
-  // Learns the tick (see LbeLearnInput). Fails only if a tree cannot grow; the
-  // tick is then partly applied to the other tree (documented in docs/agent.md).
+  // Makes room in both trees for this tick's Learn (Regressor::PrepareLearn).
+  // Failure (kNoSpace/kIOError): nothing changes.
+  Status PrepareLearn();
+  // Learns the tick (see LbeLearnInput). Fails only if a tree cannot grow,
+  // which after a successful PrepareLearn() does not happen (but for the
+  // residual case of engine/regressor.h); a failure then leaves the tick
+  // partly applied to the other tree.
   Status Learn(const LbeLearnInput& in);
 
   // Forgets the PUQ and the pending deferred writes (after a frozen spell the

@@ -148,8 +148,13 @@ Status Arena::MapCapacity(uint64_t capacity) {
   const uint64_t bytes = RoundUp(capacity * stride_, kPage);
   if (fd_ >= 0) {
     SAIL_ASSIGN_OR_RETURN(uint64_t file_size, fs_->Size(fd_));
-    if (file_size < kArenaHeaderBytes + bytes) {
-      SAIL_RETURN_IF_ERROR(fs_->Ftruncate(fd_, kArenaHeaderBytes + bytes));
+    const uint64_t need = kArenaHeaderBytes + bytes;
+    // A growth allocates even when the file is long enough already: one whose
+    // allocation failed (a full disk) left it long but sparse, and a write to
+    // a hole through the mapping on a full disk is a SIGBUS. Never shortened
+    // (the file may be longer than its mapping).
+    if (file_size < need || (base_ != nullptr && bytes > mapped_)) {
+      SAIL_RETURN_IF_ERROR(fs_->Ftruncate(fd_, std::max(file_size, need)));
     }
   }
   if (base_ == nullptr) {
@@ -160,7 +165,11 @@ Status Arena::MapCapacity(uint64_t capacity) {
     base_ = static_cast<std::byte*>(p);
   }
   mapped_ = bytes;
-  capacity_ = bytes / stride_;
+  // Whole chunks only (the page rounding may leave room for a few records
+  // more): the header stores this capacity, and a reopen maps it again, so it
+  // must round to the same bytes, or the reopen would lengthen the file (and
+  // a restored file would no longer equal its snapshot).
+  capacity_ = bytes / stride_ / records_per_chunk_ * records_per_chunk_;
   GrowBitmaps();
   return Status::Ok();
 }
@@ -170,11 +179,20 @@ Status Arena::Reserve(uint64_t n) {
   return MapCapacity(n);
 }
 
+uint64_t Arena::GrowthStep() const noexcept {
+  return std::clamp<uint64_t>(capacity_ / 2, records_per_chunk_,
+                              std::max<uint64_t>(records_per_chunk_, kMaxGrowthBytes / stride_));
+}
+
+Status Arena::ReserveAhead(uint64_t n) {
+  if (capacity_ - count_ >= n) return Status::Ok();
+  return MapCapacity(std::max(count_ + n, capacity_ + GrowthStep()));
+}
+
 StatusOr<uint64_t> Arena::Append() {
   if (count_ == capacity_) {
-    const uint64_t step = std::clamp<uint64_t>(capacity_ / 2, records_per_chunk_,
-                                               std::max<uint64_t>(records_per_chunk_, kMaxGrowthBytes / stride_));
-    SAIL_RETURN_IF_ERROR(MapCapacity(capacity_ + step));
+    SAIL_RETURN_IF_ERROR(MapCapacity(capacity_ + GrowthStep()));
+    ++append_growths_;
   }
   const uint64_t i = count_++;
   std::memset(mutable_record(i), 0, stride_);

@@ -85,6 +85,15 @@ class Arena {
   StatusOr<uint64_t> Append();
   // Makes room for at least n records without remapping until then.
   Status Reserve(uint64_t n);
+  // Makes room for n more records beyond size(), growing by Append()'s policy
+  // (so a caller that reserves before every change grows the file as often as
+  // Append alone would). Until n more records are appended, Append() neither
+  // fails nor remaps. Failure (kNoSpace/kIOError): the records, size() and
+  // the mapping are unchanged.
+  Status ReserveAhead(uint64_t n);
+  // Append()s that had to grow the mapping themselves (each such growth can
+  // fail or remap); for tests and benchmarks of the reserve-first rule.
+  uint64_t append_growths() const noexcept { return append_growths_; }
 
   // Relabels the file's versions (written at the next Flush()), for an owner
   // that upgrades an older file it opened by writing the newer layout.
@@ -120,6 +129,7 @@ class Arena {
  private:
   Arena(FileSystem* fs, std::string path) : fs_(fs), path_(std::move(path)) {}
   Status MapCapacity(uint64_t capacity);
+  uint64_t GrowthStep() const noexcept;
   Status WriteHeader();
   uint64_t ChunkChecksum(uint64_t c) const noexcept;
   // Recomputes the checksum of every stale chunk below chunk_count() and
@@ -138,6 +148,7 @@ class Arena {
   uint64_t capacity_ = 0;
   std::byte* base_ = nullptr;
   uint64_t mapped_ = 0;
+  uint64_t append_growths_ = 0;
   std::vector<std::byte> meta_;
   // sums_ (and the stale bits saying which entries are out of date) are a
   // cache of the records' content, refreshed by the const HashContent().

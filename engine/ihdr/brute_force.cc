@@ -39,6 +39,7 @@ Retrieval BruteForceRegressor::Retrieve(std::span<const float> x) {
 }
 
 StatusOr<LearnResult> BruteForceRegressor::Learn(std::span<const float> x, std::span<const float> y) {
+  SAIL_RETURN_IF_ERROR(PrepareLearn());
   auto [id, d2] = Nearest(x);
   LearnResult out;
   const float d = std::sqrt(d2);

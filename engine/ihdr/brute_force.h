@@ -29,6 +29,8 @@ class BruteForceRegressor final : public Regressor {
   std::string_view kind() const noexcept override { return "nn"; }
   Retrieval Retrieve(std::span<const float> x) override;
   StatusOr<LearnResult> Learn(std::span<const float> x, std::span<const float> y) override;
+  // Room for one more prototype.
+  Status PrepareLearn() override { return store_->arena().ReserveAhead(1); }
   std::span<std::byte> Payload(uint32_t prototype) override { return store_->payload(prototype); }
   std::span<const float> XMean(uint32_t prototype) const override {
     return {store_->x(prototype), config_.shape.x_dim};

@@ -43,6 +43,12 @@ constexpr uint32_t kDriftE = 1, kDriftG = 2;
 constexpr uint32_t kRegionLevels = 1;
 constexpr uint32_t kRegionBudget = 192;
 constexpr double kRegionMargin = 0.1;
+// What PrepareLearn reserves in the node and leaf arenas before every Learn:
+// at most 16 node and 58 leaf records were appended by one Learn on the
+// streams of the benchmark and item 2 (2,020,400 Learns, docs/ihdr.md
+// "Storage failures"), so about 4x that.
+constexpr uint64_t kLearnHeadroomNodes = 64;
+constexpr uint64_t kLearnHeadroomLeaves = 256;
 // Retrieve's priority backtracking (session 13, docs/ihdr.md "Session 13"):
 // leaves scanned beyond the region, by the smallest summed SDNLL gap.
 constexpr uint32_t kBacktrackLeaves = 4;
@@ -1745,7 +1751,21 @@ StatusOr<uint32_t> IhdrRegressor::Spawn(uint32_t leaf, uint32_t parent_node, uin
   return node;
 }
 
+Status IhdrRegressor::PrepareLearn() {
+  SAIL_RETURN_IF_ERROR(store_->arena().ReserveAhead(1));
+  if (owners_) SAIL_RETURN_IF_ERROR(owners_->ReserveAhead(1));
+  SAIL_RETURN_IF_ERROR(internal_->ReserveAhead(kLearnHeadroomNodes));
+  return leaves_->ReserveAhead(kLearnHeadroomLeaves);
+}
+
+uint64_t IhdrRegressor::unreserved_growths() const noexcept {
+  return store_->arena().append_growths() + internal_->append_growths() + leaves_->append_growths() +
+         (owners_ ? owners_->append_growths() : 0);
+}
+
 StatusOr<LearnResult> IhdrRegressor::Learn(std::span<const float> x, std::span<const float> y) {
+  // Storage first: a full disk fails the Learn here, before anything changes.
+  SAIL_RETURN_IF_ERROR(PrepareLearn());
   SearchResult s;
   // The agent retrieves x and then learns x: the search (and the scratch it
   // leaves in entries_/xp_) is reused when nothing changed in between.

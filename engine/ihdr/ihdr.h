@@ -88,6 +88,15 @@ class IhdrRegressor final : public Regressor {
   std::string_view kind() const noexcept override { return "ihdr"; }
   Retrieval Retrieve(std::span<const float> x) override;
   StatusOr<LearnResult> Learn(std::span<const float> x, std::span<const float> y) override;
+  // Room in every arena for one Learn: a prototype, its owner entry,
+  // kLearnHeadroomNodes node records and kLearnHeadroomLeaves leaf records
+  // (ihdr.cc; about 4x the most one Learn was measured to append).
+  Status PrepareLearn() override;
+  // Appends that had to grow an arena during a Learn, i.e. Learns that
+  // restructured more than the headroom; such a Learn can still fail midway
+  // on a full disk. 0 on every stream measured (docs/ihdr.md "Storage
+  // failures"). Not state.
+  uint64_t unreserved_growths() const noexcept;
   std::span<std::byte> Payload(uint32_t prototype) override { return store_->payload(prototype); }
   std::span<const float> XMean(uint32_t prototype) const override {
     return {store_->x(prototype), config_.shape.x_dim};

@@ -9,6 +9,8 @@
 
 #include <gtest/gtest.h>
 
+#include "tests/ihdr/full_disk_fs.h"
+
 namespace sail::engine {
 namespace {
 
@@ -178,6 +180,60 @@ TEST(AgentTest, MemoryDirectoryKeepsTheTrees) {
   other.effectors = 4;
   EXPECT_FALSE(Agent::Open(other).ok());
   std::filesystem::remove_all(dir);
+}
+
+
+// A full disk refuses the tick before anything changes (agent.h): the state
+// hash and tick() stay, and the same input run again once there is room gives
+// the agent that never saw the fault. Real tree files, whose growth fails on
+// demand.
+TEST(AgentTest, FullDiskRefusesTheTickAndChangesNothing) {
+  const std::filesystem::path base = std::filesystem::path(::testing::TempDir()) / "sail_agent_full_disk_test";
+  std::filesystem::remove_all(base);
+  AgentConfig rc = Config(false);
+  rc.memory_dir = (base / "ref").string();
+  ihdr::testing::FullDiskFs fs;
+  AgentConfig fc = rc;
+  fc.memory_dir = (base / "faulty").string();
+  fc.fs = &fs;
+  auto ref = Agent::Open(rc);
+  auto agent = Agent::Open(fc);
+  ASSERT_TRUE(ref.ok()) << ref.status().ToString();
+  ASSERT_TRUE(agent.ok()) << agent.status().ToString();
+  Agent& a = *agent.value();
+  int refused = 0;
+  auto tick = [&](const std::vector<float>& hop, int imposed, int reward) {
+    TickInput in;
+    in.audio = hop;
+    in.imposed_action = imposed;
+    in.reward = reward;
+    TickTelemetry want, got;
+    ASSERT_TRUE(ref.value()->Tick(in, &want).ok());
+    const uint64_t h = a.StateHash(), t = a.tick();
+    fs.armed = true;
+    Status st = a.Tick(in, &got);
+    fs.armed = false;
+    if (!st.ok()) {
+      ++refused;
+      ASSERT_EQ(st.code(), StatusCode::kNoSpace) << st.ToString();
+      ASSERT_EQ(a.StateHash(), h) << "a refused tick changed the state at tick " << t;
+      ASSERT_EQ(a.tick(), t);
+      st = a.Tick(in, &got);
+      ASSERT_TRUE(st.ok()) << st.ToString();
+    }
+    ASSERT_EQ(got.executed_action, want.executed_action) << "tick " << t;
+  };
+  for (int r = 0; r < 3; ++r) {
+    for (auto& h : Hops(440, 25, 70 + 10 * r)) tick(h, 0, 0);
+    for (auto& h : Hops(0, 20, 71 + 10 * r)) tick(h, 1, r == 2 ? 1 : 0);
+    for (auto& h : Hops(0, 150, 72 + 10 * r)) tick(h, 0, 0);
+  }
+  EXPECT_EQ(a.StateHash(), ref.value()->StateHash());
+  EXPECT_EQ(a.tick(), ref.value()->tick());
+  // Every growth of the three trees' files was refused once.
+  EXPECT_GE(refused, 3);
+  agent.value().reset();
+  std::filesystem::remove_all(base);
 }
 
 }  // namespace

@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include <cerrno>
+#include <chrono>
 #include <cmath>
 #include <filesystem>
 #include <future>
@@ -17,6 +18,7 @@
 #include "tests/daemon/tick_loop_util.h"
 #include "engine/agent/agent.h"
 #include "storage/journal.h"
+#include "tests/ihdr/full_disk_fs.h"
 #include "util/env.h"
 
 namespace sail::daemon {
@@ -174,6 +176,73 @@ TEST(TickLoopJournalTest, InputsThatCannotBePersistedAreRefusedUntilTheDiskRecov
   replay->Start();
   EXPECT_EQ(StatusOf(*replay)["state_hash"], want["state_hash"]);
   EXPECT_EQ(StatusOf(*replay)["tick"], want["tick"]);
+  (void)replay->Stop();
+  std::filesystem::remove_all(dir);
+}
+
+// The live trees cannot grow (a full disk under DIR/live): the agent refuses
+// the tick before anything changes (engine/agent/agent.h), and the loop
+// consumes nothing either (the hop stays buffered, tick_error says why), so
+// the tick runs once there is room, and both the live state and a replay of
+// the journal equal a loop that never failed.
+TEST(TickLoopJournalTest, TicksTheTreesCannotGrowForRunLaterAndReplayTheSame) {
+  const std::string dir = TempDir("sail_tick_loop_full_trees");
+  std::filesystem::create_directories(dir);
+  auto journal = storage::Journal::Open(Env::Default(), dir + "/journal");
+  ASSERT_TRUE(journal.ok()) << journal.status().ToString();
+  engine::ihdr::testing::FullDiskFs fs;
+  engine::AgentConfig cfg;
+  cfg.effectors = 3;
+  cfg.memory_dir = dir + "/live";
+  cfg.fs = &fs;
+  auto agent = engine::Agent::Open(cfg);
+  ASSERT_TRUE(agent.ok()) << agent.status().ToString();
+  TickLoopConfig tc;
+  tc.clock = ClockMode::kStepped;
+  tc.rt_priority = 0;
+  TickLoop loop(std::move(agent).value(), tc);
+  loop.AttachJournal(journal.value().get());
+  loop.Start();
+  std::vector<Input> s = Session();
+  // The first tick already needs the trees' files to grow: every tick of the
+  // tone is refused, and its reply waits.
+  fs.armed = true;
+  auto p = std::make_shared<std::promise<InputResult>>();
+  std::future<InputResult> tone = p->get_future();
+  s[0].done = [p](InputResult r) { p->set_value(std::move(r)); };
+  loop.Submit(std::move(s[0]));
+  nlohmann::json during = StatusOf(loop);
+  for (int i = 0; i < 100000 && during["tick_errors"].get<uint64_t>() == 0; ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(1));
+    during = StatusOf(loop);
+  }
+  ASSERT_GT(during["tick_errors"].get<uint64_t>(), 0u);
+  EXPECT_EQ(during["tick"], 0u);
+  EXPECT_NE(during["tick_error"].get<std::string>().find("NoSpace"), std::string::npos) << during.dump();
+  EXPECT_GT(during["buffered_samples"].get<uint64_t>(), 0u);
+  EXPECT_EQ(journal.value()->last_seq(), 1u);  // acknowledged as durable
+  // Room again: the next input runs the tone's ticks first, then its own.
+  fs.armed = false;
+  for (size_t i = 1; i < s.size(); ++i) ASSERT_TRUE(SubmitAndWait(loop, std::move(s[i])).status.ok()) << i;
+  ASSERT_TRUE(tone.get().status.ok());
+  const nlohmann::json live = StatusOf(loop);
+  EXPECT_TRUE(live["tick_error"].get<std::string>().empty());
+  EXPECT_GT(fs.failures.load(), 0);
+  (void)loop.Stop();
+
+  auto clean = MakeLoop(ClockMode::kStepped);
+  clean->Start();
+  for (Input& in : Session()) ASSERT_TRUE(SubmitAndWait(*clean, std::move(in)).status.ok());
+  const nlohmann::json want = StatusOf(*clean);
+  (void)clean->Stop();
+  EXPECT_EQ(live["state_hash"], want["state_hash"]);
+  EXPECT_EQ(live["tick"], want["tick"]);
+  auto replay = MakeLoop(ClockMode::kStepped);
+  uint64_t n = 0;
+  ASSERT_TRUE(replay->Replay(*journal.value(), 0, &n).ok());
+  EXPECT_EQ(n, Session().size());
+  replay->Start();
+  EXPECT_EQ(StatusOf(*replay)["state_hash"], want["state_hash"]);
   (void)replay->Stop();
   std::filesystem::remove_all(dir);
 }
