@@ -40,6 +40,7 @@
 #include "daemon/tick_loop.h"
 #include "engine/agent/agent.h"
 #include "protocol/commands.h"
+#include "storage/growth_fault_file_system.h"
 #include "storage/journal.h"
 #include "storage/live_file_system.h"
 #include "storage/snapshot_store.h"
@@ -113,7 +114,8 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(uint64_t{4096}, uint64_t{1} << 34));
   app.add_option("--test-faults", test_faults,
                  "TESTS ONLY: on SIGUSR1 read FILE ('OP ERRNO' lines, OP write|sync|syncdir|rename|create|truncate, "
-                 "ERRNO ENOSPC|EIO; empty = none) and inject those faults into the journal and snapshot I/O");
+                 "ERRNO ENOSPC|EIO; empty = none) and inject those faults into the journal and snapshot I/O; OP grow "
+                 "fails every growth of the live trees' files");
   app.add_option("--rollback-to", rollback_to,
                  "start from snapshot ID instead of the head (e.g. when the head is damaged); inputs journaled "
                  "after it are not replayed")
@@ -261,6 +263,12 @@ int main(int argc, char** argv) {
   // The live trees are a cache of head snapshot + journal: no syncs
   // (storage/live_file_system.h; docs/storage.md §9c).
   acfg.fs = storage::DefaultLiveFileSystem();
+  // Tests only (--test-faults, op "grow"): the live trees' growth can fail.
+  std::unique_ptr<storage::GrowthFaultFileSystem> growth_faults;
+  if (fault_env) {
+    growth_faults = std::make_unique<storage::GrowthFaultFileSystem>(storage::DefaultLiveFileSystem());
+    acfg.fs = growth_faults.get();
+  }
   for (const auto& a : ablate) {
     if (a == "ptree") acfg.ablate.ptree = true;
     if (a == "attention") acfg.ablate.attention = true;
@@ -332,11 +340,16 @@ int main(int argc, char** argv) {
       std::ifstream f(test_faults);
       std::string op, err, applied;
       fault_env->ClearFaults();
+      growth_faults->SetGrowthError(0);
       while (f >> op >> err) {
         static const std::pair<const char*, FaultOp> kOps[] = {
             {"write", FaultOp::kWrite},   {"sync", FaultOp::kSync},     {"syncdir", FaultOp::kSyncDir},
             {"rename", FaultOp::kRename}, {"create", FaultOp::kCreate}, {"truncate", FaultOp::kTruncate}};
         const int e = err == "ENOSPC" ? ENOSPC : err == "EIO" ? EIO : 0;
+        if (op == "grow" && e != 0) {
+          growth_faults->SetGrowthError(e);
+          applied += (applied.empty() ? "" : ", ") + op + " " + err;
+        }
         for (const auto& [name, fop] : kOps) {
           if (op == name && e != 0) {
             fault_env->SetError(fop, e);

@@ -7,12 +7,18 @@
 //    keep serving and nothing changes; once the fault clears the same inputs
 //    (same --id) are applied once and snapshots work; after a kill -9 the
 //    restart equals a daemon that never saw a fault;
+//  - with every growth of the live trees' files failing (op "grow": a full
+//    disk under DIR/live while the journal still has room), the agent refuses
+//    the ticks before anything changes and saild consumes nothing: the
+//    journaled input waits, status says why, and once there is room it runs,
+//    equal to a daemon that never saw the fault, also after a kill -9;
 //  - a torn journal tail (a half-written record after the last one, or the
 //    last record cut short) is cut off at restart, which then equals the
 //    state after the intact records.
 #include <signal.h>
 #include <unistd.h>
 
+#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -183,6 +189,59 @@ TEST_F(StorageFaultTest, FaultsRefuseInputsKeepServingAndRecover) {
   RunResult v = Sailctl(d.socket(), {"snapshot", "verify"});
   EXPECT_EQ(v.exit_code, 0) << v.err;
   c.value().reset();
+  d.Kill();
+  ASSERT_TRUE(d.Start()) << d.log();
+  auto c2 = client::Connection::Open(d.socket());
+  ASSERT_TRUE(c2.ok());
+  EXPECT_EQ(At(**c2), ref.back());
+  d.Kill();
+}
+
+TEST_F(StorageFaultTest, LiveTreesThatCannotGrowHoldTheTicksAndLoseNothing) {
+  const std::vector<Step> script = Script(8);
+  const std::vector<Point> ref = Reference(dir_ + "/ref", script);
+  ASSERT_EQ(ref.size(), script.size() + 1);
+  const std::string faults = dir_ + "/faults.txt";
+  SaildProcess d(dir_ + "/mem", {"--test-faults", faults});
+  ASSERT_TRUE(d.Start()) << d.log();
+  auto c = client::Connection::Open(d.socket());
+  auto w = client::Connection::Open(d.socket());
+  ASSERT_TRUE(c.ok() && w.ok());
+  int generation = 0;
+  // The first tick already needs the fresh trees' files to grow.
+  SetFaults(d, faults, "grow ENOSPC", &generation);
+  std::atomic<bool> replied{false}, ok{false};
+  std::thread say([&] {
+    auto r = (*c)->Call(script[0].cmd, script[0].args, script[0].payload);
+    ok = r.ok() && r->ok;
+    replied = true;
+  });
+  json st = (*w)->Call("status")->result;
+  while (st["tick_errors"].get<uint64_t>() == 0) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+    st = (*w)->Call("status")->result;
+  }
+  // Journaled (acknowledged as durable), buffered, not run; status and watch serve.
+  EXPECT_EQ(st["tick"].get<uint64_t>(), 0u);
+  EXPECT_NE(st["tick_error"].get<std::string>().find("NoSpace"), std::string::npos) << st.dump();
+  EXPECT_GT(st["buffered_samples"].get<uint64_t>(), 0u);
+  EXPECT_EQ(st["journal"]["last_seq"].get<uint64_t>(), 1u);
+  EXPECT_EQ(st["state_hash"].get<std::string>(), ref[0].hash);
+  EXPECT_TRUE((*w)->Call("watch")->ok);
+  EXPECT_FALSE(replied);
+  // Room again: the held ticks run, and the reply comes.
+  SetFaults(d, faults, "", &generation);
+  say.join();
+  EXPECT_TRUE(ok);
+  EXPECT_EQ(At(**w), ref[1]);
+  EXPECT_TRUE((*w)->Call("status")->result["tick_error"].get<std::string>().empty());
+  for (size_t i = 1; i < script.size(); ++i) {
+    auto r = (*c)->Call(script[i].cmd, script[i].args, script[i].payload);
+    ASSERT_TRUE(r.ok() && r->ok) << i;
+  }
+  EXPECT_EQ(At(**c), ref.back());
+  c.value().reset();
+  w.value().reset();
   d.Kill();
   ASSERT_TRUE(d.Start()) << d.log();
   auto c2 = client::Connection::Open(d.socket());
