@@ -346,6 +346,19 @@ void TickLoop::FinishRealtimeInput(bool run_controls) {
   }
 }
 
+void TickLoop::HoldInflightForRestart() {
+  StatusOr<uint64_t> seq = inflight_->seq.get();
+  std::unique_ptr<InFlight> f = std::move(inflight_);
+  spdlog::warn("shutdown: {} journaled input(s) for tick {} not applied (the trees cannot grow at tick {}); "
+               "the restart replays them", f->inputs.size(), f->tick, agent_->tick());
+  for (Input& in : f->inputs) {
+    if (!Journaled(in, seq, f->tick)) continue;
+    if (in.kind == Input::Kind::kAudio) backlog_.fetch_sub(in.samples.size());
+    ++inputs_passed_;
+    if (in.done) in.done({Status::Ok(), false, {{"persisted", true}, {"resumes_after_restart", true}}});
+  }
+}
+
 void TickLoop::ApplyDurable(Input& in) {
   if (!in.key.empty()) keys_.Insert(in.key, agent_->tick());
   ++inputs_applied_;
@@ -470,25 +483,35 @@ bool TickLoop::RunTick(int64_t lateness_us) {
   engine::TickTelemetry tel;
   Status s = agent_->Tick(in, &tel);
   if (!s.ok()) {
-    // Refused before anything changed (a tree cannot grow, engine/agent/
-    // agent.h): the hop stays buffered and nothing else moves, so the tick is
-    // run again at the next try and the live state stays the journal's.
     ++tick_errors_;
-    if (tick_error_.empty()) ++status_version_;
-    tick_error_ = s.ToString();
     if (tick_errors_ <= 10 || tick_errors_ % 1000 == 0) {
       spdlog::error("tick {}: agent refused the tick ({} errors so far): {}", agent_->tick(),
                     tick_errors_, s.ToString());
     }
+  }
+  if (s.code() == StatusCode::kNoSpace || s.code() == StatusCode::kIOError) {
+    // Refused before anything changed (a tree cannot grow, engine/agent/
+    // agent.h): the hop stays buffered and nothing else moves, so the tick is
+    // run again at the next try and the live state stays the journal's.
+    if (tick_error_.empty()) ++status_version_;
+    tick_error_ = s.ToString();
+    last_pre_ = pre_;
+    pre_ = Between{};
     return false;
   }
   if (!tick_error_.empty()) {
     tick_error_.clear();
     ++status_version_;
   }
+  // Any other refusal (malformed audio that got this far) is deterministic:
+  // a replay refuses the same hop the same way, so it is consumed as it was.
   ConsumeHop(got);
   TelemetryRecord rec;
-  const int executed = arm_.Step(tel.executed_action);
+  if (!s.ok()) {
+    tel = engine::TickTelemetry{};
+    tel.tick = agent_->tick();
+  }
+  const int executed = arm_.Step(s.ok() ? tel.executed_action : 0);
   for (PendingAudio& p : pending_audio_) {
     if (p.want_executed && tick_index >= p.first_tick) p.executed.push_back(tel.executed_action);
   }
@@ -762,11 +785,12 @@ void TickLoop::Run() {
           FinishRealtimeInput(true);
           PumpRealtime();
         }
-        RunTick(ToUs(now - scheduled));
+        const bool ran = RunTick(ToUs(now - scheduled));
         ++grid_index_;
         const auto end = Clock::now();
         const Usage u = ThreadUsage();
-        if (end > t0_ + GridOffset(grid_index_)) {
+        // A refused tick (its trees cannot grow) ran nothing to be late with.
+        if (ran && end > t0_ + GridOffset(grid_index_)) {
           ++deadline_misses_;
           MissRecord m;
           m.tick = agent_->tick() - 1;
@@ -838,12 +862,22 @@ void TickLoop::Run() {
   // tick at most kJournalLeadTicks ahead: run the ticks up to it and apply it
   // as a replay would (its reply must not say "not applied" if the record is
   // durable). Then nothing more is applied: fail what is waiting, then flush.
+  bool batch_held = false;
   if (inflight_) {
     while (agent_->tick() < inflight_->tick) {
-      if (!RunTick(0)) break;  // the trees cannot grow: the journal keeps the batch
+      if (!RunTick(0)) break;
       FireAudioCompletions(false);
     }
-    FinishRealtimeInput(false);
+    if (agent_->tick() >= inflight_->tick) {
+      FinishRealtimeInput(false);
+    } else {
+      // The trees cannot grow, so the batch's tick was not reached: applied
+      // now it would land on an earlier tick than its record says. The
+      // journal keeps it for the replay after the restart, and no shutdown
+      // snapshot is taken (its journal position would cover the batch).
+      HoldInflightForRestart();
+      batch_held = true;
+    }
   }
   for (auto& in : waiting_) batch.push_back(std::move(in));
   waiting_.clear();
@@ -876,7 +910,7 @@ void TickLoop::Run() {
   // A snapshot being written finishes; then, if inputs were journaled after
   // the head, a last snapshot makes the restart start from here.
   WaitForWriter();
-  if (snap_.store != nullptr && journal_ != nullptr) {
+  if (snap_.store != nullptr && journal_ != nullptr && !batch_held) {
     auto head = snap_.store->GetHead();
     if (head.ok() && (!head->has_value() || (*head)->journal_seq < journal_->last_seq())) {
       DoSnapshotCreate("", "shutdown", {});

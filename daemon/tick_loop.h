@@ -292,13 +292,20 @@ class TickLoop {
   void StartRealtimeInputs();
   // Waits for the in-flight batch (at its tick) and applies or refuses it.
   void FinishRealtimeInput(bool run_controls);
+  // Shutdown, when refused ticks (the trees cannot grow) kept the loop from
+  // the in-flight batch's tick: waits for its append and answers its
+  // journaled inputs as persisted, to be applied by the replay after the
+  // restart, without applying them.
+  void HoldInflightForRestart();
   // Realtime, between ticks with no batch in flight: the controls that may
   // run, then the next inputs.
   void PumpRealtime();
-  // Runs one tick. False when the agent refused it (its trees cannot grow:
-  // state unchanged): then nothing is consumed or moved either (the hop stays
-  // buffered, the arm, the imposed action and the reward wait), so the same
-  // tick runs at the next try, as a replay of the journal runs it.
+  // Runs one tick. False when the agent refused it because its trees cannot
+  // grow (kNoSpace/kIOError; state unchanged): then nothing is consumed or
+  // moved either (the hop stays buffered, the arm, the imposed action and
+  // the reward wait), so the same tick runs at the next try, as a replay of
+  // the journal runs it. Another refusal (malformed audio) consumes the hop
+  // as a tick with no action, as before, and counts as run.
   bool RunTick(int64_t lateness_us);
   // Copies the next hop (up to kHopSamples samples from the buffer, zero
   // padded) without consuming it; returns how many came from the buffer.

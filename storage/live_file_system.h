@@ -24,30 +24,15 @@
 
 namespace sail::storage {
 
-class LiveFileSystem final : public engine::ihdr::FileSystem {
+class LiveFileSystem final : public engine::ihdr::FileSystemWrapper {
  public:
   // base: where everything but the syncs goes (nullptr = POSIX). REQUIRES:
   // base outlives this object.
   explicit LiveFileSystem(engine::ihdr::FileSystem* base = nullptr);
 
-  StatusOr<int> Open(const std::string& path, bool create) override;
-  Status Close(int fd) override;
-  StatusOr<uint64_t> Size(int fd) override;
-  Status PRead(int fd, uint64_t offset, void* data, size_t size) override;
-  Status PWrite(int fd, uint64_t offset, const void* data, size_t size) override;
-  Status Fsync(int fd) override;  // no-op
-  Status Ftruncate(int fd, uint64_t size) override;
-  StatusOr<void*> Map(int fd, uint64_t offset, size_t size) override;
-  StatusOr<void*> Remap(void* addr, size_t old_size, size_t new_size) override;
-  Status Unmap(void* addr, size_t size) override;
+  Status Fsync(int fd) override;                        // no-op
   Status SyncMapped(void* addr, size_t size) override;  // no-op
-  Status Rename(const std::string& from, const std::string& to) override;
-  Status CreateDir(const std::string& path) override;
-  bool Exists(const std::string& path) override;
-  Status SyncDir(const std::string& path) override;  // no-op
-
- private:
-  engine::ihdr::FileSystem* base_;
+  Status SyncDir(const std::string& path) override;     // no-op
 };
 
 // The process-wide instance over POSIX (never deleted).

@@ -47,6 +47,41 @@ class FileSystem {
   virtual Status SyncDir(const std::string& path) = 0;
 };
 
+// Forwards every call to a target (as leveldb's EnvWrapper does): a FileSystem
+// that changes a few calls (the live trees' no-op syncs, fault injection in
+// tests) derives from it and overrides only those. REQUIRES: the target
+// outlives the wrapper. Thread-safety: that of the target.
+class FileSystemWrapper : public FileSystem {
+ public:
+  explicit FileSystemWrapper(FileSystem* target) : target_(target) {}
+  FileSystem* target() const noexcept { return target_; }
+
+  StatusOr<int> Open(const std::string& path, bool create) override { return target_->Open(path, create); }
+  Status Close(int fd) override { return target_->Close(fd); }
+  StatusOr<uint64_t> Size(int fd) override { return target_->Size(fd); }
+  Status PRead(int fd, uint64_t offset, void* data, size_t size) override {
+    return target_->PRead(fd, offset, data, size);
+  }
+  Status PWrite(int fd, uint64_t offset, const void* data, size_t size) override {
+    return target_->PWrite(fd, offset, data, size);
+  }
+  Status Fsync(int fd) override { return target_->Fsync(fd); }
+  Status Ftruncate(int fd, uint64_t size) override { return target_->Ftruncate(fd, size); }
+  StatusOr<void*> Map(int fd, uint64_t offset, size_t size) override { return target_->Map(fd, offset, size); }
+  StatusOr<void*> Remap(void* addr, size_t old_size, size_t new_size) override {
+    return target_->Remap(addr, old_size, new_size);
+  }
+  Status Unmap(void* addr, size_t size) override { return target_->Unmap(addr, size); }
+  Status SyncMapped(void* addr, size_t size) override { return target_->SyncMapped(addr, size); }
+  Status Rename(const std::string& from, const std::string& to) override { return target_->Rename(from, to); }
+  Status CreateDir(const std::string& path) override { return target_->CreateDir(path); }
+  bool Exists(const std::string& path) override { return target_->Exists(path); }
+  Status SyncDir(const std::string& path) override { return target_->SyncDir(path); }
+
+ private:
+  FileSystem* target_;
+};
+
 // The process-wide POSIX implementation (never deleted).
 FileSystem* DefaultFileSystem();
 

@@ -223,11 +223,19 @@ TEST(AgentTest, FullDiskRefusesTheTickAndChangesNothing) {
     }
     ASSERT_EQ(got.executed_action, want.executed_action) << "tick " << t;
   };
-  for (int r = 0; r < 3; ++r) {
-    for (auto& h : Hops(440, 25, 70 + 10 * r)) tick(h, 0, 0);
-    for (auto& h : Hops(0, 20, 71 + 10 * r)) tick(h, 1, r == 2 ? 1 : 0);
-    for (auto& h : Hops(0, 150, 72 + 10 * r)) tick(h, 0, 0);
+  // (An ASSERT in the lambda ends only the lambda: stop at the first one.)
+  for (int r = 0; r < 3 && !HasFatalFailure(); ++r) {
+    for (auto& h : Hops(440, 25, 70 + 10 * r)) {
+      if (!HasFatalFailure()) tick(h, 0, 0);
+    }
+    for (auto& h : Hops(0, 20, 71 + 10 * r)) {
+      if (!HasFatalFailure()) tick(h, 1, r == 2 ? 1 : 0);
+    }
+    for (auto& h : Hops(0, 150, 72 + 10 * r)) {
+      if (!HasFatalFailure()) tick(h, 0, 0);
+    }
   }
+  ASSERT_FALSE(HasFatalFailure());
   EXPECT_EQ(a.StateHash(), ref.value()->StateHash());
   EXPECT_EQ(a.tick(), ref.value()->tick());
   // Every growth of the three trees' files was refused once.

@@ -18,29 +18,20 @@ namespace sail::engine::ihdr::testing {
 // fails with ENOSPC. With extend_first, a failing Ftruncate first lengthens
 // the file, as a real ftruncate does before the block allocation runs out:
 // the file is then long but sparse.
-class FullDiskFs final : public FileSystem {
+class FullDiskFs final : public FileSystemWrapper {
  public:
+  FullDiskFs() : FileSystemWrapper(DefaultFileSystem()) {}
   // Atomic: a test arms the disk while another thread (the daemon's tick
   // loop) writes.
   std::atomic<bool> armed{false};
   bool extend_first = false;
   std::atomic<int> failures{0};
 
-  StatusOr<int> Open(const std::string& path, bool create) override { return base_->Open(path, create); }
-  Status Close(int fd) override { return base_->Close(fd); }
-  StatusOr<uint64_t> Size(int fd) override { return base_->Size(fd); }
-  Status PRead(int fd, uint64_t offset, void* data, size_t size) override {
-    return base_->PRead(fd, offset, data, size);
-  }
-  Status PWrite(int fd, uint64_t offset, const void* data, size_t size) override {
-    return base_->PWrite(fd, offset, data, size);
-  }
-  Status Fsync(int fd) override { return base_->Fsync(fd); }
   Status Ftruncate(int fd, uint64_t size) override {
-    if (!armed) return base_->Ftruncate(fd, size);
+    if (!armed) return FileSystemWrapper::Ftruncate(fd, size);
     ++failures;
     if (extend_first) {
-      auto now = base_->Size(fd);
+      auto now = Size(fd);
       if (now.ok() && *now < size && ::ftruncate(fd, static_cast<off_t>(size)) != 0) {
         return Status::FromErrno(errno, "ftruncate");
       }
@@ -52,7 +43,7 @@ class FullDiskFs final : public FileSystem {
       ++failures;
       return Status::FromErrno(ENOMEM, "mmap (injected)");
     }
-    return base_->Map(fd, offset, size);
+    return FileSystemWrapper::Map(fd, offset, size);
   }
   StatusOr<void*> Remap(void* addr, size_t old_size, size_t new_size) override {
     // A file-backed growth has already failed in Ftruncate; this is the
@@ -61,17 +52,8 @@ class FullDiskFs final : public FileSystem {
       ++failures;
       return Status::FromErrno(ENOMEM, "mremap (injected)");
     }
-    return base_->Remap(addr, old_size, new_size);
+    return FileSystemWrapper::Remap(addr, old_size, new_size);
   }
-  Status Unmap(void* addr, size_t size) override { return base_->Unmap(addr, size); }
-  Status SyncMapped(void* addr, size_t size) override { return base_->SyncMapped(addr, size); }
-  Status Rename(const std::string& from, const std::string& to) override { return base_->Rename(from, to); }
-  Status CreateDir(const std::string& path) override { return base_->CreateDir(path); }
-  bool Exists(const std::string& path) override { return base_->Exists(path); }
-  Status SyncDir(const std::string& path) override { return base_->SyncDir(path); }
-
- private:
-  FileSystem* base_ = DefaultFileSystem();
 };
 
 }  // namespace sail::engine::ihdr::testing

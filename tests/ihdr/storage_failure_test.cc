@@ -4,7 +4,14 @@
 // state hash is unchanged, and the same sample learned again once the disk has
 // room gives the tree that never saw the fault. Real files through a
 // FileSystem whose growth calls fail on demand.
+#include <fcntl.h>
+#include <linux/fiemap.h>
+#include <linux/fs.h>
+#include <sys/ioctl.h>
 #include <sys/stat.h>
+#include <unistd.h>
+
+#include <algorithm>
 
 #include <gtest/gtest.h>
 
@@ -37,13 +44,63 @@ std::unique_ptr<Regressor> OpenOn(FileSystem* fs, RegressorKind kind, const std:
   return r.ok() ? std::move(r).value() : nullptr;
 }
 
-// Whether some of the file is not allocated (st_blocks counts allocated
-// blocks, fallocated ones included; SEEK_HOLE would not do, because ext4
-// reports fallocated but unwritten extents as holes).
+// Whether some byte below the file's size has no block (FIEMAP: fallocated
+// but unwritten extents count as allocated, as they should; SEEK_HOLE would
+// not do, because ext4 reports those as holes, and st_blocks counts blocks
+// past the end too). A file system without FIEMAP says "no hole".
 bool HasHole(const std::string& path) {
+  const int fd = ::open(path.c_str(), O_RDONLY);
+  if (fd < 0) return false;
   struct stat st {};
-  if (::stat(path.c_str(), &st) != 0) return false;
-  return static_cast<uint64_t>(st.st_blocks) * 512 < static_cast<uint64_t>(st.st_size);
+  ::fstat(fd, &st);
+  const auto size = static_cast<uint64_t>(st.st_size);
+  constexpr uint32_t kExtents = 256;
+  std::vector<char> buf(sizeof(fiemap) + kExtents * sizeof(fiemap_extent));
+  auto* fm = reinterpret_cast<fiemap*>(buf.data());
+  uint64_t at = 0;  // everything below `at` is allocated
+  bool hole = false, last = false;
+  while (!hole && !last && at < size) {
+    std::fill(buf.begin(), buf.end(), 0);
+    fm->fm_start = at;
+    fm->fm_length = size - at;
+    fm->fm_flags = FIEMAP_FLAG_SYNC;
+    fm->fm_extent_count = kExtents;
+    if (::ioctl(fd, FS_IOC_FIEMAP, fm) != 0) {
+      at = size;
+      break;
+    }
+    if (fm->fm_mapped_extents == 0) break;
+    for (uint32_t i = 0; i < fm->fm_mapped_extents && !hole; ++i) {
+      const fiemap_extent& e = fm->fm_extents[i];
+      if (e.fe_logical > at) hole = true;
+      at = std::max<uint64_t>(at, e.fe_logical + e.fe_length);
+      if ((e.fe_flags & FIEMAP_EXTENT_LAST) != 0) last = true;
+    }
+  }
+  ::close(fd);
+  return hole || at < size;
+}
+
+// Punches a hole into the last page of the file if that page is all zeros
+// (the spare capacity), as a snapshot restore leaves zero pages; true if it
+// did.
+bool PunchZeroTail(const std::string& path) {
+  const int fd = ::open(path.c_str(), O_RDWR);
+  if (fd < 0) return false;
+  struct stat st {};
+  ::fstat(fd, &st);
+  bool punched = false;
+  if (st.st_size >= 2 * 4096) {
+    std::vector<char> page(4096);
+    const off_t at = st.st_size - 4096;
+    if (::pread(fd, page.data(), page.size(), at) == 4096 &&
+        std::all_of(page.begin(), page.end(), [](char c) { return c == 0; })) {
+      punched = ::fallocate(fd, FALLOC_FL_PUNCH_HOLE | FALLOC_FL_KEEP_SIZE, at, 4096) == 0;
+
+    }
+  }
+  ::close(fd);
+  return punched;
 }
 
 struct Case {
@@ -125,9 +182,24 @@ TEST_P(StorageFailureTest, LearnThatCannotGrowChangesNothing) {
     }
     const uint64_t h = HashOf(*ref);
     tree.reset();
+    // A restored file has holes where its snapshot had zero pages: the reopen
+    // allocates them, before any write through the mapping could meet one.
+    int punched = 0;
+    for (const auto& e : std::filesystem::directory_iterator(dir)) {
+      if (e.path().extension() == ".arena" && PunchZeroTail(e.path().string())) {
+        ASSERT_TRUE(HasHole(e.path().string())) << e.path();
+        ++punched;
+      }
+    }
+    EXPECT_GT(punched, 0);
     auto re = testing::Reopen(dir);
     ASSERT_TRUE(re.ok()) << re.status().ToString();
     EXPECT_EQ(HashOf(**re), h);
+    for (const auto& e : std::filesystem::directory_iterator(dir)) {
+      if (e.path().extension() == ".arena") {
+        EXPECT_FALSE(HasHole(e.path().string())) << "after the reopen: " << e.path();
+      }
+    }
   }
 }
 
