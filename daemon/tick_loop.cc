@@ -352,10 +352,18 @@ void TickLoop::HoldInflightForRestart() {
   spdlog::warn("shutdown: {} journaled input(s) for tick {} not applied (the trees cannot grow at tick {}); "
                "the restart replays them", f->inputs.size(), f->tick, agent_->tick());
   for (Input& in : f->inputs) {
-    if (!Journaled(in, seq, f->tick)) continue;
-    if (in.kind == Input::Kind::kAudio) backlog_.fetch_sub(in.samples.size());
     ++inputs_passed_;
-    if (in.done) in.done({Status::Ok(), false, {{"persisted", true}, {"resumes_after_restart", true}}});
+    if (!Journaled(in, seq, f->tick)) continue;
+    nlohmann::json r = {{"persisted", true}, {"resumes_after_restart", true}, {"tick", agent_->tick()}};
+    if (in.kind == Input::Kind::kAudio || in.kind == Input::Kind::kSilence) {
+      const uint64_t n = in.kind == Input::Kind::kAudio ? in.samples.size() : in.silence_samples;
+      if (in.kind == Input::Kind::kAudio) backlog_.fetch_sub(n);
+      // Where the replay will buffer it: behind what is buffered now.
+      r["first_tick"] = f->tick + buffered_ / static_cast<uint64_t>(engine::kHopSamples);
+      r["ticks"] = 0;
+      r["pending_samples"] = n;
+    }
+    if (in.done) in.done({Status::Ok(), false, std::move(r)});
   }
 }
 
@@ -647,7 +655,10 @@ void TickLoop::JournalIdleTicks(bool force) {
   // The helper owns the journal; the input's record covers these ticks.
   if (inflight_) return;
   const uint64_t now = agent_->tick();
-  if (now == journaled_tick_ || (!force && now - journaled_tick_ < kIdleRecordTicks)) return;
+  // now < journaled_tick_ only when refused ticks kept the loop from a held
+  // batch's tick (HoldInflightForRestart): its records cover the ticks up to
+  // it, and a record going back would make the replay fail.
+  if (now <= journaled_tick_ || (!force && now - journaled_tick_ < kIdleRecordTicks)) return;
   // Without an fdatasync (but synced at shutdown): an idle record acknowledges
   // nothing, and the next input's synced append makes it durable with itself.
   // A sync here, ~9 per second on the realtime tick thread, made every slow
@@ -715,6 +726,28 @@ void TickLoop::FailAll(std::vector<Input>& inputs) {
     if (in.done) in.done({Status::FailedPrecondition("saild is shutting down"), true, {}});
   }
   inputs.clear();
+}
+
+bool TickLoop::DrainSteppedHops() {
+  while (buffered_ >= static_cast<uint64_t>(engine::kHopSamples)) {
+    if (!RunTick(0)) {
+      // The trees cannot grow: retry until they can. The next input waits
+      // (unjournaled), because stepped mode runs an input's hops before the
+      // next input applies, and a replay does the same.
+      heartbeat_ns_.store(Clock::now().time_since_epoch().count());
+      AnswerQueries();
+      if (stop_requested()) return false;
+      std::this_thread::sleep_for(kRefusedTickRetry);
+      continue;
+    }
+    FireAudioCompletions(false);
+    if ((ticks_run_ & 15) == 0) {
+      heartbeat_ns_.store(Clock::now().time_since_epoch().count());
+      AnswerQueries();
+      if (stop_requested()) return buffered_ < static_cast<uint64_t>(engine::kHopSamples);
+    }
+  }
+  return true;
 }
 
 void TickLoop::Run() {
@@ -826,25 +859,17 @@ void TickLoop::Run() {
     } else {
       RunControls();
       for (size_t i = 0; i < batch.size(); ++i) {
-        Apply(batch[i]);
-        while (buffered_ >= static_cast<uint64_t>(engine::kHopSamples)) {
-          if (!RunTick(0)) {
-            // The trees cannot grow: retry until they can. The next input
-            // waits (unjournaled), because stepped mode runs an input's hops
-            // before the next input applies, and a replay does the same.
-            heartbeat_ns_.store(Clock::now().time_since_epoch().count());
-            AnswerQueries();
-            if (stop_requested()) break;
-            std::this_thread::sleep_for(kRefusedTickRetry);
-            continue;
-          }
-          FireAudioCompletions(false);
-          if ((ticks_run_ & 15) == 0) {
-            heartbeat_ns_.store(Clock::now().time_since_epoch().count());
-            AnswerQueries();
-            if (stop_requested()) break;
-          }
+        // Whole hops are left over only when a stop came while the trees
+        // could not grow (the shutdown snapshot keeps them): they are the
+        // previous input's, so they run before this one applies.
+        if (!DrainSteppedHops()) {
+          std::vector<Input> rest(std::make_move_iterator(batch.begin() + static_cast<std::ptrdiff_t>(i)),
+                                  std::make_move_iterator(batch.end()));
+          FailAll(rest);
+          break;
         }
+        Apply(batch[i]);
+        DrainSteppedHops();
         FireAudioCompletions(true);
         ++inputs_passed_;
         if (stop_requested()) {
@@ -875,8 +900,8 @@ void TickLoop::Run() {
       // now it would land on an earlier tick than its record says. The
       // journal keeps it for the replay after the restart, and no shutdown
       // snapshot is taken (its journal position would cover the batch).
-      HoldInflightForRestart();
       batch_held = true;
+      HoldInflightForRestart();
     }
   }
   for (auto& in : waiting_) batch.push_back(std::move(in));

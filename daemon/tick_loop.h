@@ -32,7 +32,10 @@
 // played to its end with an ok reply carrying "persisted": true,
 // "resumes_after_restart": true and pending_samples > 0 (it is in the journal
 // and the shutdown snapshot and plays after the restart; without a journal it
-// is shutting_down), snapshots, calls Agent::Flush() and ends the thread.
+// is shutting_down), snapshots, calls Agent::Flush() and ends the thread. When
+// refused ticks (the trees cannot grow) kept the loop from the in-flight
+// batch's tick, that batch is answered the same way without being applied,
+// and no shutdown snapshot is taken: the restart replays it from the journal.
 #ifndef SAIL_DAEMON_TICK_LOOP_H_
 #define SAIL_DAEMON_TICK_LOOP_H_
 
@@ -297,6 +300,10 @@ class TickLoop {
   // journaled inputs as persisted, to be applied by the replay after the
   // restart, without applying them.
   void HoldInflightForRestart();
+  // Stepped: runs every whole hop buffered (retrying refused ticks every
+  // kRefusedTickRetry, answering queries). False when a stop request ended
+  // it with whole hops still buffered.
+  bool DrainSteppedHops();
   // Realtime, between ticks with no batch in flight: the controls that may
   // run, then the next inputs.
   void PumpRealtime();

@@ -47,7 +47,18 @@ std::unique_ptr<Regressor> OpenOn(FileSystem* fs, RegressorKind kind, const std:
 // Whether some byte below the file's size has no block (FIEMAP: fallocated
 // but unwritten extents count as allocated, as they should; SEEK_HOLE would
 // not do, because ext4 reports those as holes, and st_blocks counts blocks
-// past the end too). A file system without FIEMAP says "no hole".
+// past the end too). A file system without FIEMAP (tmpfs) says "no hole":
+// FiemapWorks() tells the test whether it can look.
+bool FiemapWorks(const std::string& path) {
+  const int fd = ::open(path.c_str(), O_RDONLY);
+  if (fd < 0) return false;
+  fiemap fm{};
+  fm.fm_length = ~0ull;
+  const bool ok = ::ioctl(fd, FS_IOC_FIEMAP, &fm) == 0;
+  ::close(fd);
+  return ok;
+}
+
 bool HasHole(const std::string& path) {
   const int fd = ::open(path.c_str(), O_RDONLY);
   if (fd < 0) return false;
@@ -171,13 +182,15 @@ TEST_P(StorageFailureTest, LearnThatCannotGrowChangesNothing) {
     EXPECT_EQ(tree->Retrieve(s.x[i]).prototype, ref->Retrieve(s.x[i]).prototype);
   }
   if (c.files) {
+    const bool see_holes = FiemapWorks(dir + "/prototypes.arena");
+    if (!see_holes) std::printf("[ info ] no FIEMAP under %s: holes are not checked\n", dir.c_str());
     // A refused growth may have left a file long and sparse; the next one
     // allocated it again, so no file has a hole that a write through the
     // mapping could meet on a full disk (SIGBUS).
     ASSERT_TRUE(tree->Flush().ok());
     for (const auto& e : std::filesystem::directory_iterator(dir)) {
       if (e.path().extension() == ".arena") {
-        EXPECT_FALSE(HasHole(e.path().string())) << e.path();
+        EXPECT_FALSE(see_holes && HasHole(e.path().string())) << e.path();
       }
     }
     const uint64_t h = HashOf(*ref);
@@ -187,7 +200,7 @@ TEST_P(StorageFailureTest, LearnThatCannotGrowChangesNothing) {
     int punched = 0;
     for (const auto& e : std::filesystem::directory_iterator(dir)) {
       if (e.path().extension() == ".arena" && PunchZeroTail(e.path().string())) {
-        ASSERT_TRUE(HasHole(e.path().string())) << e.path();
+        ASSERT_TRUE(!see_holes || HasHole(e.path().string())) << e.path();
         ++punched;
       }
     }
@@ -197,7 +210,7 @@ TEST_P(StorageFailureTest, LearnThatCannotGrowChangesNothing) {
     EXPECT_EQ(HashOf(**re), h);
     for (const auto& e : std::filesystem::directory_iterator(dir)) {
       if (e.path().extension() == ".arena") {
-        EXPECT_FALSE(HasHole(e.path().string())) << "after the reopen: " << e.path();
+        EXPECT_FALSE(see_holes && HasHole(e.path().string())) << "after the reopen: " << e.path();
       }
     }
   }
