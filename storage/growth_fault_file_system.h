@@ -1,8 +1,9 @@
 // sail::storage::GrowthFaultFileSystem: TESTS ONLY (saild --test-faults, op
 // "grow"). Forwards everything to another ihdr::FileSystem, except that while
-// an error is set, every call that grows a file (Ftruncate: the arenas grow
-// by ftruncate + fallocate) fails with it, as a full disk under DIR/live
-// would. The journal and the snapshot store are not behind it (they go
+// an error is set, every call that may need new blocks (an Ftruncate to a
+// non-zero size not below the current one: the arenas grow, and allocate
+// their files, by ftruncate + fallocate) fails with it, as a full disk under
+// DIR/live would; cutting a file (a side file rewritten from 0) still works. The journal and the snapshot store are not behind it (they go
 // through util/env.h's FaultInjectionEnv).
 //
 // Thread-safety: SetGrowthError from any thread; the rest as the base.
@@ -25,7 +26,10 @@ class GrowthFaultFileSystem final : public engine::ihdr::FileSystemWrapper {
   void SetGrowthError(int err) noexcept { err_.store(err); }
 
   Status Ftruncate(int fd, uint64_t size) override {
-    if (const int e = err_.load(); e != 0) return Status::FromErrno(e, "fallocate (test fault)");
+    if (const int e = err_.load(); e != 0 && size > 0) {
+      auto now = Size(fd);
+      if (!now.ok() || size >= *now) return Status::FromErrno(e, "fallocate (test fault)");
+    }
     return FileSystemWrapper::Ftruncate(fd, size);
   }
 

@@ -250,6 +250,58 @@ TEST_F(StorageFaultTest, LiveTreesThatCannotGrowHoldTheTicksAndLoseNothing) {
   d.Kill();
 }
 
+// A stop while the live trees cannot grow: the held utterance is answered as
+// persisted and resuming after the restart (its whole hops are in the
+// shutdown snapshot's loop state), and the restarted daemon runs them before
+// the next input applies, so the script ends where a clean daemon's does.
+TEST_F(StorageFaultTest, StopWhileTicksAreHeldResumesAfterTheRestart) {
+  const std::vector<Step> script = Script(8);
+  const std::vector<Point> ref = Reference(dir_ + "/ref", script);
+  ASSERT_EQ(ref.size(), script.size() + 1);
+  const std::string faults = dir_ + "/faults.txt";
+  SaildProcess d(dir_ + "/mem", {"--test-faults", faults});
+  ASSERT_TRUE(d.Start()) << d.log();
+  auto c = client::Connection::Open(d.socket());
+  auto w = client::Connection::Open(d.socket());
+  ASSERT_TRUE(c.ok() && w.ok());
+  int generation = 0;
+  SetFaults(d, faults, "grow ENOSPC", &generation);
+  json reply;
+  std::atomic<bool> ok{false};
+  std::thread say([&] {
+    auto r = (*c)->Call(script[0].cmd, script[0].args, script[0].payload);
+    ok = r.ok() && r->ok;
+    if (r.ok()) reply = r->result;
+  });
+  while ((*w)->Call("status")->result["tick_errors"].get<uint64_t>() == 0) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  }
+  EXPECT_EQ(d.Terminate(), 0) << d.log();
+  say.join();
+  ASSERT_TRUE(ok);
+  EXPECT_EQ(reply.value("resumes_after_restart", false), true) << reply.dump();
+  EXPECT_GT(reply.value("pending_samples", uint64_t{0}), 0u) << reply.dump();
+  c.value().reset();
+  w.value().reset();
+  // The restart has room again (faults are read on SIGUSR1 only).
+  ASSERT_TRUE(d.Start()) << d.log();
+  auto c2 = client::Connection::Open(d.socket());
+  ASSERT_TRUE(c2.ok());
+  EXPECT_EQ(At(**c2).tick, 0u);
+  for (size_t i = 1; i < script.size(); ++i) {
+    auto r = (*c2)->Call(script[i].cmd, script[i].args, script[i].payload);
+    ASSERT_TRUE(r.ok() && r->ok) << i;
+    EXPECT_EQ(At(**c2), ref[i + 1]) << "after input " << i;
+  }
+  c2.value().reset();
+  d.Kill();
+  ASSERT_TRUE(d.Start()) << d.log();
+  auto c3 = client::Connection::Open(d.socket());
+  ASSERT_TRUE(c3.ok());
+  EXPECT_EQ(At(**c3), ref.back());
+  d.Kill();
+}
+
 // Appends bytes to, or cuts bytes off, the newest journal segment.
 std::string NewestSegment(const std::string& journal_dir) {
   std::string newest;
