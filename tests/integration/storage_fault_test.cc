@@ -197,57 +197,104 @@ TEST_F(StorageFaultTest, FaultsRefuseInputsKeepServingAndRecover) {
   d.Kill();
 }
 
+// saild with --test-faults and every growth of its live trees' files failing
+// ("grow ENOSPC"); Send() sends a say from a thread of its own, whose reply is
+// held while the ticks are refused, and returns the status once saild has
+// refused one.
+class HeldSay {
+ public:
+  explicit HeldSay(const std::string& dir) : faults_(dir + "/faults.txt"), d_(dir + "/mem", {"--test-faults", faults_}) {}
+  ~HeldSay() {
+    // A test that failed before Join: the kill ends the held call.
+    if (t_.joinable()) {
+      d_.Kill();
+      t_.join();
+    }
+  }
+  SaildProcess& saild() { return d_; }
+  client::Connection& watcher() { return *w_; }
+  bool Start() {
+    if (!d_.Start()) return false;
+    auto c = client::Connection::Open(d_.socket());
+    auto w = client::Connection::Open(d_.socket());
+    if (!c.ok() || !w.ok()) return false;
+    c_ = std::move(*c);
+    w_ = std::move(*w);
+    // The first tick already needs the fresh trees' files to grow.
+    SetFaults(d_, faults_, "grow ENOSPC", &generation_);
+    return true;
+  }
+  json Send(const Step& say) {
+    t_ = std::thread([this, say] {
+      auto r = c_->Call(say.cmd, say.args, say.payload);
+      if (r.ok() && r->ok) reply_ = r->result;
+      ok_ = r.ok() && r->ok;
+      replied_ = true;
+    });
+    json st = w_->Call("status")->result;
+    while (st["tick_errors"].get<uint64_t>() == 0) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(5));
+      st = w_->Call("status")->result;
+    }
+    return st;
+  }
+  void ClearFaults() { SetFaults(d_, faults_, "", &generation_); }
+  bool replied() const { return replied_; }
+  // Waits for the say's reply: whether it was ok, and its result.
+  bool Join(json* result) {
+    t_.join();
+    *result = reply_;
+    return ok_;
+  }
+  client::Connection& conn() { return *c_; }
+  void Close() {
+    c_.reset();
+    w_.reset();
+  }
+
+ private:
+  std::string faults_;
+  SaildProcess d_;
+  std::unique_ptr<client::Connection> c_, w_;
+  int generation_ = 0;
+  std::thread t_;
+  std::atomic<bool> ok_{false}, replied_{false};
+  json reply_;
+};
+
 TEST_F(StorageFaultTest, LiveTreesThatCannotGrowHoldTheTicksAndLoseNothing) {
   const std::vector<Step> script = Script(8);
   const std::vector<Point> ref = Reference(dir_ + "/ref", script);
   ASSERT_EQ(ref.size(), script.size() + 1);
-  const std::string faults = dir_ + "/faults.txt";
-  SaildProcess d(dir_ + "/mem", {"--test-faults", faults});
-  ASSERT_TRUE(d.Start()) << d.log();
-  auto c = client::Connection::Open(d.socket());
-  auto w = client::Connection::Open(d.socket());
-  ASSERT_TRUE(c.ok() && w.ok());
-  int generation = 0;
-  // The first tick already needs the fresh trees' files to grow.
-  SetFaults(d, faults, "grow ENOSPC", &generation);
-  std::atomic<bool> replied{false}, ok{false};
-  std::thread say([&] {
-    auto r = (*c)->Call(script[0].cmd, script[0].args, script[0].payload);
-    ok = r.ok() && r->ok;
-    replied = true;
-  });
-  json st = (*w)->Call("status")->result;
-  while (st["tick_errors"].get<uint64_t>() == 0) {
-    std::this_thread::sleep_for(std::chrono::milliseconds(5));
-    st = (*w)->Call("status")->result;
-  }
+  HeldSay h(dir_);
+  ASSERT_TRUE(h.Start()) << h.saild().log();
+  const json st = h.Send(script[0]);
   // Journaled (acknowledged as durable), buffered, not run; status and watch serve.
   EXPECT_EQ(st["tick"].get<uint64_t>(), 0u);
   EXPECT_NE(st["tick_error"].get<std::string>().find("NoSpace"), std::string::npos) << st.dump();
   EXPECT_GT(st["buffered_samples"].get<uint64_t>(), 0u);
   EXPECT_EQ(st["journal"]["last_seq"].get<uint64_t>(), 1u);
   EXPECT_EQ(st["state_hash"].get<std::string>(), ref[0].hash);
-  EXPECT_TRUE((*w)->Call("watch")->ok);
-  EXPECT_FALSE(replied);
+  EXPECT_TRUE(h.watcher().Call("watch")->ok);
+  EXPECT_FALSE(h.replied());
   // Room again: the held ticks run, and the reply comes.
-  SetFaults(d, faults, "", &generation);
-  say.join();
-  EXPECT_TRUE(ok);
-  EXPECT_EQ(At(**w), ref[1]);
-  EXPECT_TRUE((*w)->Call("status")->result["tick_error"].get<std::string>().empty());
+  h.ClearFaults();
+  json reply;
+  EXPECT_TRUE(h.Join(&reply));
+  EXPECT_EQ(At(h.watcher()), ref[1]);
+  EXPECT_TRUE(h.watcher().Call("status")->result["tick_error"].get<std::string>().empty());
   for (size_t i = 1; i < script.size(); ++i) {
-    auto r = (*c)->Call(script[i].cmd, script[i].args, script[i].payload);
+    auto r = h.conn().Call(script[i].cmd, script[i].args, script[i].payload);
     ASSERT_TRUE(r.ok() && r->ok) << i;
   }
-  EXPECT_EQ(At(**c), ref.back());
-  c.value().reset();
-  w.value().reset();
-  d.Kill();
-  ASSERT_TRUE(d.Start()) << d.log();
-  auto c2 = client::Connection::Open(d.socket());
+  EXPECT_EQ(At(h.conn()), ref.back());
+  h.Close();
+  h.saild().Kill();
+  ASSERT_TRUE(h.saild().Start()) << h.saild().log();
+  auto c2 = client::Connection::Open(h.saild().socket());
   ASSERT_TRUE(c2.ok());
   EXPECT_EQ(At(**c2), ref.back());
-  d.Kill();
+  h.saild().Kill();
 }
 
 // A stop while the live trees cannot grow: the held utterance is answered as
@@ -258,34 +305,18 @@ TEST_F(StorageFaultTest, StopWhileTicksAreHeldResumesAfterTheRestart) {
   const std::vector<Step> script = Script(8);
   const std::vector<Point> ref = Reference(dir_ + "/ref", script);
   ASSERT_EQ(ref.size(), script.size() + 1);
-  const std::string faults = dir_ + "/faults.txt";
-  SaildProcess d(dir_ + "/mem", {"--test-faults", faults});
-  ASSERT_TRUE(d.Start()) << d.log();
-  auto c = client::Connection::Open(d.socket());
-  auto w = client::Connection::Open(d.socket());
-  ASSERT_TRUE(c.ok() && w.ok());
-  int generation = 0;
-  SetFaults(d, faults, "grow ENOSPC", &generation);
+  HeldSay h(dir_);
+  ASSERT_TRUE(h.Start()) << h.saild().log();
+  h.Send(script[0]);
+  EXPECT_EQ(h.saild().Terminate(), 0) << h.saild().log();
   json reply;
-  std::atomic<bool> ok{false};
-  std::thread say([&] {
-    auto r = (*c)->Call(script[0].cmd, script[0].args, script[0].payload);
-    ok = r.ok() && r->ok;
-    if (r.ok()) reply = r->result;
-  });
-  while ((*w)->Call("status")->result["tick_errors"].get<uint64_t>() == 0) {
-    std::this_thread::sleep_for(std::chrono::milliseconds(5));
-  }
-  EXPECT_EQ(d.Terminate(), 0) << d.log();
-  say.join();
-  ASSERT_TRUE(ok);
+  ASSERT_TRUE(h.Join(&reply));
   EXPECT_EQ(reply.value("resumes_after_restart", false), true) << reply.dump();
   EXPECT_GT(reply.value("pending_samples", uint64_t{0}), 0u) << reply.dump();
-  c.value().reset();
-  w.value().reset();
+  h.Close();
   // The restart has room again (faults are read on SIGUSR1 only).
-  ASSERT_TRUE(d.Start()) << d.log();
-  auto c2 = client::Connection::Open(d.socket());
+  ASSERT_TRUE(h.saild().Start()) << h.saild().log();
+  auto c2 = client::Connection::Open(h.saild().socket());
   ASSERT_TRUE(c2.ok());
   EXPECT_EQ(At(**c2).tick, 0u);
   for (size_t i = 1; i < script.size(); ++i) {
@@ -294,12 +325,12 @@ TEST_F(StorageFaultTest, StopWhileTicksAreHeldResumesAfterTheRestart) {
     EXPECT_EQ(At(**c2), ref[i + 1]) << "after input " << i;
   }
   c2.value().reset();
-  d.Kill();
-  ASSERT_TRUE(d.Start()) << d.log();
-  auto c3 = client::Connection::Open(d.socket());
+  h.saild().Kill();
+  ASSERT_TRUE(h.saild().Start()) << h.saild().log();
+  auto c3 = client::Connection::Open(h.saild().socket());
   ASSERT_TRUE(c3.ok());
   EXPECT_EQ(At(**c3), ref.back());
-  d.Kill();
+  h.saild().Kill();
 }
 
 // Appends bytes to, or cuts bytes off, the newest journal segment.
