@@ -247,6 +247,73 @@ TEST(TickLoopJournalTest, TicksTheTreesCannotGrowForRunLaterAndReplayTheSame) {
   std::filesystem::remove_all(dir);
 }
 
+// Realtime, stopped while the live trees cannot grow: the in-flight batch,
+// journaled for a tick the refused ticks never reach, is answered as
+// persisted and resuming after the restart without being applied, and the
+// journal it leaves replays (no idle record going back from the batch's
+// tick), applying the batch at its tick.
+TEST(TickLoopJournalTest, RealtimeStopWhileTicksAreHeldLeavesAJournalThatReplays) {
+  const std::string dir = TempDir("sail_tick_loop_full_trees_realtime");
+  std::filesystem::create_directories(dir);
+  auto journal = storage::Journal::Open(Env::Default(), dir + "/journal");
+  ASSERT_TRUE(journal.ok()) << journal.status().ToString();
+  engine::ihdr::testing::FullDiskFs fs;
+  engine::AgentConfig cfg;
+  cfg.effectors = 3;
+  cfg.memory_dir = dir + "/live";
+  cfg.fs = &fs;
+  auto agent = engine::Agent::Open(cfg);
+  ASSERT_TRUE(agent.ok()) << agent.status().ToString();
+  TickLoopConfig tc;
+  tc.clock = ClockMode::kRealtime;
+  tc.rt_priority = 0;
+  fs.armed = true;  // the first tick already needs the trees' files to grow
+  auto loop = std::make_unique<TickLoop>(std::move(agent).value(), tc);
+  loop->AttachJournal(journal.value().get());
+  loop->Start();
+  nlohmann::json st = StatusOf(*loop);
+  while (st["tick_errors"].get<uint64_t>() == 0) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(2));
+    st = StatusOf(*loop);
+  }
+  Input im;
+  im.kind = Input::Kind::kImpose;
+  im.value = 2;
+  im.ticks = 5;
+  im.key = "held";
+  auto p = std::make_shared<std::promise<InputResult>>();
+  std::future<InputResult> reply = p->get_future();
+  im.done = [p](InputResult r) { p->set_value(std::move(r)); };
+  loop->Submit(std::move(im));
+  // The batch is journaled for tick kJournalLeadTicks, which is never reached.
+  while (journal.value()->last_seq() == 0) std::this_thread::sleep_for(std::chrono::milliseconds(2));
+  EXPECT_EQ(StatusOf(*loop)["tick"], 0u);
+  // (The flush at the stop fails too: the disk is still full.)
+  (void)loop->Stop();
+  const InputResult r = reply.get();
+  ASSERT_TRUE(r.status.ok()) << r.status.ToString();
+  EXPECT_EQ(r.result.value("persisted", false), true) << r.result.dump();
+  EXPECT_EQ(r.result.value("resumes_after_restart", false), true) << r.result.dump();
+  loop.reset();
+
+  auto replay = MakeLoop(ClockMode::kRealtime);
+  uint64_t n = 0;
+  const Status rs = replay->Replay(*journal.value(), 0, &n);
+  ASSERT_TRUE(rs.ok()) << rs.ToString();
+  EXPECT_EQ(n, journal.value()->last_seq());
+  replay->Start();
+  EXPECT_GE(StatusOf(*replay)["tick"].get<uint64_t>(), TickLoop::kJournalLeadTicks);
+  // The replay applied the batch: its key is known.
+  Input again;
+  again.kind = Input::Kind::kImpose;
+  again.value = 2;
+  again.ticks = 5;
+  again.key = "held";
+  EXPECT_EQ(SubmitAndWait(*replay, std::move(again)).result.value("duplicate", false), true);
+  (void)replay->Stop();
+  std::filesystem::remove_all(dir);
+}
+
 // Realtime: inputs are journaled kJournalLeadTicks ahead on a helper thread
 // (in batches when they arrive together) and applied at the tick their record
 // names; a replay of the journal runs the same ticks with the same inputs.
