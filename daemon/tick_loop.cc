@@ -189,6 +189,7 @@ nlohmann::json TickLoop::BuildStatus() {
                                                        {"replayed", replayed_},
                                                        {"persist_errors", persist_errors_},
                                                        {"idle_errors", idle_errors_},
+                                                       {"in_flight", inflight_ ? inflight_->inputs.size() : 0},
                                                        {"error", persist_error_}}},
       {"snapshots", snap_.store == nullptr ? nlohmann::json(nullptr)
                                            : nlohmann::json{{"taken", snapshots_taken_},
@@ -324,6 +325,7 @@ void TickLoop::StartRealtimeInputs() {
     return j->AppendBatch(entries);
   });
   inflight_ = std::move(f);
+  ++status_version_;  // journal.in_flight
 }
 
 void TickLoop::PumpRealtime() {
@@ -337,6 +339,7 @@ void TickLoop::FinishRealtimeInput(bool run_controls) {
   StatusOr<uint64_t> seq = inflight_->seq.get();
   pre_.journal_us += ToUs(Clock::now() - j0);
   std::unique_ptr<InFlight> f = std::move(inflight_);
+  ++status_version_;  // journal.in_flight
   // Tick f->tick has come (or shutdown ran the ticks up to it). All or none
   // of the batch is durable.
   for (Input& in : f->inputs) {
@@ -501,7 +504,7 @@ bool TickLoop::RunTick(int64_t lateness_us) {
     // Refused before anything changed (a tree cannot grow, engine/agent/
     // agent.h): the hop stays buffered and nothing else moves, so the tick is
     // run again at the next try and the live state stays the journal's.
-    if (tick_error_.empty()) ++status_version_;
+    ++status_version_;  // tick_errors moved, and ticks_run_ did not
     tick_error_ = s.ToString();
     last_pre_ = pre_;
     pre_ = Between{};

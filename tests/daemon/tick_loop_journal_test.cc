@@ -286,7 +286,9 @@ TEST(TickLoopJournalTest, RealtimeStopWhileTicksAreHeldLeavesAJournalThatReplays
   im.done = [p](InputResult r) { p->set_value(std::move(r)); };
   loop->Submit(std::move(im));
   // The batch is journaled for tick kJournalLeadTicks, which is never reached.
-  while (journal.value()->last_seq() == 0) std::this_thread::sleep_for(std::chrono::milliseconds(2));
+  while (StatusOf(*loop)["journal"]["in_flight"].get<uint64_t>() == 0) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(2));
+  }
   EXPECT_EQ(StatusOf(*loop)["tick"], 0u);
   // (The flush at the stop fails too: the disk is still full.)
   (void)loop->Stop();
