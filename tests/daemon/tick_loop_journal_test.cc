@@ -185,24 +185,52 @@ TEST(TickLoopJournalTest, InputsThatCannotBePersistedAreRefusedUntilTheDiskRecov
 // consumes nothing either (the hop stays buffered, tick_error says why), so
 // the tick runs once there is room, and both the live state and a replay of
 // the journal equal a loop that never failed.
-TEST(TickLoopJournalTest, TicksTheTreesCannotGrowForRunLaterAndReplayTheSame) {
-  const std::string dir = TempDir("sail_tick_loop_full_trees");
-  std::filesystem::create_directories(dir);
-  auto journal = storage::Journal::Open(Env::Default(), dir + "/journal");
-  ASSERT_TRUE(journal.ok()) << journal.status().ToString();
+// A loop over an agent whose file-backed trees (DIR/live) go through a
+// FullDiskFs, with a journal in DIR/journal; for the tests of ticks the
+// trees cannot grow for.
+struct FullTreesLoop {
+  std::string dir;
   engine::ihdr::testing::FullDiskFs fs;
-  engine::AgentConfig cfg;
-  cfg.effectors = 3;
-  cfg.memory_dir = dir + "/live";
-  cfg.fs = &fs;
-  auto agent = engine::Agent::Open(cfg);
-  ASSERT_TRUE(agent.ok()) << agent.status().ToString();
-  TickLoopConfig tc;
-  tc.clock = ClockMode::kStepped;
-  tc.rt_priority = 0;
-  TickLoop loop(std::move(agent).value(), tc);
-  loop.AttachJournal(journal.value().get());
-  loop.Start();
+  std::unique_ptr<storage::Journal> journal;
+  std::unique_ptr<TickLoop> loop;
+
+  // Armed before the loop starts, if `armed`. False (and a test failure) if
+  // something cannot be opened.
+  bool Open(const std::string& name, ClockMode clock, bool armed) {
+    dir = TempDir(name);
+    std::filesystem::create_directories(dir);
+    auto j = storage::Journal::Open(Env::Default(), dir + "/journal");
+    EXPECT_TRUE(j.ok()) << j.status().ToString();
+    if (!j.ok()) return false;
+    journal = std::move(*j);
+    engine::AgentConfig cfg;
+    cfg.effectors = 3;
+    cfg.memory_dir = dir + "/live";
+    cfg.fs = &fs;
+    auto agent = engine::Agent::Open(cfg);
+    EXPECT_TRUE(agent.ok()) << agent.status().ToString();
+    if (!agent.ok()) return false;
+    TickLoopConfig tc;
+    tc.clock = clock;
+    tc.rt_priority = 0;
+    fs.armed = armed;
+    loop = std::make_unique<TickLoop>(std::move(agent).value(), tc);
+    loop->AttachJournal(journal.get());
+    loop->Start();
+    return true;
+  }
+  ~FullTreesLoop() {
+    loop.reset();
+    if (!dir.empty()) std::filesystem::remove_all(dir);
+  }
+};
+
+TEST(TickLoopJournalTest, TicksTheTreesCannotGrowForRunLaterAndReplayTheSame) {
+  FullTreesLoop t;
+  ASSERT_TRUE(t.Open("sail_tick_loop_full_trees", ClockMode::kStepped, /*armed=*/false));
+  TickLoop& loop = *t.loop;
+  auto& fs = t.fs;
+  auto& journal = t.journal;
   std::vector<Input> s = Session();
   // The first tick already needs the trees' files to grow: every tick of the
   // tone is refused, and its reply waits.
@@ -220,7 +248,7 @@ TEST(TickLoopJournalTest, TicksTheTreesCannotGrowForRunLaterAndReplayTheSame) {
   EXPECT_EQ(during["tick"], 0u);
   EXPECT_NE(during["tick_error"].get<std::string>().find("NoSpace"), std::string::npos) << during.dump();
   EXPECT_GT(during["buffered_samples"].get<uint64_t>(), 0u);
-  EXPECT_EQ(journal.value()->last_seq(), 1u);  // acknowledged as durable
+  EXPECT_EQ(journal->last_seq(), 1u);  // acknowledged as durable
   // Room again: the next input runs the tone's ticks first, then its own.
   fs.armed = false;
   for (size_t i = 1; i < s.size(); ++i) ASSERT_TRUE(SubmitAndWait(loop, std::move(s[i])).status.ok()) << i;
@@ -239,12 +267,11 @@ TEST(TickLoopJournalTest, TicksTheTreesCannotGrowForRunLaterAndReplayTheSame) {
   EXPECT_EQ(live["tick"], want["tick"]);
   auto replay = MakeLoop(ClockMode::kStepped);
   uint64_t n = 0;
-  ASSERT_TRUE(replay->Replay(*journal.value(), 0, &n).ok());
+  ASSERT_TRUE(replay->Replay(*journal, 0, &n).ok());
   EXPECT_EQ(n, Session().size());
   replay->Start();
   EXPECT_EQ(StatusOf(*replay)["state_hash"], want["state_hash"]);
   (void)replay->Stop();
-  std::filesystem::remove_all(dir);
 }
 
 // Realtime, stopped while the live trees cannot grow: the in-flight batch,
@@ -253,24 +280,11 @@ TEST(TickLoopJournalTest, TicksTheTreesCannotGrowForRunLaterAndReplayTheSame) {
 // journal it leaves replays (no idle record going back from the batch's
 // tick), applying the batch at its tick.
 TEST(TickLoopJournalTest, RealtimeStopWhileTicksAreHeldLeavesAJournalThatReplays) {
-  const std::string dir = TempDir("sail_tick_loop_full_trees_realtime");
-  std::filesystem::create_directories(dir);
-  auto journal = storage::Journal::Open(Env::Default(), dir + "/journal");
-  ASSERT_TRUE(journal.ok()) << journal.status().ToString();
-  engine::ihdr::testing::FullDiskFs fs;
-  engine::AgentConfig cfg;
-  cfg.effectors = 3;
-  cfg.memory_dir = dir + "/live";
-  cfg.fs = &fs;
-  auto agent = engine::Agent::Open(cfg);
-  ASSERT_TRUE(agent.ok()) << agent.status().ToString();
-  TickLoopConfig tc;
-  tc.clock = ClockMode::kRealtime;
-  tc.rt_priority = 0;
-  fs.armed = true;  // the first tick already needs the trees' files to grow
-  auto loop = std::make_unique<TickLoop>(std::move(agent).value(), tc);
-  loop->AttachJournal(journal.value().get());
-  loop->Start();
+  FullTreesLoop t;
+  // Armed from the start: the first tick already needs the files to grow.
+  ASSERT_TRUE(t.Open("sail_tick_loop_full_trees_realtime", ClockMode::kRealtime, /*armed=*/true));
+  auto& loop = t.loop;
+  auto& journal = t.journal;
   nlohmann::json st = StatusOf(*loop);
   while (st["tick_errors"].get<uint64_t>() == 0) {
     std::this_thread::sleep_for(std::chrono::milliseconds(2));
@@ -300,9 +314,9 @@ TEST(TickLoopJournalTest, RealtimeStopWhileTicksAreHeldLeavesAJournalThatReplays
 
   auto replay = MakeLoop(ClockMode::kRealtime);
   uint64_t n = 0;
-  const Status rs = replay->Replay(*journal.value(), 0, &n);
+  const Status rs = replay->Replay(*journal, 0, &n);
   ASSERT_TRUE(rs.ok()) << rs.ToString();
-  EXPECT_EQ(n, journal.value()->last_seq());
+  EXPECT_EQ(n, journal->last_seq());
   replay->Start();
   EXPECT_GE(StatusOf(*replay)["tick"].get<uint64_t>(), TickLoop::kJournalLeadTicks);
   // The replay applied the batch: its key is known.
@@ -313,7 +327,6 @@ TEST(TickLoopJournalTest, RealtimeStopWhileTicksAreHeldLeavesAJournalThatReplays
   again.key = "held";
   EXPECT_EQ(SubmitAndWait(*replay, std::move(again)).result.value("duplicate", false), true);
   (void)replay->Stop();
-  std::filesystem::remove_all(dir);
 }
 
 // Realtime: inputs are journaled kJournalLeadTicks ahead on a helper thread
