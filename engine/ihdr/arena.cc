@@ -148,16 +148,13 @@ Status Arena::MapCapacity(uint64_t capacity) {
   const uint64_t bytes = RoundUp(capacity * stride_, kPage);
   if (fd_ >= 0) {
     SAIL_ASSIGN_OR_RETURN(uint64_t file_size, fs_->Size(fd_));
-    const uint64_t need = kArenaHeaderBytes + bytes;
-    // Every new mapping (the first at open, then every growth) allocates the
-    // whole file, even when it is long enough already: a growth whose
-    // allocation failed (a full disk) left it long but sparse, a snapshot
-    // restore writes its zero pages as holes, and a write to a hole through
-    // the mapping on a full disk is a SIGBUS. Never shortened (the file may
-    // be longer than its mapping).
-    if (file_size < need || bytes > mapped_) {
-      SAIL_RETURN_IF_ERROR(fs_->Ftruncate(fd_, std::max(file_size, need)));
-    }
+    // Every mapping (the first at open, then every growth: each call maps
+    // more than before) allocates the whole file, even when it is long enough
+    // already: a growth whose allocation failed (a full disk) left it long but
+    // sparse, a snapshot restore writes its zero pages as holes, and a write
+    // to a hole through the mapping on a full disk is a SIGBUS. Never
+    // shortened (the file may be longer than its mapping).
+    SAIL_RETURN_IF_ERROR(fs_->Ftruncate(fd_, std::max<uint64_t>(file_size, kArenaHeaderBytes + bytes)));
   }
   if (base_ == nullptr) {
     SAIL_ASSIGN_OR_RETURN(void* p, fs_->Map(fd_, kArenaHeaderBytes, bytes));

@@ -54,7 +54,6 @@ class FileSystem {
 class FileSystemWrapper : public FileSystem {
  public:
   explicit FileSystemWrapper(FileSystem* target) : target_(target) {}
-  FileSystem* target() const noexcept { return target_; }
 
   StatusOr<int> Open(const std::string& path, bool create) override { return target_->Open(path, create); }
   Status Close(int fd) override { return target_->Close(fd); }

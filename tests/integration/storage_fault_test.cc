@@ -88,6 +88,18 @@ std::vector<Point> Reference(const std::string& dir, const std::vector<Step>& sc
   return ref;
 }
 
+// kill -9, restart (head snapshot + journal tail), and the state is `want`.
+// REQUIRES: no connection of the test to d is open.
+void ExpectKillRestartAt(SaildProcess& d, const Point& want) {
+  d.Kill();
+  ASSERT_TRUE(d.Start()) << d.log();
+  auto c = client::Connection::Open(d.socket());
+  ASSERT_TRUE(c.ok());
+  EXPECT_EQ(At(**c), want);
+  c.value().reset();
+  d.Kill();
+}
+
 // Writes the fault file, signals saild and waits until it logged the change.
 void SetFaults(SaildProcess& d, const std::string& file, const std::string& faults, int* generation) {
   {
@@ -189,12 +201,7 @@ TEST_F(StorageFaultTest, FaultsRefuseInputsKeepServingAndRecover) {
   RunResult v = Sailctl(d.socket(), {"snapshot", "verify"});
   EXPECT_EQ(v.exit_code, 0) << v.err;
   c.value().reset();
-  d.Kill();
-  ASSERT_TRUE(d.Start()) << d.log();
-  auto c2 = client::Connection::Open(d.socket());
-  ASSERT_TRUE(c2.ok());
-  EXPECT_EQ(At(**c2), ref.back());
-  d.Kill();
+  ExpectKillRestartAt(d, ref.back());
 }
 
 // saild with --test-faults and every growth of its live trees' files failing
@@ -289,12 +296,7 @@ TEST_F(StorageFaultTest, LiveTreesThatCannotGrowHoldTheTicksAndLoseNothing) {
   }
   EXPECT_EQ(At(h.conn()), ref.back());
   h.Close();
-  h.saild().Kill();
-  ASSERT_TRUE(h.saild().Start()) << h.saild().log();
-  auto c2 = client::Connection::Open(h.saild().socket());
-  ASSERT_TRUE(c2.ok());
-  EXPECT_EQ(At(**c2), ref.back());
-  h.saild().Kill();
+  ExpectKillRestartAt(h.saild(), ref.back());
 }
 
 // A stop while the live trees cannot grow: the held utterance is answered as
@@ -325,12 +327,7 @@ TEST_F(StorageFaultTest, StopWhileTicksAreHeldResumesAfterTheRestart) {
     EXPECT_EQ(At(**c2), ref[i + 1]) << "after input " << i;
   }
   c2.value().reset();
-  h.saild().Kill();
-  ASSERT_TRUE(h.saild().Start()) << h.saild().log();
-  auto c3 = client::Connection::Open(h.saild().socket());
-  ASSERT_TRUE(c3.ok());
-  EXPECT_EQ(At(**c3), ref.back());
-  h.saild().Kill();
+  ExpectKillRestartAt(h.saild(), ref.back());
 }
 
 // Appends bytes to, or cuts bytes off, the newest journal segment.
