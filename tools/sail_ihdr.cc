@@ -201,7 +201,7 @@ int main(int argc, char** argv) {
   predict->add_option("--x", a.x, "inputs, .npy float32 2-D")->required();
   predict->add_option("--out", a.out, "outputs to write (.npy)")->required();
   predict->add_option("--regressor", a.regressor, "ihdr|nn (must match the model)")->check(CLI::IsMember({"ihdr", "nn"}));
-  const char* backtrack_help = "ihdr: leaves of retrieval's priority backtracking, 0 = off (default 4; not stored)";
+  const char* backtrack_help = "ihdr: leaves of retrieval's priority backtracking, 0 = off (default 2; not stored)";
   predict->add_option("--backtrack", a.backtrack, backtrack_help)->check(CLI::Range(0, 4096));
   const char* temporal_help = "ihdr: retrieval's temporal candidates, on|off (default on; not stored)";
   predict->add_option("--temporal", a.temporal, temporal_help)->check(CLI::IsMember({"on", "off"}));

@@ -322,6 +322,10 @@ class RegressorMethod final : public Method {
       e["row_sketch_captured"] = t->row_sketch_captured();
       e["row_sketch_bytes"] = t->row_sketch_bytes();
       e["temporal"] = t->temporal();
+      // Arena growths inside a Learn beyond what PrepareLearn reserved: a
+      // full disk there would leave the tree half updated (docs/ihdr.md
+      // "Storage failures"); 0 means every Learn of the run was covered.
+      e["unreserved_growths"] = t->unreserved_growths();
     }
     return e;
   }

@@ -9,6 +9,11 @@ namespace sail::engine {
 
 namespace {
 
+// The primary region of every tree the agent opens (session 4's values).
+constexpr uint32_t kAgentRegionLevels = 1;
+constexpr uint32_t kAgentRegionBudget = 192;
+constexpr double kAgentRegionMargin = 0.1;
+
 bool AllFinite(std::span<const float> v) {
   return std::all_of(v.begin(), v.end(), [](float f) { return std::isfinite(f); });
 }
@@ -62,10 +67,14 @@ StatusOr<std::unique_ptr<TwoLevelCore>> TwoLevelCore::Create(const CoreConfig& c
     // the agent sets its own on every tree it opens. The same goes for the
     // temporal candidates (session 19), which the agent does not use: they
     // were measured on the IHDR benchmark only, and the agent's figures and
-    // tests stand without them (docs/agent.md).
+    // tests stand without them (docs/agent.md). And for the primary region:
+    // the agent keeps session 4's (1 level, 192 rows, margin 0.1), which its
+    // 64-row leaves and its figures were measured with; IHDR's default
+    // budget grew with its default leaves in session 21.
     if (auto* t = dynamic_cast<ihdr::IhdrRegressor*>(r.value().get())) {
       t->set_backtrack(static_cast<uint32_t>(p.trees.backtrack));
       t->set_temporal(false);
+      t->set_primary_region(kAgentRegionLevels, kAgentRegionBudget, kAgentRegionMargin);
     }
     return std::move(r).value();
   };

@@ -41,7 +41,9 @@ constexpr uint32_t kDriftE = 1, kDriftG = 2;
 // the beam's when that leaf is empty) when its squared distance is below
 // (1 − kRegionMargin) × the answer's.
 constexpr uint32_t kRegionLevels = 1;
-constexpr uint32_t kRegionBudget = 192;
+// 384 since session 21 (192 before): with 256-row leaves (the default since
+// then), 192 rows were less than one sibling leaf.
+constexpr uint32_t kRegionBudget = 384;
 constexpr double kRegionMargin = 0.1;
 // What PrepareLearn reserves in the node and leaf arenas before every Learn:
 // at most 16 node and 58 leaf records were appended by one Learn on the
@@ -50,8 +52,9 @@ constexpr double kRegionMargin = 0.1;
 constexpr uint64_t kLearnHeadroomNodes = 64;
 constexpr uint64_t kLearnHeadroomLeaves = 256;
 // Retrieve's priority backtracking (session 13, docs/ihdr.md "Session 13"):
-// leaves scanned beyond the region, by the smallest summed SDNLL gap.
-constexpr uint32_t kBacktrackLeaves = 4;
+// leaves scanned beyond the region, by the smallest summed SDNLL gap. 2 since
+// session 21 (4 before), when leaves became 4x larger.
+constexpr uint32_t kBacktrackLeaves = 2;
 // At most this many heap pops per backtracking leaf (empty leaves and the
 // internal nodes on the way to a leaf are pops too).
 constexpr uint64_t kMaxBacktrackPopsPerLeaf = 64;
@@ -911,15 +914,17 @@ void IhdrRegressor::Search(const float* x, SearchResult& out) {
     // with none yet (the primary leaf), the distance of the row with the
     // smallest lower bound. A row farther than that row is not the leaf's
     // first nearest, and being skipped, it cannot change which row is.
-    // The first block of 64 dims of every microcluster (most distances are
-    // abandoned after it), requested at once for the same reason as
-    // PrefetchRef, and before the sketches are read: a leaf is at most
-    // leaf_capacity rows, so the sketch saves their further blocks here, not
-    // a round trip to memory.
-    for (uint32_t j = 0; j < m; ++j) {
+    // The first block of 64 dims of a microcluster (most distances are
+    // abandoned after it) is requested for all the rows the scan may read at
+    // once, for the same reason as PrefetchRef. With the sketch, only the
+    // rows it cannot skip: the sketches and the probe cost two round trips
+    // first, but most rows of a 256-row leaf are skipped, and their first
+    // blocks would be read from memory for nothing (session 21: −4 to −9 µs
+    // at 1e6, nothing at 1e4).
+    auto prefetch_row = [&](uint32_t j) {
       const std::byte* px = reinterpret_cast<const std::byte*>(store_->x(ids[j]));
       for (uint32_t o = 0; o < 256; o += 64) __builtin_prefetch(px + o);
-    }
+    };
     float cut = kInf;
     uint32_t probe = m;  // the probed row, whose full distance is `cut`
     const bool sketched = SketchBounds(ids, m);
@@ -931,6 +936,11 @@ void IhdrRegressor::Search(const float* x, SearchResult& out) {
                                       sketch_lb_.begin());
         cut = SquaredDistanceBounded(store_->x(ids[probe]), x, X, kInf);
       }
+      // The bound only falls during the scan, so a row skipped now stays skipped.
+      for (uint32_t j = 0; j < m; ++j)
+        if (j != probe && !(sketch_lb_[j] > cut)) prefetch_row(j);
+    } else {
+      for (uint32_t j = 0; j < m; ++j) prefetch_row(j);
     }
 
     for (uint32_t j = 0; j < m; ++j) {

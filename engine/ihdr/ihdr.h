@@ -175,6 +175,9 @@ class IhdrRegressor final : public Regressor {
     region_budget_ = budget;
     region_margin_ = std::isnan(margin) ? 1.0 : std::clamp(margin, 0.0, 1.0);
   }
+  uint32_t region_levels() const noexcept { return region_levels_; }
+  uint32_t region_budget() const noexcept { return region_budget_; }
+  double region_margin() const noexcept { return region_margin_; }
   // Priority backtracking of Retrieve's discriminant answer (docs/ihdr.md,
   // Retrieval step 7 and "What changed in session 13"): after the primary region, up to `leaves` further
   // leaves are scanned, taken from a priority queue of the children not chosen
@@ -185,7 +188,7 @@ class IhdrRegressor final : public Regressor {
   // decides whether a prototype found there replaces the answer: below (1 −
   // margin) × the discriminant answer's squared distance, or below the
   // region's answer when the region replaced it. 0: off. The default is
-  // kBacktrackLeaves (ihdr.cc, 4). Not persisted (it changes no state, only
+  // kBacktrackLeaves (ihdr.cc, 2). Not persisted (it changes no state, only
   // what Retrieve answers); the agent sets its own (trees.backtrack).
   void set_backtrack(uint32_t leaves) noexcept { backtrack_leaves_ = leaves; }
   // The row sketch (engine/ihdr/row_sketch.h, docs/ihdr.md "Row sketches"):

@@ -21,8 +21,12 @@ struct IhdrParams {
   // Maximum x/y-cluster pairs (children) per internal node; the MDF subspace
   // has at most q − 1 dimensions. 2 ≤ q ≤ kMaxQ.
   uint32_t q = 6;
-  // b_l: most microclusters a leaf holds; a full leaf that must create one spawns.
-  uint32_t leaf_capacity = 64;
+  // b_l: most microclusters a leaf holds; a full leaf that must create one
+  // spawns. 256 since session 21 (docs/ihdr.md "Session 21"; 64 before):
+  // with the row sketch a large leaf is cheap to scan, and the shallower tree
+  // has fewer boundaries between a query and its nearest prototype. The
+  // agent sets its own (64).
+  uint32_t leaf_capacity = 256;
   // b_s: a leaf spawns when its samples per parameter NSPP = 2(n − n_mc)/n_mc²
   // exceeds this (and it holds at least q microclusters).
   double spawn_nspp = 2.0;

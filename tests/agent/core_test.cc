@@ -11,6 +11,7 @@
 #include "engine/agent/attention.h"
 #include "engine/agent/regate.h"
 #include "engine/ihdr/ihdr.h"
+#include "engine/ihdr/open_regressor.h"
 #include "tests/agent/harness.h"
 
 namespace sail::engine::testing {
@@ -483,6 +484,32 @@ TEST(CoreTest, EveryTreeTakesTheAgentsBacktrack) {
     }
     EXPECT_EQ(trees, 3);
   }
+}
+
+// The primary region is not stored in the trees either: the core sets
+// session 4's (1 level, 192 rows, margin 0.1) on every IHDR tree it opens,
+// which is not IHDR's own default since session 21 (384 rows), so the
+// agent's answers stay what its figures were measured with.
+TEST(CoreTest, EveryTreeKeepsSessionFoursRegion) {
+  Harness h(Options{});
+  int trees = 0;
+  for (auto& [name, tree] : h.core().Trees()) {
+    auto* t = dynamic_cast<ihdr::IhdrRegressor*>(tree);
+    ASSERT_NE(t, nullptr) << name;
+    EXPECT_EQ(t->region_levels(), 1u) << name;
+    EXPECT_EQ(t->region_budget(), 192u) << name;
+    EXPECT_EQ(t->region_margin(), 0.1) << name;
+    ++trees;
+  }
+  EXPECT_EQ(trees, 3);
+  // IHDR's own default differs, or the check above could not fail.
+  RegressorOptions o;
+  o.shape = {8, 2, 0};
+  auto fresh = OpenRegressor(o);
+  ASSERT_TRUE(fresh.ok());
+  auto* f = dynamic_cast<ihdr::IhdrRegressor*>(fresh.value().get());
+  ASSERT_NE(f, nullptr);
+  EXPECT_NE(f->region_budget(), 192u);
 }
 
 // value.confirm_ticks, value.max_run_ticks and trees.backtrack are off by
