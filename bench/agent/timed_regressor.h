@@ -53,6 +53,8 @@ class TimedRegressor final : public Regressor {
   Status Flush() override { return r_->Flush(); }
   // The wrapped tree (for diagnostics such as IhdrRegressor::work()).
   const Regressor& inner() const { return *r_; }
+  // The agent sets its retrieval settings on the wrapped tree through this.
+  Regressor* underlying() noexcept override { return r_->underlying(); }
 
  private:
   using Clock = std::chrono::steady_clock;

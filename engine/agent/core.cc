@@ -71,7 +71,9 @@ StatusOr<std::unique_ptr<TwoLevelCore>> TwoLevelCore::Create(const CoreConfig& c
     // the agent keeps session 4's (1 level, 192 rows, margin 0.1), which its
     // 64-row leaves and its figures were measured with; IHDR's default
     // budget grew with its default leaves in session 21.
-    if (auto* t = dynamic_cast<ihdr::IhdrRegressor*>(r.value().get())) {
+    // underlying(): a wrapping factory (the benchmarks' timing wrapper) must
+    // not keep these settings from the tree (it did until session 21).
+    if (auto* t = dynamic_cast<ihdr::IhdrRegressor*>(r.value()->underlying())) {
       t->set_backtrack(static_cast<uint32_t>(p.trees.backtrack));
       t->set_temporal(false);
       t->set_primary_region(kAgentRegionLevels, kAgentRegionBudget, kAgentRegionMargin);

@@ -16,8 +16,9 @@ AgentParams DefaultAgentParams() {
   // whose noise is averaged over 10 frames, and groups more coarsely (§IV).
   p.trees.l1.delta_x = 1.5f;
   p.trees.l2.delta_x = 2.0f;
-  // Bigger leaves than the regressor's default: the agent's decisions hinge
-  // on the nearest prototype, and with 24-32 microclusters per leaf the beam
+  // 64 microclusters per leaf (IHDR's own default was 64 then 256 from
+  // session 21; the agent's figures were measured with 64): the agent's
+  // decisions hinge on the nearest prototype, and with 24-32 per leaf the beam
   // search missed it often enough to break task transfer (docs/agent.md).
   p.trees.l1.leaf_capacity = 64;
   p.trees.l2.leaf_capacity = 64;

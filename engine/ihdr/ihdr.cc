@@ -16,8 +16,10 @@ constexpr uint32_t kNoNode = 0xffffffffu;
 constexpr int kMaxDim = static_cast<int>(kMaxQ) - 1;
 constexpr int kSpawnRefine = 3;
 // Incremental re-homing (docs/ihdr.md "Incremental re-homing"): a subtree of at
-// most kSyncRehome prototypes is re-homed at once; larger ones migrate, about
-// kMigrateBudget prototypes per Learn call, one migration at a time.
+// most kSyncRehome prototypes is re-homed at once; larger ones migrate, whole
+// leaves until kMigrateBudget prototypes per Learn call (so up to
+// kMigrateBudget + leaf_capacity − 1), one migration at a time. Both were set
+// for 64-row leaves and not re-tuned for session 21's 256.
 constexpr uint64_t kSyncRehome = 192;
 constexpr uint32_t kMigrateBudget = 160;
 constexpr size_t kMaxCursor = 256;
@@ -47,8 +49,10 @@ constexpr uint32_t kRegionBudget = 384;
 constexpr double kRegionMargin = 0.1;
 // What PrepareLearn reserves in the node and leaf arenas before every Learn:
 // at most 16 node and 58 leaf records were appended by one Learn on the
-// streams of the benchmark and item 2 (2,020,400 Learns, docs/ihdr.md
-// "Storage failures"), so about 4x that.
+// streams of the benchmark and item 2 (2,020,400 Learns with 64-row leaves,
+// docs/ihdr.md "Storage failures"), so about 4x that. With session 21's
+// 256-row leaves the benchmark's runs at 1e4-1e6 stayed within it
+// (unreserved_growths 0).
 constexpr uint64_t kLearnHeadroomNodes = 64;
 constexpr uint64_t kLearnHeadroomLeaves = 256;
 // Retrieve's priority backtracking (session 13, docs/ihdr.md "Session 13"):

@@ -19,10 +19,10 @@
 // was seen), else the nearest prototype in the primary leaf (the discriminant
 // answer; the nearest over the beam if that leaf is empty), replaced by the
 // nearest of the primary region (the subtree one level above the primary
-// leaf, ≤ 192 prototypes read) when that is clearly nearer (squared distance
-// < 0.9 × the answer's; set_primary_region), and then by the nearest of up to
-// 4 further leaves taken by priority backtracking on the SDNLL gaps along the
-// primary path, by the same rule (set_backtrack).
+// leaf, ≤ 384 prototypes read by default) when that is clearly nearer (squared
+// distance < 0.9 × the answer's; set_primary_region), and then by the nearest
+// of up to 2 further leaves (by default) taken by priority backtracking on the
+// SDNLL gaps along the primary path, by the same rule (set_backtrack).
 // Learning: the same search; within delta_x → amnesic update of that
 // prototype's x̄ and ȳ (leaf_amnesic) and of the x/y-clusters on its path
 // (node_amnesic); else a new prototype in the primary leaf (or in the new leaf
@@ -36,8 +36,9 @@
 //
 // Routing refits (v3, docs/ihdr.md step 5): a node refits at n = 2^k (≤
 // refit_cap) or when it adds a pair; its subtree is then re-homed at once if
-// small (≤ 192 prototypes), else migrated incrementally (~160 prototypes per
-// Learn call, one migration at a time, the rest queued) while the search also
+// small (≤ 192 prototypes), else migrated incrementally (whole leaves, until
+// ≥ 160 prototypes per Learn call, so up to 160 + leaf_capacity − 1; one
+// migration at a time, the rest queued) while the search also
 // follows the node's previous routing (the shadow record). The migration
 // state is persisted, so the work of any one call is bounded and reopening
 // mid-migration continues exactly. The δx pruning of the beam is sound under
@@ -169,7 +170,7 @@ class IhdrRegressor final : public Regressor {
   // (NaN reads as 1): a negative one would let a farther prototype answer.
   // Not persisted (it changes no state, only what Retrieve answers); the
   // defaults are kRegionLevels, kRegionBudget and kRegionMargin (ihdr.cc). A
-  // seam for experiments.
+  // seam for experiments, and the agent sets its own (engine/agent/core.cc).
   void set_primary_region(uint32_t levels, uint32_t budget, double margin) noexcept {
     region_levels_ = levels;
     region_budget_ = budget;

@@ -8,6 +8,7 @@
 #include <gtest/gtest.h>
 
 #include "audio/context.h"
+#include "bench/agent/timed_regressor.h"
 #include "engine/agent/attention.h"
 #include "engine/agent/regate.h"
 #include "engine/ihdr/ihdr.h"
@@ -510,6 +511,36 @@ TEST(CoreTest, EveryTreeKeepsSessionFoursRegion) {
   auto* f = dynamic_cast<ihdr::IhdrRegressor*>(fresh.value().get());
   ASSERT_NE(f, nullptr);
   EXPECT_NE(f->region_budget(), 192u);
+}
+
+// A factory that wraps its trees (the agent benchmarks' timing wrapper) must
+// not keep the agent's retrieval settings from them: until session 21 the
+// core's cast missed the wrapped tree, which then answered with IHDR's own
+// defaults (backtracking, the temporal candidates, the 384-row region).
+TEST(CoreTest, WrappedTreesTakeTheAgentsRetrievalSettings) {
+  CoreConfig c;
+  c.effectors = 3;
+  c.params.trees.backtrack = 3;
+  RegressorTimes times;
+  const RegressorFactory plain = MakeTreeFactory("");
+  const RegressorFactory wrapped = [&](const TreeSpec& spec) -> StatusOr<std::unique_ptr<Regressor>> {
+    auto r = plain(spec);
+    if (!r.ok()) return r.status();
+    return std::unique_ptr<Regressor>(std::make_unique<TimedRegressor>(std::move(r).value(), &times));
+  };
+  auto core = TwoLevelCore::Create(c, wrapped);
+  ASSERT_TRUE(core.ok());
+  int trees = 0;
+  for (auto& [name, tree] : core.value()->Trees()) {
+    ASSERT_EQ(dynamic_cast<ihdr::IhdrRegressor*>(tree), nullptr) << name << " is not wrapped";
+    auto* t = dynamic_cast<ihdr::IhdrRegressor*>(tree->underlying());
+    ASSERT_NE(t, nullptr) << name;
+    EXPECT_EQ(t->backtrack(), 3u) << name;
+    EXPECT_FALSE(t->temporal()) << name;
+    EXPECT_EQ(t->region_budget(), 192u) << name;
+    ++trees;
+  }
+  EXPECT_EQ(trees, 3);
 }
 
 // value.confirm_ticks, value.max_run_ticks and trees.backtrack are off by

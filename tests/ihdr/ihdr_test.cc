@@ -174,10 +174,21 @@ TEST(IhdrTest, LeafMatchesReferenceModelRandomized) {
 
 // The tree keeps its invariants through spawning, and learned prototypes
 // within δx of a query are found.
+void CheckInvariantsAndRecallUnderSpawning(uint32_t leaf_capacity);
+
+// For the default leaf capacity (256 since session 21) and the agent's (64).
 TEST(IhdrTest, TreeInvariantsAndRecallUnderSpawning) {
+  for (uint32_t leaf : {256u, 64u}) {
+    SCOPED_TRACE("leaf_capacity " + std::to_string(leaf));
+    CheckInvariantsAndRecallUnderSpawning(leaf);
+  }
+}
+
+void CheckInvariantsAndRecallUnderSpawning(uint32_t leaf_capacity) {
   const Stream s = Clustered(9, 6000, 96, 6, 300, 0.2f);
   IhdrParams p;
   p.delta_x = 1.0f;
+  p.leaf_capacity = leaf_capacity;
   auto r = Make(RegressorKind::kIhdr, {96, 6, 0}, p);
   std::vector<uint32_t> last(s.x.size());
   for (size_t i = 0; i < s.x.size(); ++i) {
