@@ -110,7 +110,8 @@ class Regressor {
   virtual Status Flush() = 0;
 
   // The regressor that does the work: itself, or for a decorator that only
-  // forwards (a timing wrapper) the one it wraps. Callers that set what is
+  // forwards (a timing wrapper) the innermost one it wraps (decorators
+  // return their inner tree's underlying()). Callers that set what is
   // not part of this interface (IHDR's retrieval settings) set it there, so
   // a wrapper cannot hide a tree from them. Never null; owned by this object
   // or by what it wraps, and valid as long as this object is.

@@ -172,18 +172,6 @@ TEST(IhdrTest, LeafMatchesReferenceModelRandomized) {
   }
 }
 
-// The tree keeps its invariants through spawning, and learned prototypes
-// within δx of a query are found.
-void CheckInvariantsAndRecallUnderSpawning(uint32_t leaf_capacity);
-
-// For the default leaf capacity (256 since session 21) and the agent's (64).
-TEST(IhdrTest, TreeInvariantsAndRecallUnderSpawning) {
-  for (uint32_t leaf : {256u, 64u}) {
-    SCOPED_TRACE("leaf_capacity " + std::to_string(leaf));
-    CheckInvariantsAndRecallUnderSpawning(leaf);
-  }
-}
-
 void CheckInvariantsAndRecallUnderSpawning(uint32_t leaf_capacity) {
   const Stream s = Clustered(9, 6000, 96, 6, 300, 0.2f);
   IhdrParams p;
@@ -211,6 +199,16 @@ void CheckInvariantsAndRecallUnderSpawning(uint32_t leaf_capacity) {
   }
   std::printf("self recall on clustered data: %d/%llu\n", self, static_cast<unsigned long long>(r->prototype_count()));
   EXPECT_GE(self, static_cast<int>(r->prototype_count() * 98 / 100));
+}
+
+// The tree keeps its invariants through spawning, and learned prototypes
+// within δx of a query are found: for the default leaf capacity (256 since
+// session 21) and the agent's (64).
+TEST(IhdrTest, TreeInvariantsAndRecallUnderSpawning) {
+  for (uint32_t leaf : {256u, 64u}) {
+    SCOPED_TRACE("leaf_capacity " + std::to_string(leaf));
+    CheckInvariantsAndRecallUnderSpawning(leaf);
+  }
 }
 
 // Item 4: reopen-after-write gives identical outputs; flipped bytes are corruption.
