@@ -54,8 +54,8 @@ namespace {
 using Clock = std::chrono::steady_clock;
 
 // The IHDR tree under a timed one, for its work counters (nullptr: not IHDR).
-const ihdr::IhdrRegressor* AsIhdr(const TimedRegressor* t) {
-  return t ? dynamic_cast<const ihdr::IhdrRegressor*>(&t->inner()) : nullptr;
+const ihdr::IhdrRegressor* AsIhdr(TimedRegressor* t) {
+  return t ? dynamic_cast<const ihdr::IhdrRegressor*>(t->underlying()) : nullptr;
 }
 
 double Percentile(std::vector<double> v, double q) {

@@ -51,9 +51,8 @@ class TimedRegressor final : public Regressor {
   void HashState(Hasher& h) const override { r_->HashState(h); }
   TreeStats Stats() const override { return r_->Stats(); }
   Status Flush() override { return r_->Flush(); }
-  // The wrapped tree (for diagnostics such as IhdrRegressor::work()).
-  const Regressor& inner() const { return *r_; }
-  // The agent sets its retrieval settings on the wrapped tree through this.
+  // The wrapped tree: the agent sets its retrieval settings there, and
+  // stress_probe reads its diagnostics (IhdrRegressor::work()).
   Regressor* underlying() noexcept override { return r_->underlying(); }
 
  private:

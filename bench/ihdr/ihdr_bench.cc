@@ -244,6 +244,7 @@ class Method {
 };
 
 using sail::bench::ApplyBacktrackEnv;
+using sail::bench::ApplyParamsEnv;
 using sail::bench::ApplySketchEnv;
 using sail::bench::ApplyTemporalEnv;
 using sail::bench::ApplyRegionEnv;
@@ -262,14 +263,7 @@ class RegressorMethod final : public Method {
     o.kind = kind;
     o.shape = {kDim, y_dim, 0};
     o.params.delta_x = 0.0f;
-    if (kind == sail::engine::RegressorKind::kIhdr) {
-      // Parameter experiments (docs/ihdr.md): IHDR_Q, IHDR_LEAF, IHDR_BEAM and IHDR_DELTA_X
-      // override the defaults (with δx > 0 the sizes count samples, not prototypes).
-      if (const char* v = std::getenv("IHDR_Q")) o.params.q = static_cast<uint32_t>(std::atoi(v));
-      if (const char* v = std::getenv("IHDR_LEAF")) o.params.leaf_capacity = static_cast<uint32_t>(std::atoi(v));
-      if (const char* v = std::getenv("IHDR_BEAM")) o.params.beam = static_cast<uint32_t>(std::atoi(v));
-      if (const char* v = std::getenv("IHDR_DELTA_X")) o.params.delta_x = static_cast<float>(std::atof(v));
-    }
+    if (kind == sail::engine::RegressorKind::kIhdr) ApplyParamsEnv(o.params);
     params_ = o.params;
     r_ = std::move(sail::engine::OpenRegressor(o)).value();
     ApplyRegionEnv(r_.get());

@@ -17,6 +17,7 @@
 
 namespace {
 using sail::bench::ApplyBacktrackEnv;
+using sail::bench::ApplyParamsEnv;
 using sail::bench::ApplyRegionEnv;
 }  // namespace
 
@@ -32,8 +33,7 @@ int main(int argc, char** argv) {
     sail::engine::RegressorOptions o;
     o.kind = std::move(sail::engine::ParseRegressorKind(kind)).value();
     o.shape = {540, 10, 0};
-    // IHDR_LEAF overrides leaf_capacity, as in ihdr_bench (docs/ihdr.md "Session 21").
-    if (const char* v = std::getenv("IHDR_LEAF")) o.params.leaf_capacity = static_cast<uint32_t>(std::atoi(v));
+    if (o.kind == sail::engine::RegressorKind::kIhdr) ApplyParamsEnv(o.params);
     auto r = std::move(sail::engine::OpenRegressor(o)).value();
     ApplyRegionEnv(r.get());
     ApplyBacktrackEnv(r.get());

@@ -22,6 +22,17 @@ inline void ApplyRegionEnv(sail::engine::Regressor* r) {
   if (std::sscanf(v, "%u,%u,%lf", &levels, &budget, &margin) == 3) t->set_primary_region(levels, budget, margin);
 }
 
+// Parameter experiments (docs/ihdr.md, E3 and "Session 21"): IHDR_Q,
+// IHDR_LEAF, IHDR_BEAM and IHDR_DELTA_X override q, leaf_capacity, beam and
+// delta_x of a tree about to be made (with δx > 0 the benchmark's sizes count
+// samples, not prototypes). An unset variable leaves its parameter as is.
+inline void ApplyParamsEnv(sail::engine::ihdr::IhdrParams& p) {
+  if (const char* v = std::getenv("IHDR_Q")) p.q = static_cast<uint32_t>(std::atoi(v));
+  if (const char* v = std::getenv("IHDR_LEAF")) p.leaf_capacity = static_cast<uint32_t>(std::atoi(v));
+  if (const char* v = std::getenv("IHDR_BEAM")) p.beam = static_cast<uint32_t>(std::atoi(v));
+  if (const char* v = std::getenv("IHDR_DELTA_X")) p.delta_x = static_cast<float>(std::atof(v));
+}
+
 // IHDR_BACKTRACK="leaves" sets IhdrRegressor::set_backtrack (session 13).
 inline void ApplyBacktrackEnv(sail::engine::Regressor* r) {
   auto* t = dynamic_cast<sail::engine::ihdr::IhdrRegressor*>(r);

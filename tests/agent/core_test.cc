@@ -468,6 +468,18 @@ TEST(CoreTest, AblationsShapeTheTrees) {
   EXPECT_EQ(small.value()->Trees()[0].second->kind(), "nn");
 }
 
+// The IHDR tree under each of the core's trees (through a wrapper, if any),
+// with its name; a test failure for each tree that is not IHDR.
+std::vector<std::pair<std::string, ihdr::IhdrRegressor*>> IhdrTrees(TwoLevelCore& core) {
+  std::vector<std::pair<std::string, ihdr::IhdrRegressor*>> out;
+  for (auto& [name, tree] : core.Trees()) {
+    auto* t = dynamic_cast<ihdr::IhdrRegressor*>(tree->underlying());
+    EXPECT_NE(t, nullptr) << name;
+    if (t != nullptr) out.emplace_back(name, t);
+  }
+  return out;
+}
+
 // trees.backtrack is not stored in the trees: the core must set it on every
 // IHDR tree it opens, 0 (the agent's default) included, whatever IHDR's own
 // default is.
@@ -476,14 +488,9 @@ TEST(CoreTest, EveryTreeTakesTheAgentsBacktrack) {
     Options o;
     o.params.trees.backtrack = leaves;
     Harness h(o);
-    int trees = 0;
-    for (auto& [name, tree] : h.core().Trees()) {
-      auto* t = dynamic_cast<ihdr::IhdrRegressor*>(tree);
-      ASSERT_NE(t, nullptr) << name;
-      EXPECT_EQ(t->backtrack(), static_cast<uint32_t>(leaves)) << name;
-      ++trees;
-    }
-    EXPECT_EQ(trees, 3);
+    const auto trees = IhdrTrees(h.core());
+    EXPECT_EQ(trees.size(), 3u);
+    for (const auto& [name, t] : trees) EXPECT_EQ(t->backtrack(), static_cast<uint32_t>(leaves)) << name;
   }
 }
 
@@ -493,16 +500,13 @@ TEST(CoreTest, EveryTreeTakesTheAgentsBacktrack) {
 // agent's answers stay what its figures were measured with.
 TEST(CoreTest, EveryTreeKeepsSessionFoursRegion) {
   Harness h(Options{});
-  int trees = 0;
-  for (auto& [name, tree] : h.core().Trees()) {
-    auto* t = dynamic_cast<ihdr::IhdrRegressor*>(tree);
-    ASSERT_NE(t, nullptr) << name;
+  const auto trees = IhdrTrees(h.core());
+  EXPECT_EQ(trees.size(), 3u);
+  for (const auto& [name, t] : trees) {
     EXPECT_EQ(t->region_levels(), 1u) << name;
     EXPECT_EQ(t->region_budget(), 192u) << name;
     EXPECT_EQ(t->region_margin(), 0.1) << name;
-    ++trees;
   }
-  EXPECT_EQ(trees, 3);
   // IHDR's own default differs, or the check above could not fail.
   RegressorOptions o;
   o.shape = {8, 2, 0};
@@ -530,17 +534,15 @@ TEST(CoreTest, WrappedTreesTakeTheAgentsRetrievalSettings) {
   };
   auto core = TwoLevelCore::Create(c, wrapped);
   ASSERT_TRUE(core.ok());
-  int trees = 0;
-  for (auto& [name, tree] : core.value()->Trees()) {
+  for (auto& [name, tree] : core.value()->Trees())
     ASSERT_EQ(dynamic_cast<ihdr::IhdrRegressor*>(tree), nullptr) << name << " is not wrapped";
-    auto* t = dynamic_cast<ihdr::IhdrRegressor*>(tree->underlying());
-    ASSERT_NE(t, nullptr) << name;
+  const auto trees = IhdrTrees(*core.value());
+  EXPECT_EQ(trees.size(), 3u);
+  for (const auto& [name, t] : trees) {
     EXPECT_EQ(t->backtrack(), 3u) << name;
     EXPECT_FALSE(t->temporal()) << name;
     EXPECT_EQ(t->region_budget(), 192u) << name;
-    ++trees;
   }
-  EXPECT_EQ(trees, 3);
 }
 
 // value.confirm_ticks, value.max_run_ticks and trees.backtrack are off by
