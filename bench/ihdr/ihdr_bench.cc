@@ -26,7 +26,9 @@
 #include <CLI/CLI.hpp>
 #include <Eigen/Core>
 #include <algorithm>
+#include <array>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
@@ -643,7 +645,7 @@ int main(int argc, char** argv) {
   std::vector<std::string> methods{"ihdr", "ihdr_region", "ihdr_leaf", "brute_force", "hnswlib", "faiss_hnswflat"};
   size_t timed = 2000;
   double bf_seconds = 20;
-  size_t hnsw_max = 1000000, hnsw_max_synthetic = 100000, faiss_max = 0;
+  size_t hnsw_max = 1000000, hnsw_max_synthetic = 1000000, faiss_max = 0;
   app.add_option("--json", json_path, "where to write the JSON results");
   app.add_option("--fsdd", fsdd, "FSDD recordings folder (dataset a)");
   std::vector<int> held_out{9};
@@ -659,7 +661,8 @@ int main(int argc, char** argv) {
   app.add_option("--bf-seconds", bf_seconds, "time budget of brute force per checkpoint");
   app.add_option("--hnsw-max", hnsw_max, "largest size measured for hnswlib/FAISS on speech");
   app.add_option("--hnsw-max-synthetic", hnsw_max_synthetic,
-                 "largest size measured for hnswlib/FAISS on synthetic (their builds on high-intrinsic-dimension data take hours at 1e6 here)");
+                 "largest size measured for hnswlib/FAISS on synthetic (on its high-intrinsic-dimension data their builds to 1e6 "
+                 "take about 8 and 19 minutes here)");
   app.add_option("--faiss-max", faiss_max,
                  "largest size measured for FAISS (both datasets; 0 = as --hnsw-max / --hnsw-max-synthetic)");
   bool exact = true;
@@ -755,6 +758,54 @@ int main(int argc, char** argv) {
     r["nmse_first_pass"] = n[0] == 0 ? 0.0 : se[0] / static_cast<double>(n[0]) / var;
     r["nmse_replayed"] = n[1] == 0 ? 0.0 : se[1] / static_cast<double>(n[1]) / var;
   }
+  // Paired against exact_nn on the same queries (every method but brute force
+  // answers all of a checkpoint's queries): per-query differences of the
+  // squared error (normalised like "nmse", so the mean is the NMSE difference)
+  // and of correctness. Consecutive queries are contexts of the same utterance
+  // and not independent, so the 95 % intervals come from the means of
+  // kBatches consecutive batches (batch means, t with kBatches − 1 degrees of
+  // freedom), not from the per-query spread.
+  constexpr size_t kBatches = 40;
+  constexpr double kT39 = 2.0227;  // t quantile 0.975, 39 degrees of freedom
+  static_assert(kBatches == 40, "kT39 is the quantile for 39 degrees of freedom");
+  for (auto& r : results) {
+    if (r["method"] == "exact_nn" || r["nmse"].get<double>() <= 0) continue;
+    for (const auto& e : results) {
+      if (e["method"] != "exact_nn" || e["dataset"] != r["dataset"] || e["prototypes"] != r["prototypes"]) continue;
+      const size_t n = r["sq_err"].size();
+      if (n != e["sq_err"].size() || n < 10 * kBatches) continue;
+      const double var = r["mse"].get<double>() / r["nmse"].get<double>();
+      double bm_se[kBatches] = {}, bm_acc[kBatches] = {};
+      size_t bn[kBatches] = {};
+      size_t only_method = 0, only_exact = 0;
+      for (size_t i = 0; i < n; ++i) {
+        const size_t b = i * kBatches / n;
+        const int cm = r["correct"][i].get<int>(), ce = e["correct"][i].get<int>();
+        bm_se[b] += (r["sq_err"][i].get<double>() - e["sq_err"][i].get<double>()) / var;
+        bm_acc[b] += cm - ce;
+        ++bn[b];
+        only_method += cm > ce;
+        only_exact += ce > cm;
+      }
+      auto interval = [&](double* sum) {
+        double mean = 0, ss = 0;
+        for (size_t b = 0; b < kBatches; ++b) sum[b] /= static_cast<double>(bn[b]);
+        for (size_t b = 0; b < kBatches; ++b) mean += sum[b] / kBatches;
+        for (size_t b = 0; b < kBatches; ++b) ss += (sum[b] - mean) * (sum[b] - mean);
+        const double half = kT39 * std::sqrt(ss / (kBatches - 1) / kBatches);
+        return std::array<double, 3>{mean, mean - half, mean + half};
+      };
+      const auto dn = interval(bm_se), da = interval(bm_acc);
+      r["vs_exact_nn"] = {{"queries", n},
+                          {"batches", kBatches},
+                          {"nmse_diff", dn[0]},
+                          {"nmse_diff_ci95", {dn[1], dn[2]}},
+                          {"accuracy_diff", da[0]},
+                          {"accuracy_diff_ci95", {da[1], da[2]}},
+                          {"only_method_correct", only_method},
+                          {"only_exact_correct", only_exact}};
+    }
+  }
   for (auto& r : results) {
     r.erase("correct");
     r.erase("sq_err");
@@ -784,6 +835,18 @@ int main(int argc, char** argv) {
                 r["timed_samples"].get<size_t>(), r.value("nmse_on_brute_force_queries", 0.0),
                 r.value("accuracy_on_brute_force_queries", 0.0), r["memory_bytes_per_prototype"].get<double>(),
                 r.contains("depth") ? std::to_string(r["depth"].get<uint32_t>()).c_str() : "");
+  }
+  std::printf("\n| dataset | method | prototypes | NMSE − exact NN [95 %% CI] | accuracy − exact NN [95 %% CI] | right only here / only exact NN |\n");
+  std::printf("|---|---|---|---|---|---|\n");
+  for (const auto& r : results) {
+    if (!r.contains("vs_exact_nn")) continue;
+    const auto& v = r["vs_exact_nn"];
+    std::printf("| %s | %s | %zu | %+.4f [%+.4f, %+.4f] | %+.4f [%+.4f, %+.4f] | %zu / %zu |\n",
+                r["dataset"].get<std::string>().c_str(), r["method"].get<std::string>().c_str(),
+                r["prototypes"].get<size_t>(), v["nmse_diff"].get<double>(), v["nmse_diff_ci95"][0].get<double>(),
+                v["nmse_diff_ci95"][1].get<double>(), v["accuracy_diff"].get<double>(),
+                v["accuracy_diff_ci95"][0].get<double>(), v["accuracy_diff_ci95"][1].get<double>(),
+                v["only_method_correct"].get<size_t>(), v["only_exact_correct"].get<size_t>());
   }
   return 0;
 }
