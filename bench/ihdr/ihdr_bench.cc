@@ -18,7 +18,8 @@
 // so every sample is a prototype); at each checkpoint the timed phase runs, per
 // query, retrieve then learn (prequential), on ONE thread. Brute force at large
 // N is timed on as many queries as fit in --bf-seconds.
-// Output: a JSON document (--json) and a markdown table on stdout.
+// Output: a JSON document (--json) and two markdown tables on stdout: the
+// results, and their paired comparison with exact_nn ("vs_exact_nn").
 #include <faiss/IndexHNSW.h>
 #include <omp.h>
 #include <hnswlib/hnswlib.h>
@@ -760,42 +761,56 @@ int main(int argc, char** argv) {
   }
   // Paired against exact_nn on the same queries (every method but brute force
   // answers all of a checkpoint's queries): per-query differences of the
-  // squared error (normalised like "nmse", so the mean is the NMSE difference)
-  // and of correctness. Consecutive queries are contexts of the same utterance
-  // and not independent, so the 95 % intervals come from the means of
-  // kBatches consecutive batches (batch means, t with kBatches − 1 degrees of
-  // freedom), not from the per-query spread.
+  // squared error (normalised like "nmse", so their mean is the NMSE
+  // difference) and of correctness. The estimates are the means over all
+  // queries. Consecutive queries are contexts of the same utterance and not
+  // independent, so the 95 % intervals take their standard error from the
+  // means of kBatches consecutive batches (batch means, t with kBatches − 1
+  // degrees of freedom), not from the per-query spread.
   constexpr size_t kBatches = 40;
   constexpr double kT39 = 2.0227;  // t quantile 0.975, 39 degrees of freedom
   static_assert(kBatches == 40, "kT39 is the quantile for 39 degrees of freedom");
   for (auto& r : results) {
-    if (r["method"] == "exact_nn" || r["nmse"].get<double>() <= 0) continue;
+    if (r["method"] == "exact_nn") continue;
     for (const auto& e : results) {
       if (e["method"] != "exact_nn" || e["dataset"] != r["dataset"] || e["prototypes"] != r["prototypes"]) continue;
       const size_t n = r["sq_err"].size();
-      if (n != e["sq_err"].size() || n < 10 * kBatches) continue;
-      const double var = r["mse"].get<double>() / r["nmse"].get<double>();
-      double bm_se[kBatches] = {}, bm_acc[kBatches] = {};
+      if (n != e["sq_err"].size() || r["first_query"] != e["first_query"] || n < 10 * kBatches) {
+        std::fprintf(stderr, "%s %s N=%zu: not paired with exact_nn (%zu queries against %zu)\n",
+                     r["dataset"].get<std::string>().c_str(), r["method"].get<std::string>().c_str(),
+                     r["prototypes"].get<size_t>(), n, e["sq_err"].size());
+        continue;
+      }
+      // The block's variance, the same for both rows; a perfect row (mse 0)
+      // carries it only through the other, and two perfect rows differ by 0.
+      const auto block_var = [](const nlohmann::json& x) {
+        return x["mse"].get<double>() > 0 ? x["mse"].get<double>() / x["nmse"].get<double>() : 0.0;
+      };
+      double var = block_var(r) > 0 ? block_var(r) : block_var(e);
+      if (!(var > 0)) var = 1.0;
+      double bm_se[kBatches] = {}, bm_acc[kBatches] = {}, sum_se = 0, sum_acc = 0;
       size_t bn[kBatches] = {};
       size_t only_method = 0, only_exact = 0;
       for (size_t i = 0; i < n; ++i) {
         const size_t b = i * kBatches / n;
         const int cm = r["correct"][i].get<int>(), ce = e["correct"][i].get<int>();
-        bm_se[b] += (r["sq_err"][i].get<double>() - e["sq_err"][i].get<double>()) / var;
-        bm_acc[b] += cm - ce;
+        const double dse = (r["sq_err"][i].get<double>() - e["sq_err"][i].get<double>()) / var;
+        bm_se[b] += dse, sum_se += dse;
+        bm_acc[b] += cm - ce, sum_acc += cm - ce;
         ++bn[b];
         only_method += cm > ce;
         only_exact += ce > cm;
       }
-      auto interval = [&](double* sum) {
-        double mean = 0, ss = 0;
+      auto interval = [&](double* sum, double total) {
+        const double mean = total / static_cast<double>(n);
+        double bmean = 0, ss = 0;
         for (size_t b = 0; b < kBatches; ++b) sum[b] /= static_cast<double>(bn[b]);
-        for (size_t b = 0; b < kBatches; ++b) mean += sum[b] / kBatches;
-        for (size_t b = 0; b < kBatches; ++b) ss += (sum[b] - mean) * (sum[b] - mean);
+        for (size_t b = 0; b < kBatches; ++b) bmean += sum[b] / kBatches;
+        for (size_t b = 0; b < kBatches; ++b) ss += (sum[b] - bmean) * (sum[b] - bmean);
         const double half = kT39 * std::sqrt(ss / (kBatches - 1) / kBatches);
         return std::array<double, 3>{mean, mean - half, mean + half};
       };
-      const auto dn = interval(bm_se), da = interval(bm_acc);
+      const auto dn = interval(bm_se, sum_se), da = interval(bm_acc, sum_acc);
       r["vs_exact_nn"] = {{"queries", n},
                           {"batches", kBatches},
                           {"nmse_diff", dn[0]},
@@ -836,7 +851,7 @@ int main(int argc, char** argv) {
                 r.value("accuracy_on_brute_force_queries", 0.0), r["memory_bytes_per_prototype"].get<double>(),
                 r.contains("depth") ? std::to_string(r["depth"].get<uint32_t>()).c_str() : "");
   }
-  std::printf("\n| dataset | method | prototypes | NMSE − exact NN [95 %% CI] | accuracy − exact NN [95 %% CI] | right only here / only exact NN |\n");
+  std::printf("\n| dataset | method | prototypes | NMSE − exact NN [95 %% CI] | accuracy − exact NN [95 %% CI] | right only here / only by exact NN |\n");
   std::printf("|---|---|---|---|---|---|\n");
   for (const auto& r : results) {
     if (!r.contains("vs_exact_nn")) continue;

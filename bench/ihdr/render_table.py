@@ -32,12 +32,17 @@ def main(path):
                   f"| {load} |")
             continue
         ratio = r.get("brute_force_p50_over_p50")
+        # Two significant digits below 10, so that a method slower than brute
+        # force (FAISS on synthetic at 1e4: 0.75) does not print as parity.
+        ratio_s = "—" if ratio is None else (f"{ratio:.0f}×" if ratio >= 10 else f"{ratio:.2g}×")
+        bf_nmse = r.get("nmse_on_brute_force_queries")
+        bf_acc = r.get("accuracy_on_brute_force_queries")
         depth = r.get("depth")
         print(f"| {r['dataset']} | {r['method']} | {r['prototypes']:,} | {thousands(r['learn_retrieve_us_p50'])} "
               f"| {r['learn_retrieve_us_p99']:.0f} | {thousands(r['retrieve_us_p50'])} "
-              f"| {'%.0f×' % ratio if ratio is not None else '—'} | {r['nmse']:.3f} "
-              f"| {r.get('nmse_on_brute_force_queries', 0):.3f} | {r['accuracy']:.3f} ({r['timed_samples']}) "
-              f"| {r.get('accuracy_on_brute_force_queries', 0):.3f} | {r['memory_bytes_per_prototype']:.0f} "
+              f"| {ratio_s} | {r['nmse']:.3f} "
+              f"| {'—' if bf_nmse is None else f'{bf_nmse:.3f}'} | {r['accuracy']:.3f} ({r['timed_samples']}) "
+              f"| {'—' if bf_acc is None else f'{bf_acc:.3f}'} | {r['memory_bytes_per_prototype']:.0f} "
               f"| {depth if depth is not None else '—'} | {r['build_seconds']:.0f} | {load} |")
     paired = [r for r in rows if "vs_exact_nn" in r]
     if not paired:
