@@ -775,10 +775,13 @@ int main(int argc, char** argv) {
     for (const auto& e : results) {
       if (e["method"] != "exact_nn" || e["dataset"] != r["dataset"] || e["prototypes"] != r["prototypes"]) continue;
       const size_t n = r["sq_err"].size();
-      if (n != e["sq_err"].size() || r["first_query"] != e["first_query"] || n < 10 * kBatches) {
-        std::fprintf(stderr, "%s %s N=%zu: not paired with exact_nn (%zu queries against %zu)\n",
+      const size_t q0 = r.value("first_query", size_t{0}), e0 = e.value("first_query", size_t{0});
+      if (n != e["sq_err"].size() || q0 != e0 || n < 10 * kBatches) {
+        std::fprintf(stderr,
+                     "%s %s N=%zu: not paired with exact_nn (%zu queries from query %zu against %zu from %zu; "
+                     "at least %zu needed)\n",
                      r["dataset"].get<std::string>().c_str(), r["method"].get<std::string>().c_str(),
-                     r["prototypes"].get<size_t>(), n, e["sq_err"].size());
+                     r["prototypes"].get<size_t>(), n, q0, e["sq_err"].size(), e0, 10 * kBatches);
         continue;
       }
       // The block's variance, the same for both rows; a perfect row (mse 0)

@@ -32,9 +32,16 @@ def main(path):
                   f"| {load} |")
             continue
         ratio = r.get("brute_force_p50_over_p50")
-        # Two significant digits below 10, so that a method slower than brute
-        # force (FAISS on synthetic at 1e4: 0.75) does not print as parity.
-        ratio_s = "—" if ratio is None else (f"{ratio:.0f}×" if ratio >= 10 else f"{ratio:.2g}×")
+        # Decimals below 10, so that a method slower than brute force (FAISS on
+        # synthetic at 1e4: 0.75) does not print as parity.
+        if ratio is None:
+            ratio_s = "—"
+        elif ratio >= 10:
+            ratio_s = f"{ratio:.0f}×"
+        elif ratio >= 1:
+            ratio_s = f"{ratio:.1f}×"
+        else:
+            ratio_s = f"{ratio:.2f}×"
         bf_nmse = r.get("nmse_on_brute_force_queries")
         bf_acc = r.get("accuracy_on_brute_force_queries")
         depth = r.get("depth")
