@@ -498,6 +498,7 @@ nlohmann::json RunMethod(Method& m, const Dataset& d, const std::vector<size_t>&
     double mse = 0;
     for (double e : sq_err) mse += e;
     mse = sq_err.empty() ? 0.0 : mse / static_cast<double>(sq_err.size());
+    const double var = YVariance(d, si * timed, timed);
     nlohmann::json j = {{"method", m.name()},
                         {"dataset", d.name},
                         {"prototypes", at_size},
@@ -510,7 +511,8 @@ nlohmann::json RunMethod(Method& m, const Dataset& d, const std::vector<size_t>&
                         {"correct", correct},
                         {"sq_err", sq_err},
                         {"mse", mse},
-                        {"nmse", mse / YVariance(d, si * timed, timed)},
+                        {"nmse", mse / var},
+                        {"y_variance", var},
                         {"memory_bytes_per_prototype", static_cast<double>(rss - rss0) / static_cast<double>(at_size)},
                         {"build_seconds", build_seconds}};
     const auto work1 = m.Work();
@@ -621,11 +623,13 @@ nlohmann::json ExactReference(const Dataset& d, const std::vector<size_t>& sizes
     for (int c : correct) acc += c;
     for (double e : sq_err) mse += e;
     mse = sq_err.empty() ? 0.0 : mse / static_cast<double>(sq_err.size());
+    const double var = YVariance(d, from, timed);
     nlohmann::json j = {{"method", "exact_nn"}, {"dataset", d.name}, {"prototypes", loaded + from}, {"first_query", from},
                         {"timed_samples", 0}, {"quality_samples", n},
                         {"accuracy", correct.empty() ? 0.0 : acc / static_cast<double>(correct.size())},
                         {"correct", correct}, {"sq_err", sq_err}, {"mse", mse},
-                        {"nmse", mse / YVariance(d, from, timed)},
+                        {"nmse", mse / var},
+                        {"y_variance", var},
                         {"reference_seconds", std::chrono::duration<double>(Clock::now() - t0).count()}};
     std::fprintf(stderr, "%s exact_nn N=%zu acc=%.3f nmse=%.3f (%zu) %.0fs\n", d.name.c_str(), loaded + from,
                  j["accuracy"].get<double>(), j["nmse"].get<double>(), n, j["reference_seconds"].get<double>());
@@ -731,8 +735,7 @@ int main(int argc, char** argv) {
         const double nm = n == 0 ? 0.0 : static_cast<double>(n);
         r["accuracy_on_brute_force_queries"] = n == 0 ? 0.0 : acc / nm;
         // Normalised like the method's own NMSE (same block variance).
-        r["nmse_on_brute_force_queries"] =
-            n == 0 ? 0.0 : se / nm / (r["mse"].get<double>() > 0 ? r["mse"].get<double>() / r["nmse"].get<double>() : 1.0);
+        r["nmse_on_brute_force_queries"] = n == 0 ? 0.0 : se / nm / r["y_variance"].get<double>();
         r["brute_force_p50_over_p50"] =
             b["learn_retrieve_us_p50"].get<double>() / std::max(1e-9, r["learn_retrieve_us_p50"].get<double>());
       }
@@ -744,8 +747,8 @@ int main(int argc, char** argv) {
   // each normalised by the block's variance like "nmse".
   for (auto& r : results) {
     const size_t per_pass = r.value("query_contexts_per_pass", size_t{0});
-    if (per_pass == 0 || !r.contains("first_query") || r["nmse"].get<double>() <= 0) continue;
-    const double var = r["mse"].get<double>() / r["nmse"].get<double>();
+    if (per_pass == 0 || !r.contains("first_query")) continue;
+    const double var = r["y_variance"].get<double>();
     const size_t q0 = r["first_query"].get<size_t>();
     double se[2] = {0, 0};
     size_t n[2] = {0, 0};
@@ -784,13 +787,7 @@ int main(int argc, char** argv) {
                      r["prototypes"].get<size_t>(), n, q0, e["sq_err"].size(), e0, 10 * kBatches);
         continue;
       }
-      // The block's variance, the same for both rows; a perfect row (mse 0)
-      // carries it only through the other, and two perfect rows differ by 0.
-      const auto block_var = [](const nlohmann::json& x) {
-        return x["mse"].get<double>() > 0 ? x["mse"].get<double>() / x["nmse"].get<double>() : 0.0;
-      };
-      double var = block_var(r) > 0 ? block_var(r) : block_var(e);
-      if (!(var > 0)) var = 1.0;
+      const double var = r["y_variance"].get<double>();  // the block's, exact_nn's too
       double bm_se[kBatches] = {}, bm_acc[kBatches] = {}, sum_se = 0, sum_acc = 0;
       size_t bn[kBatches] = {};
       size_t only_method = 0, only_exact = 0;
@@ -827,6 +824,7 @@ int main(int argc, char** argv) {
   for (auto& r : results) {
     r.erase("correct");
     r.erase("sq_err");
+    r.erase("y_variance");
   }
   nlohmann::json doc = {{"command", command},
                         {"load_average_start", load_start},
